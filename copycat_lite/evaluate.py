@@ -1,0 +1,103 @@
+"""Closed-loop evaluation: run a policy in the real environment and count outcomes."""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+OUTCOMES = ("success", "collision", "timeout")
+
+
+@dataclass
+class Rollout:
+    """One episode: its outcome and the per-step traces (hidden speed included, for plots)."""
+
+    seed: int
+    outcome: str
+    steps: int
+    total_reward: float
+    speeds: np.ndarray
+    actions: np.ndarray
+    expert_actions: np.ndarray
+    frames: np.ndarray | None = None
+
+
+@dataclass
+class Evaluation:
+    rollouts: list[Rollout] = field(default_factory=list)
+
+    def rates(self) -> dict[str, float]:
+        counts = Counter(r.outcome for r in self.rollouts)
+        n = max(len(self.rollouts), 1)
+        return {name: counts.get(name, 0) / n for name in OUTCOMES}
+
+    def mean_return(self) -> float:
+        return float(np.mean([r.total_reward for r in self.rollouts]))
+
+
+def rollout_policy(
+    policy: Callable[[torch.Tensor], np.ndarray],
+    make_env: Callable[[], object],
+    seeds: list[int],
+    history_frames: int,
+    keep_frames: bool = False,
+    progress: bool = True,
+    desc: str = "evaluating",
+) -> Evaluation:
+    """Roll out ``policy`` on one env per seed, all in lockstep, batching the policy calls.
+
+    ``policy`` maps ``(B, K, C, H, W)`` float histories in [0, 1] (frame 0 current)
+    to ``(B, A)`` actions. At t = 0 the history repeats ``o_0``, exactly as the
+    demonstrations do, so evaluation sees what training saw.
+    """
+    envs = [make_env() for _ in seeds]
+    histories, traces, done = [], [], [False] * len(envs)
+    for env, seed in zip(envs, seeds):
+        obs, info = env.reset(seed=seed)
+        histories.append([obs] * history_frames)
+        traces.append({"speeds": [info.get("speed", np.nan)], "actions": [], "expert": [], "reward": 0.0,
+                       "frames": [obs] if keep_frames else None, "outcome": None, "info": info})
+    bar = tqdm(desc=desc, total=len(envs), disable=not progress, leave=False)
+    while not all(done):
+        live = [i for i, d in enumerate(done) if not d]
+        stacked = np.stack([np.stack(histories[i]) for i in live])  # (B, K, H, W, C)
+        history = torch.from_numpy(stacked).permute(0, 1, 4, 2, 3).float().div_(255.0)
+        actions = np.asarray(policy(history), np.float32).reshape(len(live), -1)
+        for i, action in zip(live, actions):
+            env, trace = envs[i], traces[i]
+            # what the expert would do in the state the learner reached (worlds that can say so)
+            trace["expert"].append(np.asarray(trace["info"].get("expert_action", np.nan), np.float32).reshape(-1))
+            obs, reward, terminated, truncated, info = env.step(action)
+            trace["info"] = info
+            trace["actions"].append(action.copy())
+            trace["speeds"].append(info.get("speed", np.nan))
+            trace["reward"] += float(reward)
+            if keep_frames:
+                trace["frames"].append(obs)
+            histories[i] = [obs] + histories[i][:-1]
+            if terminated or truncated:
+                done[i] = True
+                trace["outcome"] = info.get("outcome") or ("terminated" if terminated else "timeout")
+                bar.update()
+    bar.close()
+    evaluation = Evaluation()
+    for seed, trace in zip(seeds, traces):
+        evaluation.rollouts.append(
+            Rollout(
+                seed=seed,
+                outcome=trace["outcome"],
+                steps=len(trace["actions"]),
+                total_reward=trace["reward"],
+                speeds=np.asarray(trace["speeds"], np.float32),
+                actions=np.asarray(trace["actions"], np.float32),
+                expert_actions=np.asarray(trace["expert"], np.float32),
+                frames=np.stack(trace["frames"]) if keep_frames else None,
+            )
+        )
+    return evaluation
+

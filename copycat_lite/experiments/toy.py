@@ -1,0 +1,258 @@
+"""The toy-world experiment: BCSO, BCOH and OURS trained over seeds, evaluated in closed loop.
+
+Run it from a shell (it writes one record per run under ``data/results/<preset>/toy/``)::
+
+    python -m copycat_lite.experiments.toy --preset lite
+
+Notebook 01 calls the same functions live, and shows the committed ``lite`` records beside them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shlex
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from tqdm.auto import tqdm
+
+from ..analysis.intervention import toy_intervention_change
+from ..demos import (
+    DemonstrationFileError,
+    Demonstrations,
+    HistoryBatches,
+    collect_demonstrations,
+    config_hash,
+    load_demonstrations,
+    save_demonstrations,
+)
+from ..evaluate import Evaluation, rollout_policy
+from ..methods import METHODS, Method, make_method
+from ..paths import cache_dir
+from ..presets import Preset, ToySettings, get_preset
+from ..records import now_iso, record_path, write_record
+from ..seeding import seed_everything
+from ..train import TrainResult, train
+from ..worlds.toy import CopycatDrivingEnv, ToyExpert
+
+WORLD = "toy"
+TOY_METHODS = ("BCSO", "BCOH", "OURS")
+DEMO_SEED = 0  # demonstration episodes use env seeds 0, 1, 2, ...
+EVAL_SEED = 100_000  # evaluation episodes use env seeds 100000, 100001, ... (never seen in training)
+
+
+def make_toy_env(settings: ToySettings) -> CopycatDrivingEnv:
+    return CopycatDrivingEnv(image_size=settings.image_size)
+
+
+def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bool = True) -> tuple[Demonstrations, Demonstrations]:
+    """The expert's (train, validation) demonstrations, cached under the config's hash.
+
+    The same demonstrations serve every method and seed of a preset: seeds vary the
+    networks' initialisation and the batches, as in the paper.
+    """
+    n_episodes = settings.train_episodes + settings.val_episodes
+    config = {"world": WORLD, "image_size": settings.image_size, "episodes": n_episodes, "seed": DEMO_SEED}
+    path = cache_dir() / "demos" / f"toy-{config_hash(config)}.npz"
+    expect = {"world": WORLD, "config_hash": config_hash(config)}
+    demos = None
+    if path.exists():
+        try:
+            demos = load_demonstrations(path, expect=expect)
+            if verbose:
+                print(f"reusing {len(demos)} cached toy demonstrations from {path}")
+        except DemonstrationFileError as err:
+            print(f"cached demonstrations unusable ({err}); collecting them again")
+    if demos is None:
+        demos = collect_demonstrations(
+            lambda: make_toy_env(settings),
+            ToyExpert,
+            n_episodes=n_episodes,
+            seed=DEMO_SEED,
+            state_keys=("speed",),
+            meta={**expect, "config": config},
+            progress=progress,
+        )
+        save_demonstrations(demos, path)
+        if verbose:
+            print(f"collected {len(demos)} toy demonstrations ({n_episodes} episodes) into {path}")
+    return demos.split_episodes(settings.val_episodes)
+
+
+def build_toy_method(name: str, settings: ToySettings) -> Method:
+    return make_method(
+        name,
+        history_frames=settings.history_frames,
+        action_dim=1,
+        image_size=settings.image_size,
+        feature_dim=settings.feature_dim,
+    )
+
+
+def train_toy_method(
+    name: str, settings: ToySettings, seed: int, train_batches: HistoryBatches, val_batches: HistoryBatches,
+    progress: bool = True,
+) -> tuple[Method, TrainResult]:
+    generator = seed_everything(seed)
+    method = build_toy_method(name, settings)
+    result = train(
+        method,
+        train_batches,
+        val_batches,
+        iterations=settings.iterations,
+        batch_size=settings.batch_size,
+        learning_rate=settings.learning_rate,
+        generator=generator,
+        eval_every=settings.eval_every,
+        progress=progress,
+        desc=f"{name} seed {seed}",
+    )
+    return method, result
+
+
+def evaluate_toy(method: Method, settings: ToySettings, episodes: int | None = None, keep_frames: bool = False,
+                 progress: bool = True) -> Evaluation:
+    episodes = settings.eval_episodes if episodes is None else episodes
+    return rollout_policy(
+        method.act,
+        lambda: make_toy_env(settings),
+        seeds=[EVAL_SEED + i for i in range(episodes)],
+        history_frames=settings.history_frames,
+        keep_frames=keep_frames,
+        progress=progress,
+        desc=f"evaluating {method.name}",
+    )
+
+
+def evaluate_expert(settings: ToySettings, episodes: int | None = None) -> Evaluation:
+    """The scripted expert on the evaluation seeds (the ceiling every method is measured against)."""
+    episodes = settings.eval_episodes if episodes is None else episodes
+    evaluation = Evaluation()
+    from ..evaluate import Rollout
+
+    for i in range(episodes):
+        env = make_toy_env(settings)
+        obs, info = env.reset(seed=EVAL_SEED + i)
+        expert = ToyExpert(env)
+        speeds, actions, reward, done = [info["speed"]], [], 0.0, False
+        while not done:
+            action = expert()
+            obs, r, terminated, truncated, info = env.step(action)
+            speeds.append(info["speed"])
+            actions.append(action)
+            reward += r
+            done = terminated or truncated
+        evaluation.rollouts.append(
+            Rollout(EVAL_SEED + i, info["outcome"], len(actions), reward, np.asarray(speeds, np.float32),
+                    np.asarray(actions, np.float32), np.asarray(actions, np.float32))
+        )
+    return evaluation
+
+
+@dataclass
+class ToyRun:
+    method: str
+    seed: int
+    model: Method
+    training: TrainResult
+    evaluation: Evaluation
+    metrics: dict
+
+
+def run_one(name: str, seed: int, settings: ToySettings, data, progress: bool = True) -> ToyRun:
+    """Train one method with one seed, evaluate it, and measure the intervention."""
+    train_demos, val_demos = data
+    train_b = HistoryBatches(train_demos, settings.history_frames)
+    val_b = HistoryBatches(val_demos, settings.history_frames)
+    model, result = train_toy_method(name, settings, seed, train_b, val_b, progress=progress)
+    evaluation = evaluate_toy(model, settings, progress=progress)
+    intervention = toy_intervention_change(model, val_b, val_demos.state["speed"])
+    rates = evaluation.rates()
+    metrics = {
+        **{f"{k}_rate": v for k, v in rates.items()},
+        "mean_return": evaluation.mean_return(),
+        "eval_episodes": len(evaluation.rollouts),
+        "val_action_mse": next(r["action_mse"] for r in result.val_log if r["iteration"] == result.best_iteration),
+        "best_val_loss": result.best_val_loss,
+        "best_iteration": result.best_iteration,
+        "iterations_run": result.iterations,
+        "train_s": round(result.wall_s, 2),
+        "ms_per_iteration": round(result.ms_per_iteration, 3),
+        "intervention_change_rate": intervention["change_rate"],
+        "intervention_eligible_states": intervention["eligible_states"],
+    }
+    return ToyRun(name, seed, model, result, evaluation, metrics)
+
+
+def run_toy_experiment(
+    preset: Preset | str | None = None,
+    methods: tuple[str, ...] = TOY_METHODS,
+    seeds: tuple[int, ...] | None = None,
+    write_records: bool = False,
+    results_root: Path | None = None,
+    overwrite: bool = False,
+    progress: bool = True,
+    command: str | None = None,
+) -> list[ToyRun]:
+    """Every method x seed of the toy experiment; optionally one record per run.
+
+    With ``write_records=True`` a run whose record already exists is skipped (it
+    is never overwritten unless ``overwrite=True``), so an interrupted sweep resumes.
+    """
+    preset = preset if isinstance(preset, Preset) else get_preset(preset)
+    settings = preset.toy
+    seeds = settings.seeds if seeds is None else tuple(seeds)
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise ValueError(f"Unknown method(s) {unknown}. Known methods: {', '.join(METHODS)}")
+    data = toy_demonstrations(settings, progress=progress)
+    command = command or "python -m copycat_lite.experiments.toy " + shlex.join(sys.argv[1:])
+    runs = []
+    jobs = [(m, s) for s in seeds for m in methods]
+    for name, seed in tqdm(jobs, desc=f"toy experiment ({preset.name})", disable=not progress):
+        path = record_path(preset.name, WORLD, name, seed, results_root)
+        if write_records and path.exists() and not overwrite:
+            print(f"skipping {name} seed {seed}: {path} exists")
+            continue
+        started, t0 = now_iso(), time.perf_counter()
+        run = run_one(name, seed, settings, data, progress=progress)
+        runs.append(run)
+        if write_records:
+            write_record(
+                world=WORLD, method=name, preset=preset.name, seed=seed, metrics=run.metrics,
+                config={"toy": asdict(settings), "demo_seed": DEMO_SEED, "eval_seed": EVAL_SEED},
+                command=command, started=started, wall_s=time.perf_counter() - t0,
+                root=results_root, overwrite=overwrite,
+            )
+    return runs
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default=None, help="smoke, lite or paper (default: $COPYCAT_PRESET or lite)")
+    parser.add_argument("--methods", nargs="+", default=list(TOY_METHODS), help="methods to run")
+    parser.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: the preset's)")
+    parser.add_argument("--overwrite", action="store_true", help="replace existing records")
+    parser.add_argument("--no-records", action="store_true", help="do not write records")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(1)
+    preset = get_preset(args.preset)
+    t0 = time.perf_counter()
+    runs = run_toy_experiment(
+        preset, tuple(args.methods), args.seeds, write_records=not args.no_records, overwrite=args.overwrite
+    )
+    for run in runs:
+        m = run.metrics
+        print(f"{run.method:5s} seed {run.seed}: success {m['success_rate']:.2f} collision {m['collision_rate']:.2f} "
+              f"timeout {m['timeout_rate']:.2f} intervention {m['intervention_change_rate']:.3f} "
+              f"val mse {m['val_action_mse']:.4f} ({m['ms_per_iteration']:.1f} ms/it)")
+    print(f"total {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,69 @@
+"""The one small interface every imitation method implements.
+
+A method is an ``nn.Module`` with
+
+* ``history_frames`` - how many frames ``[o_t, ..., o_{t-K+1}]`` it reads;
+* ``loss(batch)`` - its training loss on a batch from :class:`~copycat_lite.demos.HistoryBatches`,
+  with a dict of floats to log;
+* ``forward(history)`` - the predicted action ``a_t`` for ``(B, K, C, H, W)`` histories;
+* ``features(history)`` - the representation a probe reads (named by ``feature_name``);
+* ``train_step(batch, optimizer)`` - one optimisation step (methods with several
+  optimisers, such as adversarial ones, override it).
+
+Histories always carry ``history_frames`` frames, frame 0 the current one; a method
+that reads only ``o_t`` simply ignores the rest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import nn
+
+
+class Method(nn.Module):
+    name: str = "method"
+    feature_name: str = "feature"
+
+    def __init__(self, history_frames: int, action_dim: int):
+        super().__init__()
+        if history_frames < 1:
+            raise ValueError(f"history_frames must be at least 1, got {history_frames}")
+        self.history_frames = history_frames
+        self.action_dim = action_dim
+
+    def check_history(self, history: torch.Tensor) -> None:
+        if history.ndim != 5 or history.shape[1] != self.history_frames:
+            raise ValueError(
+                f"{self.name} expects histories of shape (B, {self.history_frames}, C, H, W), got {tuple(history.shape)}"
+            )
+
+    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        raise NotImplementedError
+
+    def features(self, history: torch.Tensor) -> torch.Tensor:
+        raise NotImplementedError
+
+    def configure_optimizer(self, learning_rate: float) -> torch.optim.Optimizer:
+        return torch.optim.Adam(self.parameters(), lr=learning_rate)
+
+    def train_step(self, batch: dict[str, torch.Tensor], optimizer: torch.optim.Optimizer) -> dict[str, float]:
+        optimizer.zero_grad(set_to_none=True)
+        loss, logs = self.loss(batch)
+        loss.backward()
+        optimizer.step()
+        return logs
+
+    @torch.no_grad()
+    def act(self, history: torch.Tensor) -> np.ndarray:
+        """Actions for a batch of histories, clipped to [-1, 1], as a numpy array."""
+        was_training = self.training
+        self.eval()
+        action = self(history).clamp(-1.0, 1.0).cpu().numpy()
+        self.train(was_training)
+        return action
+
+
+def mse(prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean squared error over batch and action dimensions (the paper's L2 loss)."""
+    return torch.mean((prediction - target) ** 2)

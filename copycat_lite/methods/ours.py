@@ -1,0 +1,66 @@
+"""OURS: residual action prediction (the paper's Section 4).
+
+Two streams:
+
+* the **memory extraction module** ``M_phi`` reads the whole history
+  ``o~_t = [o_t, ..., o_{t-H}]`` and is trained to predict the action *residual*
+  ``r_t = a_t - a_{t-1}`` (:func:`residual_target`). Its feature ``m_t`` should keep
+  what the history adds about the action's *change*, and little about ``a_{t-1}``
+  itself (Theorem 1: this maximises a lower bound on I(m_t; a_t | a_{t-1}));
+* the **policy module** ``pi_theta`` reads only ``o_t``; its feature is concatenated
+  with ``m_t`` *through a stop-gradient* (``m_t.detach()``) and a head predicts ``a_t``.
+  The stop-gradient keeps the action loss from pushing previous-action
+  information back into the memory stream.
+
+Loss: ``L2(residual_head(m_t), a_t - a_{t-1}) + L2(policy_head([p_t, sg(m_t)]), a_t)``,
+both streams trained jointly (the MuJoCo appendix's sum of the two losses).
+Taught in ``notebooks/01_copycat_toy.ipynb``.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from .base import Method, mse
+from .networks import ConvEncoder, stack_frames
+
+
+def residual_target(action: torch.Tensor, prev_action: torch.Tensor) -> torch.Tensor:
+    """The memory stream's target ``r_t = a_t - a_{t-1}`` (``a_{-1} = 0`` at an episode start)."""
+    return action - prev_action
+
+
+class ResidualActionPrediction(Method):
+    name = "OURS"
+    feature_name = "memory feature m_t"
+
+    def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int, channels: int = 3):
+        super().__init__(history_frames, action_dim)
+        self.memory_encoder = ConvEncoder(channels * history_frames, image_size, feature_dim)
+        self.residual_head = nn.Linear(feature_dim, action_dim)
+        self.policy_encoder = ConvEncoder(channels, image_size, feature_dim)
+        self.policy_head = nn.Linear(2 * feature_dim, action_dim)
+
+    def memory_feature(self, history: torch.Tensor) -> torch.Tensor:
+        self.check_history(history)
+        return self.memory_encoder(stack_frames(history))
+
+    def features(self, history: torch.Tensor) -> torch.Tensor:
+        return self.memory_feature(history)
+
+    def streams(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(predicted action a_t, predicted residual r_t)."""
+        memory = self.memory_feature(history)
+        policy_feature = self.policy_encoder(history[:, 0])
+        fused = torch.cat([policy_feature, memory.detach()], dim=1)  # the stop-gradient
+        return self.policy_head(fused), self.residual_head(memory)
+
+    def forward(self, history: torch.Tensor) -> torch.Tensor:
+        return self.streams(history)[0]
+
+    def loss(self, batch):
+        action, residual = self.streams(batch["history"])
+        residual_loss = mse(residual, residual_target(batch["action"], batch["prev_action"]))
+        action_loss = mse(action, batch["action"])
+        return residual_loss + action_loss, {"action_mse": action_loss.item(), "residual_mse": residual_loss.item()}

@@ -1,0 +1,22 @@
+"""Where the project's files live, independent of the working directory.
+
+Notebooks run with their own folder as the working directory (nbmake does this),
+so every path is resolved from the package's location, never from ``os.getcwd()``.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+PACKAGE_DIR = Path(__file__).resolve().parent
+REPO_ROOT = PACKAGE_DIR.parent
+DATA_DIR = REPO_ROOT / "data"
+RESULTS_DIR = DATA_DIR / "results"
+
+
+def cache_dir() -> Path:
+    """The git-ignored cache of expensive artefacts (``$COPYCAT_CACHE`` or ``<repo>/.cache``)."""
+    path = Path(os.environ.get("COPYCAT_CACHE", REPO_ROOT / ".cache"))
+    path.mkdir(parents=True, exist_ok=True)
+    return path

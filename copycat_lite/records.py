@@ -1,0 +1,186 @@
+"""Results records: one JSON file per run, with the provenance to make it again.
+
+A record lives at ``data/results/<preset>/<world>/<method>/seed<k>.json`` and holds
+``world``, ``method``, ``preset``, ``seed``, ``metrics``, ``config`` and
+``provenance`` (``command``, ``git_commit``, ``package_version``, ``started``,
+``wall_s``, ``machine``). Tables are computed from records, never typed by hand.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import platform
+import subprocess
+import sys
+from dataclasses import dataclass
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any, Iterable, Mapping
+
+from . import __version__
+from .paths import REPO_ROOT, RESULTS_DIR
+from .presets import preset_name
+
+REQUIRED_KEYS = ("world", "method", "preset", "seed", "metrics", "config", "provenance")
+PROVENANCE_KEYS = ("command", "git_commit", "package_version", "started", "wall_s", "machine")
+
+
+class RecordError(ValueError):
+    """A record file that is missing, malformed, or does not match what was asked for."""
+
+
+def _safe_name(value: str, what: str) -> str:
+    if not isinstance(value, str) or not value or any(c in value for c in "/\\") or value.startswith("."):
+        raise RecordError(f"{what} must be a plain non-empty name without slashes, got {value!r}")
+    return value
+
+
+def record_path(preset: str, world: str, method: str, seed: int, root: Path | None = None) -> Path:
+    """Where the record of one run lives."""
+    preset = preset_name(preset)
+    if not isinstance(seed, int) or seed < 0:
+        raise RecordError(f"seed must be a non-negative integer, got {seed!r}")
+    root = RESULTS_DIR if root is None else Path(root)
+    return root / preset / _safe_name(world, "world") / _safe_name(method, "method") / f"seed{seed}.json"
+
+
+def git_commit() -> str:
+    """The checkout's commit (with ``+dirty`` if it has uncommitted changes), or ``unknown``."""
+    try:
+        commit = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=REPO_ROOT, capture_output=True, text=True, check=True, timeout=10
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=REPO_ROOT, capture_output=True, text=True, check=True, timeout=10,
+        ).stdout.strip()
+        return commit + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def machine_description() -> dict[str, Any]:
+    import torch
+
+    return {
+        "node": platform.node(),
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "cpu_count": os.cpu_count(),
+        "torch_threads": torch.get_num_threads(),
+        "python": sys.version.split()[0],
+        "torch": torch.__version__,
+        "cuda": torch.cuda.get_device_name(0) if torch.cuda.is_available() else None,
+    }
+
+
+def now_iso() -> str:
+    return datetime.now(timezone.utc).isoformat(timespec="seconds")
+
+
+def _check_finite(metrics: Mapping[str, Any], where: str = "metrics") -> None:
+    for key, value in metrics.items():
+        if isinstance(value, Mapping):
+            _check_finite(value, f"{where}.{key}")
+        elif isinstance(value, float) and not math.isfinite(value):
+            raise RecordError(f"{where}.{key} is {value}: a record holds finite numbers only")
+
+
+def write_record(
+    *,
+    world: str,
+    method: str,
+    preset: str,
+    seed: int,
+    metrics: Mapping[str, Any],
+    config: Mapping[str, Any],
+    command: str,
+    started: str,
+    wall_s: float,
+    root: Path | None = None,
+    overwrite: bool = False,
+) -> Path:
+    """Write one run's record and return its path.
+
+    An existing record is never replaced unless ``overwrite=True``: a sweep that
+    finds a record skips the run, so nothing already saved is lost by accident.
+    The file is written to a temporary name first and renamed, so an interrupted
+    write never leaves a half record that looks complete.
+    """
+    path = record_path(preset, world, method, seed, root)
+    if path.exists() and not overwrite:
+        raise FileExistsError(f"{path} exists; pass overwrite=True to replace it, or delete it first")
+    _check_finite(metrics)
+    record = {
+        "world": world,
+        "method": method,
+        "preset": preset_name(preset),
+        "seed": seed,
+        "metrics": dict(metrics),
+        "config": dict(config),
+        "provenance": {
+            "command": command,
+            "git_commit": git_commit(),
+            "package_version": __version__,
+            "started": started,
+            "wall_s": round(float(wall_s), 3),
+            "machine": machine_description(),
+        },
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(record, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def read_record(path: Path) -> dict[str, Any]:
+    """Read and validate one record; a malformed file gives one clear :class:`RecordError`."""
+    path = Path(path)
+    try:
+        record = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise RecordError(f"no record at {path}") from None
+    except json.JSONDecodeError as err:
+        raise RecordError(f"{path} is not valid JSON ({err}); delete it and rerun the command in its provenance") from None
+    if not isinstance(record, dict):
+        raise RecordError(f"{path} does not hold a JSON object")
+    missing = [k for k in REQUIRED_KEYS if k not in record]
+    missing += [f"provenance.{k}" for k in PROVENANCE_KEYS if k not in record.get("provenance", {})]
+    if missing:
+        raise RecordError(f"{path} lacks {', '.join(missing)}: it is not a copycat-lite record")
+    return record
+
+
+def load_records(preset: str, world: str, method: str | None = None, root: Path | None = None) -> list[dict]:
+    """All records of one preset and world (optionally one method), sorted by method and seed."""
+    root = RESULTS_DIR if root is None else Path(root)
+    base = root / preset_name(preset) / _safe_name(world, "world")
+    if not base.exists():
+        return []
+    pattern = f"{_safe_name(method, 'method')}/seed*.json" if method else "*/seed*.json"
+    records = [read_record(p) for p in sorted(base.glob(pattern))]
+    return sorted(records, key=lambda r: (r["method"], r["seed"]))
+
+
+@dataclass(frozen=True)
+class Summary:
+    mean: float
+    std: float
+    n: int
+
+    def __str__(self) -> str:
+        return f"{self.mean:.3g} ± {self.std:.2g} (n={self.n})"
+
+
+def summarise(values: Iterable[float]) -> Summary:
+    """Mean and sample standard deviation (ddof=1; 0 for a single value)."""
+    values = [float(v) for v in values]
+    if not values:
+        raise ValueError("nothing to summarise")
+    n = len(values)
+    mean = sum(values) / n
+    std = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1 else 0.0
+    return Summary(mean, std, n)
