@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 import torch
@@ -15,7 +15,11 @@ OUTCOMES = ("success", "collision", "timeout")
 
 @dataclass
 class Rollout:
-    """One episode: its outcome and the per-step traces (hidden speed included, for plots)."""
+    """One episode: its outcome and per-step traces (hidden state included, for plots).
+
+    ``speeds`` and every ``info_traces`` entry have ``steps + 1`` values (the reset
+    included); ``actions`` and ``expert_actions`` have ``steps`` rows.
+    """
 
     seed: int
     outcome: str
@@ -24,6 +28,7 @@ class Rollout:
     speeds: np.ndarray
     actions: np.ndarray
     expert_actions: np.ndarray
+    info_traces: dict[str, np.ndarray] = field(default_factory=dict)
     frames: np.ndarray | None = None
 
 
@@ -41,41 +46,63 @@ class Evaluation:
 
 
 def rollout_policy(
-    policy: Callable[[torch.Tensor], np.ndarray],
+    policy: Callable[[torch.Tensor], np.ndarray] | None,
     make_env: Callable[[], object],
-    seeds: list[int],
+    seeds: Sequence[int],
     history_frames: int,
     keep_frames: bool = False,
     progress: bool = True,
     desc: str = "evaluating",
+    takeover_step: int = 0,
+    record_info: Sequence[str] = (),
 ) -> Evaluation:
     """Roll out ``policy`` on one env per seed, all in lockstep, batching the policy calls.
 
     ``policy`` maps ``(B, K, C, H, W)`` float histories in [0, 1] (frame 0 current)
     to ``(B, A)`` actions. At t = 0 the history repeats ``o_0``, exactly as the
-    demonstrations do, so evaluation sees what training saw.
+    demonstrations do, so evaluation sees what training saw. For the first
+    ``takeover_step`` steps the world's own expert drives (its action comes from
+    ``info["expert_action"]``), then the policy takes over with the true history;
+    ``policy=None`` lets the expert drive throughout. ``record_info`` names
+    ``info`` entries to keep per step (e.g. hidden state for plots and metrics).
     """
+    if policy is None:
+        takeover_step = np.iinfo(np.int64).max
     envs = [make_env() for _ in seeds]
     histories, traces, done = [], [], [False] * len(envs)
     for env, seed in zip(envs, seeds):
         obs, info = env.reset(seed=seed)
         histories.append([obs] * history_frames)
         traces.append({"speeds": [info.get("speed", np.nan)], "actions": [], "expert": [], "reward": 0.0,
-                       "frames": [obs] if keep_frames else None, "outcome": None, "info": info})
+                       "frames": [obs] if keep_frames else None, "outcome": None, "info": info,
+                       "recorded": {k: [info.get(k, np.nan)] for k in record_info}})
     bar = tqdm(desc=desc, total=len(envs), disable=not progress, leave=False)
     while not all(done):
         live = [i for i, d in enumerate(done) if not d]
-        stacked = np.stack([np.stack(histories[i]) for i in live])  # (B, K, H, W, C)
-        history = torch.from_numpy(stacked).permute(0, 1, 4, 2, 3).float().div_(255.0)
-        actions = np.asarray(policy(history), np.float32).reshape(len(live), -1)
-        for i, action in zip(live, actions):
+        learner_live = [i for i in live if len(traces[i]["actions"]) >= takeover_step]
+        actions = {}
+        if learner_live:
+            stacked = np.stack([np.stack(histories[i]) for i in learner_live])  # (B, K, H, W, C)
+            history = torch.from_numpy(stacked).permute(0, 1, 4, 2, 3).float().div_(255.0)
+            predicted = np.asarray(policy(history), np.float32).reshape(len(learner_live), -1)
+            actions = dict(zip(learner_live, predicted))
+        for i in live:
             env, trace = envs[i], traces[i]
-            # what the expert would do in the state the learner reached (worlds that can say so)
-            trace["expert"].append(np.asarray(trace["info"].get("expert_action", np.nan), np.float32).reshape(-1))
+            # what the expert would do in the state reached (worlds that can say so)
+            expert = trace["info"].get("expert_action")
+            trace["expert"].append(np.asarray(np.nan if expert is None else expert, np.float32).reshape(-1))
+            if i in actions:
+                action = actions[i]
+            elif expert is None:
+                raise ValueError("letting the expert drive needs a world whose info carries 'expert_action'")
+            else:
+                action = np.asarray(expert, np.float32).reshape(-1)
             obs, reward, terminated, truncated, info = env.step(action)
             trace["info"] = info
-            trace["actions"].append(action.copy())
+            trace["actions"].append(np.array(action, np.float32))
             trace["speeds"].append(info.get("speed", np.nan))
+            for key in record_info:
+                trace["recorded"][key].append(info.get(key, np.nan))
             trace["reward"] += float(reward)
             if keep_frames:
                 trace["frames"].append(obs)
@@ -96,8 +123,8 @@ def rollout_policy(
                 speeds=np.asarray(trace["speeds"], np.float32),
                 actions=np.asarray(trace["actions"], np.float32),
                 expert_actions=np.asarray(trace["expert"], np.float32),
+                info_traces={k: np.asarray(v, np.float32) for k, v in trace["recorded"].items()},
                 frames=np.stack(trace["frames"]) if keep_frames else None,
             )
         )
     return evaluation
-

@@ -23,15 +23,17 @@ class ToySettings:
 
     image_size: int = 32
     history_frames: int = 3  # o_t, o_{t-1}, o_{t-2}: BCOH and OURS's memory stream see this many
-    train_episodes: int = 60
+    takeover_step: int = 15  # the expert drives the first steps; learners take over a moving car
+    train_episodes: int = 30
     val_episodes: int = 10
-    iterations: int = 2500
+    iterations: int = 1200
     batch_size: int = 64
     learning_rate: float = 1e-3
     feature_dim: int = 128
-    eval_every: int = 250
-    eval_episodes: int = 40
+    eval_every: int = 200
+    eval_episodes: int = 30
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
+    workers: int = 2  # (method, seed) runs trained at once, one process and one CPU core each
 
 
 @dataclass(frozen=True)

@@ -184,3 +184,31 @@ def summarise(values: Iterable[float]) -> Summary:
     mean = sum(values) / n
     std = math.sqrt(sum((v - mean) ** 2 for v in values) / (n - 1)) if n > 1 else 0.0
     return Summary(mean, std, n)
+
+
+def summary_table(records: Iterable[Mapping[str, Any]], metrics: Iterable[str]) -> dict[str, dict[str, Summary]]:
+    """``{method: {metric: Summary over seeds}}`` from records (or anything with ``method`` and ``metrics``)."""
+    metrics = list(metrics)
+    grouped: dict[str, list[Mapping[str, Any]]] = {}
+    for record in records:
+        grouped.setdefault(record["method"], []).append(record["metrics"])
+    return {
+        method: {m: summarise(r[m] for r in rows if m in r and r[m] is not None) for m in metrics}
+        for method, rows in grouped.items()
+    }
+
+
+def markdown_table(table: Mapping[str, Mapping[str, Summary]], labels: Mapping[str, str] | None = None,
+                   scale: float = 1.0, digits: int = 1) -> str:
+    """A markdown table of mean ± std (n seeds), one row per method; ``scale=100`` shows percentages."""
+    if not table:
+        return "_no records_"
+    metrics = list(next(iter(table.values())))
+    labels = labels or {}
+    head = "| method | " + " | ".join(labels.get(m, m) for m in metrics) + " | seeds |"
+    rule = "|---|" + "---|" * (len(metrics) + 1)
+    rows = []
+    for method, cells in table.items():
+        values = " | ".join(f"{scale * s.mean:.{digits}f} ± {scale * s.std:.{digits}f}" for s in cells.values())
+        rows.append(f"| {method} | {values} | {max(s.n for s in cells.values())} |")
+    return "\n".join([head, rule, *rows])

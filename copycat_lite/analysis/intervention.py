@@ -32,8 +32,8 @@ def toy_intervention_change(
     (``pi(do(o~_t)) <= 0``) under the intervention:
     ``N(v>0, pi(o~)>0, pi(do(o~))<=0) / N(v>0, pi(o~)>0)``.
     """
-    if len(speed) != len(batches):
-        raise ValueError(f"speed has {len(speed)} rows, the batches {len(batches)}")
+    if len(speed) != len(batches.demos):
+        raise ValueError(f"speed has {len(speed)} rows, the demonstrations {len(batches.demos)}")
     moving_driving, changed = 0, 0
     for batch in batches.iterate(batch_size):
         rows = batch["rows"].cpu().numpy()

@@ -10,6 +10,8 @@ Notebook 01 calls the same functions live, and shows the committed ``lite`` reco
 from __future__ import annotations
 
 import argparse
+import concurrent.futures
+import multiprocessing
 import shlex
 import sys
 import time
@@ -37,12 +39,13 @@ from ..presets import Preset, ToySettings, get_preset
 from ..records import now_iso, record_path, write_record
 from ..seeding import seed_everything
 from ..train import TrainResult, train
-from ..worlds.toy import CopycatDrivingEnv, ToyExpert
+from ..worlds.toy import CopycatDrivingEnv, ToyExpert, world_constants
 
 WORLD = "toy"
 TOY_METHODS = ("BCSO", "BCOH", "OURS")
 DEMO_SEED = 0  # demonstration episodes use env seeds 0, 1, 2, ...
 EVAL_SEED = 100_000  # evaluation episodes use env seeds 100000, 100001, ... (never seen in training)
+RECORDED_INFO = ("cruise_speed", "target_speed")  # hidden state kept per step for plots and metrics
 
 
 def make_toy_env(settings: ToySettings) -> CopycatDrivingEnv:
@@ -56,7 +59,8 @@ def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bo
     networks' initialisation and the batches, as in the paper.
     """
     n_episodes = settings.train_episodes + settings.val_episodes
-    config = {"world": WORLD, "image_size": settings.image_size, "episodes": n_episodes, "seed": DEMO_SEED}
+    config = {"world": WORLD, "image_size": settings.image_size, "episodes": n_episodes, "seed": DEMO_SEED,
+              "world_constants": world_constants()}
     path = cache_dir() / "demos" / f"toy-{config_hash(config)}.npz"
     expect = {"world": WORLD, "config_hash": config_hash(config)}
     demos = None
@@ -125,32 +129,50 @@ def evaluate_toy(method: Method, settings: ToySettings, episodes: int | None = N
         keep_frames=keep_frames,
         progress=progress,
         desc=f"evaluating {method.name}",
+        takeover_step=settings.takeover_step,
+        record_info=RECORDED_INFO,
     )
 
 
-def evaluate_expert(settings: ToySettings, episodes: int | None = None) -> Evaluation:
+def evaluate_expert(settings: ToySettings, episodes: int | None = None, keep_frames: bool = False) -> Evaluation:
     """The scripted expert on the evaluation seeds (the ceiling every method is measured against)."""
     episodes = settings.eval_episodes if episodes is None else episodes
-    evaluation = Evaluation()
-    from ..evaluate import Rollout
+    return rollout_policy(
+        None,
+        lambda: make_toy_env(settings),
+        seeds=[EVAL_SEED + i for i in range(episodes)],
+        history_frames=settings.history_frames,
+        keep_frames=keep_frames,
+        progress=False,
+        record_info=RECORDED_INFO,
+    )
 
-    for i in range(episodes):
-        env = make_toy_env(settings)
-        obs, info = env.reset(seed=EVAL_SEED + i)
-        expert = ToyExpert(env)
-        speeds, actions, reward, done = [info["speed"]], [], 0.0, False
-        while not done:
-            action = expert()
-            obs, r, terminated, truncated, info = env.step(action)
-            speeds.append(info["speed"])
-            actions.append(action)
-            reward += r
-            done = terminated or truncated
-        evaluation.rollouts.append(
-            Rollout(EVAL_SEED + i, info["outcome"], len(actions), reward, np.asarray(speeds, np.float32),
-                    np.asarray(actions, np.float32), np.asarray(actions, np.float32))
-        )
-    return evaluation
+
+def free_road_speeds(evaluation: Evaluation, takeover_step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per episode: the hidden cruise speed, and the median speed actually driven on a free road.
+
+    "Free road" means the steps after takeover where no pedestrian constrains the
+    expert (its target speed is the cruise speed). Episodes with fewer than 10
+    such steps are left out.
+    """
+    cruise_speeds, driven = [], []
+    for roll in evaluation.rollouts:
+        cruise = roll.info_traces["cruise_speed"]
+        free = np.abs(roll.info_traces["target_speed"] - cruise) < 1e-6
+        free[: takeover_step + 1] = False
+        if free.sum() >= 10:
+            cruise_speeds.append(float(cruise[0]))
+            driven.append(float(np.median(roll.speeds[free])))
+    return np.asarray(cruise_speeds), np.asarray(driven)
+
+
+def cruise_speed_error(evaluation: Evaluation, takeover_step: int) -> float:
+    """Mean relative gap between the free-road speed driven and the episode's cruise speed.
+
+    A driver that cannot see speed cannot hold it: this is BCSO's own failure.
+    """
+    cruise, driven = free_road_speeds(evaluation, takeover_step)
+    return float(np.mean(np.abs(driven - cruise) / cruise)) if len(cruise) else float("nan")
 
 
 @dataclass
@@ -166,8 +188,8 @@ class ToyRun:
 def run_one(name: str, seed: int, settings: ToySettings, data, progress: bool = True) -> ToyRun:
     """Train one method with one seed, evaluate it, and measure the intervention."""
     train_demos, val_demos = data
-    train_b = HistoryBatches(train_demos, settings.history_frames)
-    val_b = HistoryBatches(val_demos, settings.history_frames)
+    train_b = HistoryBatches(train_demos, settings.history_frames, first_timestep=settings.takeover_step)
+    val_b = HistoryBatches(val_demos, settings.history_frames, first_timestep=settings.takeover_step)
     model, result = train_toy_method(name, settings, seed, train_b, val_b, progress=progress)
     evaluation = evaluate_toy(model, settings, progress=progress)
     intervention = toy_intervention_change(model, val_b, val_demos.state["speed"])
@@ -175,6 +197,7 @@ def run_one(name: str, seed: int, settings: ToySettings, data, progress: bool = 
     metrics = {
         **{f"{k}_rate": v for k, v in rates.items()},
         "mean_return": evaluation.mean_return(),
+        "cruise_speed_error": cruise_speed_error(evaluation, settings.takeover_step),
         "eval_episodes": len(evaluation.rollouts),
         "val_action_mse": next(r["action_mse"] for r in result.val_log if r["iteration"] == result.best_iteration),
         "best_val_loss": result.best_val_loss,
@@ -188,6 +211,15 @@ def run_one(name: str, seed: int, settings: ToySettings, data, progress: bool = 
     return ToyRun(name, seed, model, result, evaluation, metrics)
 
 
+def _run_job(job: tuple[str, int, ToySettings]) -> tuple[ToyRun, str, float]:
+    """One (method, seed) run in a worker process: one torch thread, cached demonstrations."""
+    name, seed, settings = job
+    torch.set_num_threads(1)
+    started, t0 = now_iso(), time.perf_counter()
+    run = run_one(name, seed, settings, toy_demonstrations(settings, progress=False, verbose=False), progress=False)
+    return run, started, time.perf_counter() - t0
+
+
 def run_toy_experiment(
     preset: Preset | str | None = None,
     methods: tuple[str, ...] = TOY_METHODS,
@@ -197,38 +229,61 @@ def run_toy_experiment(
     overwrite: bool = False,
     progress: bool = True,
     command: str | None = None,
+    workers: int | None = None,
 ) -> list[ToyRun]:
     """Every method x seed of the toy experiment; optionally one record per run.
 
     With ``write_records=True`` a run whose record already exists is skipped (it
-    is never overwritten unless ``overwrite=True``), so an interrupted sweep resumes.
+    is never overwritten unless ``overwrite=True``), so an interrupted sweep
+    resumes; each record is written as soon as its run ends. ``workers > 1`` runs
+    that many (method, seed) jobs at once in separate processes, one torch thread
+    each (default: the preset's ``workers``). Runs come back in (seed, method) order.
     """
     preset = preset if isinstance(preset, Preset) else get_preset(preset)
     settings = preset.toy
+    workers = settings.workers if workers is None else workers
     seeds = settings.seeds if seeds is None else tuple(seeds)
     unknown = [m for m in methods if m not in METHODS]
     if unknown:
         raise ValueError(f"Unknown method(s) {unknown}. Known methods: {', '.join(METHODS)}")
-    data = toy_demonstrations(settings, progress=progress)
+    if workers < 1:
+        raise ValueError(f"workers must be at least 1, got {workers}")
+    toy_demonstrations(settings, progress=progress)  # collect (or find) them once, before any worker starts
     command = command or "python -m copycat_lite.experiments.toy " + shlex.join(sys.argv[1:])
+    jobs = []
+    for seed in seeds:
+        for name in methods:
+            path = record_path(preset.name, WORLD, name, seed, results_root)
+            if write_records and path.exists() and not overwrite:
+                print(f"skipping {name} seed {seed}: {path} exists")
+            else:
+                jobs.append((name, seed, settings))
+
+    def finished(results):
+        for run, started, wall_s in results:
+            if write_records:
+                write_record(
+                    world=WORLD, method=run.method, preset=preset.name, seed=run.seed, metrics=run.metrics,
+                    config={"toy": asdict(settings), "demo_seed": DEMO_SEED, "eval_seed": EVAL_SEED},
+                    command=command, started=started, wall_s=wall_s, root=results_root, overwrite=overwrite,
+                )
+            yield run
+
+    bar = tqdm(total=len(jobs), desc=f"toy experiment ({preset.name})", disable=not progress)
     runs = []
-    jobs = [(m, s) for s in seeds for m in methods]
-    for name, seed in tqdm(jobs, desc=f"toy experiment ({preset.name})", disable=not progress):
-        path = record_path(preset.name, WORLD, name, seed, results_root)
-        if write_records and path.exists() and not overwrite:
-            print(f"skipping {name} seed {seed}: {path} exists")
-            continue
-        started, t0 = now_iso(), time.perf_counter()
-        run = run_one(name, seed, settings, data, progress=progress)
-        runs.append(run)
-        if write_records:
-            write_record(
-                world=WORLD, method=name, preset=preset.name, seed=seed, metrics=run.metrics,
-                config={"toy": asdict(settings), "demo_seed": DEMO_SEED, "eval_seed": EVAL_SEED},
-                command=command, started=started, wall_s=time.perf_counter() - t0,
-                root=results_root, overwrite=overwrite,
-            )
-    return runs
+    if workers == 1 or len(jobs) <= 1:
+        for job in jobs:
+            runs.extend(finished([_run_job(job)]))
+            bar.update()
+    else:
+        context = multiprocessing.get_context("spawn")  # no forked torch or Jupyter state in workers
+        with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
+            for future in concurrent.futures.as_completed([pool.submit(_run_job, job) for job in jobs]):
+                runs.extend(finished([future.result()]))
+                bar.update()
+    bar.close()
+    order = {name: k for k, name in enumerate(methods)}
+    return sorted(runs, key=lambda run: (run.seed, order[run.method]))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -238,12 +293,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: the preset's)")
     parser.add_argument("--overwrite", action="store_true", help="replace existing records")
     parser.add_argument("--no-records", action="store_true", help="do not write records")
+    parser.add_argument("--workers", type=int, default=None, help="runs at once, one core each (default: the preset's)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     preset = get_preset(args.preset)
     t0 = time.perf_counter()
     runs = run_toy_experiment(
-        preset, tuple(args.methods), args.seeds, write_records=not args.no_records, overwrite=args.overwrite
+        preset, tuple(args.methods), args.seeds, write_records=not args.no_records, overwrite=args.overwrite,
+        workers=args.workers,
     )
     for run in runs:
         m = run.metrics

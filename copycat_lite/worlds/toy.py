@@ -6,13 +6,17 @@ single frame is not Markov: speed (and the way a pedestrian is walking) can only
 be read from a history of frames. The action is one number in [-1, 1]: throttle
 when positive, brake when negative.
 
-The scripted expert drives at a cruise speed, starts braking as soon as a
-crossing pedestrian is within its braking distance, waits until the pedestrian
-has passed the car's lane, and drives on. Its actions change smoothly (at most
-``EXPERT_MAX_CHANGE`` per step), so the previous action predicts the next one
-well almost everywhere: the shortcut behind the copycat problem. The two places
-where the shortcut is wrong are exactly where it matters: when a pedestrian
-steps out (the copycat drives on) and when the road clears (the copycat stays put).
+The scripted expert is a speed controller that reads the hidden state. It drives
+at the episode's cruise speed (drawn per episode, never drawn in the image), and
+for a crossing pedestrian ahead it lowers its target speed along a comfortable
+braking curve ``v_allow(d) = sqrt(2 b (d - d_stop))``, holds the brake while
+waiting, and drives on once the pedestrian has passed the car's lane. Its action
+is a function of the current state alone (speed, cruise speed, pedestrians), and
+it changes smoothly because the state does, so the previous action predicts the
+next one well almost everywhere: the shortcut behind the copycat problem. The two
+places where the shortcut is wrong are exactly where it matters: when a
+pedestrian steps out (the copycat drives on) and when the road clears (the
+copycat stays put).
 
 Episodes end as in CARLA NoCrash: ``success`` (end of the route reached),
 ``collision`` (a pedestrian hit), or ``timeout`` (time limit reached).
@@ -33,7 +37,7 @@ THROTTLE_GAIN = 0.08  # m/step^2 per unit of positive action
 BRAKE_GAIN = 0.16  # m/step^2 per unit of negative action
 DRAG = 0.04  # fraction of speed lost per step
 MAX_SPEED = 2.0  # m/step
-CRUISE_SPEED = 1.0  # m/step; the throttle that holds it is DRAG * CRUISE_SPEED / THROTTLE_GAIN = 0.5
+CRUISE_SPEED_RANGE = (0.5, 1.5)  # m/step, drawn per episode; hidden from the image
 
 # --- geometry (metres) ------------------------------------------------------
 ROAD_HALF_WIDTH = 4.0
@@ -46,13 +50,17 @@ VIEW_AHEAD = 29.0  # metres visible beyond the car's front bumper (at 32 px: 1 m
 DASH_PERIOD = 6.0
 DASH_LENGTH = 3.0
 DASH_X = 3.6  # lateral position of the dashed edge lines
+ROAD_TEXTURE_CONTRAST = 18.0  # grey levels of the worn asphalt's patches: motion shows all over the road
 
 # --- expert -----------------------------------------------------------------
-EXPERT_MAX_CHANGE = 0.2  # largest |a_t - a_{t-1}| the expert makes in one step
-EXPERT_SPEED_GAIN = 2.0
-BRAKE_DISTANCE_BASE = 4.0
-BRAKE_DISTANCE_PER_SPEED = 10.0
+EXPERT_SPEED_GAIN = 0.3  # desired acceleration per m/step of speed error
+EXPERT_DECELERATION = 0.035  # b of the braking curve, m/step^2: it brakes early and gently
+STOP_GAP = 2.5  # d_stop: the expert stops this far before a crossing pedestrian
 CLEAR_MARGIN = 0.8  # a pedestrian is clear once it is this far past the car's side
+PED_SPEED_RANGE = (0.1, 0.2)  # m/step while crossing: a crossing takes 35-70 steps
+CROSSING_SIDES = (1,)  # sides pedestrians start from (+1: right); (-1, 1) makes a harder world
+TRIGGER_DISTANCE_RANGE = (12.0, 20.0)  # a pedestrian starts crossing when the car is this close
+STAND_AT = 3.0  # after crossing, a pedestrian stands at the far edge of the road (out of the car's way)
 
 COLORS = {
     "grass": (70, 125, 70),
@@ -62,6 +70,11 @@ COLORS = {
     "car": (40, 110, 230),
     "pedestrian": (230, 50, 40),
 }
+
+
+def world_constants() -> dict:
+    """Every constant that shapes the world (part of the demonstrations' cache key)."""
+    return {k: v for k, v in globals().items() if k.isupper() and isinstance(v, (int, float, tuple, dict))}
 
 
 @dataclass
@@ -94,8 +107,8 @@ class ToyState:
     car_y: float = 0.0
     speed: float = 0.0
     prev_action: float = 0.0
+    cruise_speed: float = 1.0
     pedestrians: list[Pedestrian] = field(default_factory=list)
-    yielding: bool = False  # the expert's own memory: it has decided to wait for a pedestrian
 
 
 class CopycatDrivingEnv(gym.Env):
@@ -113,7 +126,7 @@ class CopycatDrivingEnv(gym.Env):
         self,
         image_size: int = 32,
         route_length: float = 160.0,
-        max_steps: int = 320,
+        max_steps: int = 450,
         max_pedestrians: int = 3,
         render_mode: str | None = None,
     ):
@@ -149,6 +162,8 @@ class CopycatDrivingEnv(gym.Env):
         background[:, np.abs(centre) < SIDEWALK_OUTER] = COLORS["sidewalk"]
         background[:, np.abs(centre) < ROAD_HALF_WIDTH] = COLORS["road"]
         self._background = background
+        self._road_columns = np.abs(centre) < ROAD_HALF_WIDTH
+        self._texture_cumsum = np.zeros(2)
 
     def _cover_x(self, lo: float, hi: float) -> np.ndarray:
         """Fraction of each pixel column covered by the lateral interval [lo, hi]."""
@@ -174,9 +189,18 @@ class CopycatDrivingEnv(gym.Env):
         image *= 1.0 - alpha
         image += alpha * np.asarray(color, np.float32)
 
+    def _road_texture(self) -> np.ndarray:
+        """Per-row brightness of the asphalt, the exact mean of a 1 m patch texture over each row."""
+        def integral(u: np.ndarray) -> np.ndarray:
+            return np.interp(u, np.arange(len(self._texture_cumsum)), self._texture_cumsum)
+
+        y0 = self.state.car_y + CAR_LENGTH + 1.0  # texture index 0 lies behind the car's start
+        return (integral(y0 + self._row_hi) - integral(y0 + self._row_lo)) / self._metres_per_row
+
     def render_frame(self) -> np.ndarray:
         """The observation image of the current state."""
         image = self._background.copy()
+        image[:, self._road_columns] += self._road_texture()[:, None, None]
         dash = self._dash_cover()
         for x in (-DASH_X, DASH_X):
             self._paint(image, np.outer(dash, self._cover_x(x - 0.2, x + 0.2)), COLORS["dash"])
@@ -219,14 +243,14 @@ class CopycatDrivingEnv(gym.Env):
         gap = (last - first) / count
         pedestrians = []
         for start in slots:
-            side = int(rng.choice([-1, 1]))
+            side = int(rng.choice(CROSSING_SIDES))
             pedestrians.append(
                 Pedestrian(
                     y=float(start + rng.uniform(0.0, 0.5 * gap)),
                     x=float(side * rng.uniform(4.6, 5.6)),
                     side=side,
-                    speed=float(rng.uniform(0.15, 0.3)),
-                    trigger_distance=float(rng.uniform(18.0, 28.0)),
+                    speed=float(rng.uniform(*PED_SPEED_RANGE)),
+                    trigger_distance=float(rng.uniform(*TRIGGER_DISTANCE_RANGE)),
                     crosses=bool(rng.random() < 0.85),
                 )
             )
@@ -240,7 +264,7 @@ class CopycatDrivingEnv(gym.Env):
                 ped.walking = True
             if ped.walking:
                 ped.x -= ped.side * ped.speed
-                if ped.side * ped.x < -(ROAD_HALF_WIDTH + 0.8):
+                if ped.side * ped.x < -STAND_AT:
                     ped.walking, ped.done = False, True
 
     def _collided(self) -> bool:
@@ -256,12 +280,17 @@ class CopycatDrivingEnv(gym.Env):
             "car_y": self.state.car_y,
             "t": self.state.t,
             "expert_action": np.array([expert_action(self.state)], np.float32),
+            "cruise_speed": self.state.cruise_speed,
+            "target_speed": expert_target_speed(self.state),
             "outcome": outcome,
         }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        self.state = ToyState(pedestrians=self._spawn_pedestrians())
+        cruise = float(self.np_random.uniform(*CRUISE_SPEED_RANGE))
+        patches = self.np_random.uniform(-1.0, 1.0, int(self.route_length + VIEW_AHEAD + 2 * CAR_LENGTH + 10))
+        self._texture_cumsum = np.concatenate([[0.0], np.cumsum(ROAD_TEXTURE_CONTRAST * patches)])
+        self.state = ToyState(cruise_speed=cruise, pedestrians=self._spawn_pedestrians())
         return self.render_frame(), self._info()
 
     def step(self, action):
@@ -276,8 +305,6 @@ class CopycatDrivingEnv(gym.Env):
         st.prev_action = a
         st.t += 1
         self._move_pedestrians()
-        # the expert's memory (am I waiting for someone?) follows the world, whoever drives
-        st.yielding = _expert_target(st)[1]
         outcome = None
         if self._collided():
             outcome = "collision"
@@ -291,24 +318,25 @@ class CopycatDrivingEnv(gym.Env):
         return self.render_frame(), reward, terminated, truncated, self._info(outcome)
 
 
-def _expert_target(state: ToyState) -> tuple[float, bool]:
-    """The action the expert steers towards, and whether it is yielding to a pedestrian."""
-    blockers = [p for p in state.pedestrians if p.blocking(state.car_y)]
-    brake_distance = BRAKE_DISTANCE_BASE + BRAKE_DISTANCE_PER_SPEED * state.speed
-    yielding = bool(blockers) and (
-        state.yielding or any(p.y - state.car_y < brake_distance for p in blockers)
-    )
-    if yielding:
-        return -1.0, True
-    hold = DRAG * CRUISE_SPEED / THROTTLE_GAIN
-    return float(np.clip(hold + EXPERT_SPEED_GAIN * (CRUISE_SPEED - state.speed), -1.0, 1.0)), False
+def expert_target_speed(state: ToyState) -> float:
+    """The speed the expert wants now: its cruise speed, capped by every crossing pedestrian ahead."""
+    target = state.cruise_speed
+    for ped in state.pedestrians:
+        if ped.blocking(state.car_y):
+            room = max(ped.y - state.car_y - STOP_GAP, 0.0)
+            target = min(target, float(np.sqrt(2.0 * EXPERT_DECELERATION * room)))
+    return target
 
 
 def expert_action(state: ToyState) -> float:
-    """The scripted expert's action in ``state``: a step of at most ``EXPERT_MAX_CHANGE`` towards its target."""
-    target, _ = _expert_target(state)
-    change = np.clip(target - state.prev_action, -EXPERT_MAX_CHANGE, EXPERT_MAX_CHANGE)
-    return float(np.clip(state.prev_action + change, -1.0, 1.0))
+    """The scripted expert's action: track the target speed, hold the brake when it is (nearly) zero."""
+    target = expert_target_speed(state)
+    if target < 0.05:
+        return -1.0
+    wanted_acceleration = EXPERT_SPEED_GAIN * (target - state.speed)
+    force = wanted_acceleration + DRAG * state.speed  # what the engine or the brake must supply
+    action = force / THROTTLE_GAIN if force > 0 else force / BRAKE_GAIN
+    return float(np.clip(action, -1.0, 1.0))
 
 
 class ToyExpert:

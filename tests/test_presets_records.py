@@ -1,0 +1,87 @@
+import json
+
+import pytest
+
+from copycat_lite import PRESETS, UnknownPresetError, get_preset, seed_everything
+from copycat_lite.records import RecordError, load_records, read_record, record_path, summarise, write_record
+
+
+def test_default_preset_is_lite(monkeypatch):
+    monkeypatch.delenv("COPYCAT_PRESET", raising=False)
+    assert get_preset().name == "lite"
+
+
+def test_preset_from_environment(monkeypatch):
+    monkeypatch.setenv("COPYCAT_PRESET", "smoke")
+    assert get_preset().name == "smoke"
+
+
+def test_unknown_preset_lists_valid_names(monkeypatch):
+    monkeypatch.setenv("COPYCAT_PRESET", "fast")
+    with pytest.raises(UnknownPresetError) as err:
+        get_preset()
+    message = str(err.value)
+    assert "'fast'" in message and all(name in message for name in PRESETS)
+
+
+def test_presets_change_sizes_not_fields():
+    fields = {name: set(vars(p.toy)) for name, p in PRESETS.items()}
+    assert len({frozenset(f) for f in fields.values()}) == 1
+    assert PRESETS["smoke"].toy.iterations < PRESETS["lite"].toy.iterations < PRESETS["paper"].toy.iterations
+
+
+def test_seed_everything_repeats_and_rejects_bad_seeds():
+    import torch
+
+    a = torch.randint(100, (5,), generator=seed_everything(3))
+    b = torch.randint(100, (5,), generator=seed_everything(3))
+    assert torch.equal(a, b)
+    with pytest.raises(ValueError):
+        seed_everything(-1)
+
+
+def _write(tmp_path, seed=0, **kw):
+    return write_record(world="toy", method="BCOH", preset="smoke", seed=seed, metrics={"success_rate": 0.5},
+                        config={"a": 1}, command="test", started="now", wall_s=1.0, root=tmp_path, **kw)
+
+
+def test_record_roundtrip_and_layout(tmp_path):
+    path = _write(tmp_path)
+    assert path == tmp_path / "smoke" / "toy" / "BCOH" / "seed0.json"
+    record = read_record(path)
+    assert record["metrics"] == {"success_rate": 0.5}
+    assert set(record["provenance"]) >= {"command", "git_commit", "package_version", "started", "wall_s", "machine"}
+    assert [r["seed"] for r in load_records("smoke", "toy", root=tmp_path)] == [0]
+
+
+def test_existing_record_is_never_overwritten_silently(tmp_path):
+    path = _write(tmp_path)
+    before = path.read_text()
+    with pytest.raises(FileExistsError):
+        _write(tmp_path)
+    assert path.read_text() == before
+    _write(tmp_path, overwrite=True)
+
+
+def test_bad_records_give_clear_errors(tmp_path):
+    with pytest.raises(RecordError, match="finite"):
+        write_record(world="toy", method="BCOH", preset="smoke", seed=0, metrics={"x": float("nan")},
+                     config={}, command="c", started="s", wall_s=0, root=tmp_path)
+    with pytest.raises(RecordError, match="slashes"):
+        record_path("smoke", "../toy", "BCOH", 0, tmp_path)
+    with pytest.raises(UnknownPresetError):
+        record_path("huge", "toy", "BCOH", 0, tmp_path)
+    broken = tmp_path / "smoke" / "toy" / "BCOH" / "seed1.json"
+    broken.parent.mkdir(parents=True)
+    broken.write_text("{not json")
+    with pytest.raises(RecordError, match="not valid JSON"):
+        read_record(broken)
+    broken.write_text(json.dumps({"world": "toy"}))
+    with pytest.raises(RecordError, match="lacks"):
+        read_record(broken)
+
+
+def test_summarise_mean_and_sample_std():
+    s = summarise([1.0, 2.0, 3.0])
+    assert s.mean == 2.0 and s.std == pytest.approx(1.0) and s.n == 3
+    assert summarise([4.0]).std == 0.0
