@@ -1,0 +1,119 @@
+import numpy as np
+import pytest
+import torch
+
+from copycat_lite.demos import (
+    DemonstrationFileError,
+    HistoryBatches,
+    collect_demonstrations,
+    load_demonstrations,
+    save_demonstrations,
+)
+from copycat_lite.worlds import CopycatDrivingEnv, ToyExpert
+
+
+@pytest.fixture(scope="module")
+def demos():
+    return collect_demonstrations(CopycatDrivingEnv, ToyExpert, n_episodes=3, seed=0, state_keys=("speed",),
+                                  meta={"world": "toy"}, progress=False)
+
+
+def test_collected_fields(demos):
+    assert demos.frames.dtype == np.uint8 and demos.frames.shape[1:] == (32, 32, 3)
+    assert demos.num_episodes == 3
+    starts = np.flatnonzero(demos.episode_starts)
+    assert np.all(demos.prev_actions[starts] == 0)
+    inside = np.setdiff1d(np.arange(1, len(demos)), starts)
+    assert np.array_equal(demos.prev_actions[inside], demos.actions[inside - 1])
+    assert demos.state["speed"][starts].max() == 0.0  # every episode starts at rest
+
+
+def test_history_indices_repeat_the_first_frame(demos):
+    idx = demos.history_indices(3)
+    first = np.flatnonzero(demos.episode_starts)[1]
+    assert list(idx[first]) == [first] * 3
+    assert list(idx[first + 1]) == [first + 1, first, first]
+    assert list(idx[first + 5]) == [first + 5, first + 4, first + 3]
+
+
+def test_roundtrip(tmp_path, demos):
+    path = save_demonstrations(demos, tmp_path / "d.npz")
+    loaded = load_demonstrations(path, expect={"world": "toy"})
+    assert np.array_equal(loaded.frames, demos.frames) and np.array_equal(loaded.actions, demos.actions)
+    assert np.array_equal(loaded.state["speed"], demos.state["speed"])
+    assert not list(tmp_path.glob("*.partial"))
+
+
+def test_mismatched_file_is_refused(tmp_path, demos):
+    path = save_demonstrations(demos, tmp_path / "d.npz")
+    with pytest.raises(DemonstrationFileError, match="world='toy'.*'Hopper' was asked"):
+        load_demonstrations(path, expect={"world": "Hopper"})
+
+
+def test_truncated_file_is_refused_and_kept(tmp_path, demos):
+    path = save_demonstrations(demos, tmp_path / "d.npz")
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(DemonstrationFileError, match="corrupt or truncated.*Delete"):
+        load_demonstrations(path)
+    assert path.exists()  # nothing is deleted behind the user's back
+
+
+def test_inconsistent_arrays_are_refused(tmp_path, demos):
+    broken = demos.subset(slice(0, len(demos)))
+    broken.prev_actions = broken.prev_actions.copy()
+    broken.prev_actions[5] += 0.3
+    with pytest.raises(DemonstrationFileError, match="previous row"):
+        broken.validate()
+    with pytest.raises(DemonstrationFileError, match="frames must be"):
+        type(demos)(frames=demos.frames.astype(np.float32), actions=demos.actions, prev_actions=demos.prev_actions,
+                    episode_starts=demos.episode_starts, timesteps=demos.timesteps, episode_index=demos.episode_index)
+
+
+def test_batches_shapes_and_split(demos):
+    train, val = demos.split_episodes(1)
+    assert train.num_episodes == 2 and val.num_episodes == 1 and len(train) + len(val) == len(demos)
+    batches = HistoryBatches(train, history_frames=3)
+    batch = batches.sample(8, torch.Generator().manual_seed(0))
+    assert batch["history"].shape == (8, 3, 3, 32, 32)
+    assert 0.0 <= batch["history"].min() and batch["history"].max() <= 1.0
+    rows = batch["rows"]
+    expected = torch.from_numpy(train.frames[rows.numpy()]).permute(0, 3, 1, 2).float() / 255
+    assert torch.equal(batch["history"][:, 0], expected)
+
+
+# -- the memory-mapped folder form and the Table 1 bins ----------------------------------------
+
+from copycat_lite.demos import DemonstrationWriter, action_change_fractions  # noqa: E402
+
+
+def test_folder_form_roundtrips_toy_demos_memory_mapped(tmp_path, demos):
+    path = save_demonstrations(demos, tmp_path / "toy.demos")
+    loaded = load_demonstrations(path, expect={"world": "toy"})
+    assert isinstance(loaded.frames, np.memmap) and np.array_equal(loaded.frames, demos.frames)
+    assert np.array_equal(loaded.prev_actions, demos.prev_actions) and loaded.num_episodes == demos.num_episodes
+    assert not list(tmp_path.glob("*.partial"))
+
+
+def test_writer_refuses_to_publish_an_unfinished_set(tmp_path):
+    writer = DemonstrationWriter(tmp_path / "w.demos", 3, (4, 4, 3), 2)
+    writer.append(np.zeros((4, 4, 3), np.uint8), np.zeros(2), 0, 0)
+    with pytest.raises(ValueError, match="only 1 of 3 rows"):
+        writer.finish()
+    assert not (tmp_path / "w.demos").exists()
+    for t in (1, 2):
+        writer.append(np.zeros((4, 4, 3), np.uint8), np.full(2, t), t, 0)
+    with pytest.raises(IndexError, match="full"):
+        writer.append(np.zeros((4, 4, 3), np.uint8), np.zeros(2), 3, 0)
+    loaded = load_demonstrations(writer.finish())
+    assert loaded.prev_actions.tolist() == [[0, 0], [0, 0], [1, 1]]
+    with pytest.raises(ValueError, match="must end in"):
+        DemonstrationWriter(tmp_path / "w.npz", 3, (4, 4, 3), 2)
+
+
+def test_action_change_fractions_use_the_papers_bins(demos):
+    d = demos.subset(slice(0, 5))
+    d.actions = np.array([[0.0], [0.01], [0.1], [0.3], [1.0]], np.float32)  # squared steps: 1e-4, 8.1e-3, 0.04, 0.49
+    d.prev_actions = np.array([[0.0], [0.0], [0.01], [0.1], [0.3]], np.float32)
+    d.episode_starts = np.array([True, False, False, False, False])
+    assert action_change_fractions(d) == {"[0, 1e-3)": 0.25, "[1e-3, 1e-2)": 0.25, "[1e-2, 1e-1)": 0.25, ">= 1e-1": 0.25}
