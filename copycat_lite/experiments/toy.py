@@ -36,12 +36,15 @@ from ..evaluate import Evaluation, rollout_policy
 from ..methods import METHODS, Method, make_method
 from ..paths import cache_dir
 from ..presets import Preset, ToySettings, get_preset
-from ..records import now_iso, record_path, write_record
+from ..records import load_records, markdown_table, now_iso, record_path, summary_table, write_record
 from ..seeding import seed_everything
 from ..train import TrainResult, train
 from ..worlds.toy import CopycatDrivingEnv, ToyExpert, world_constants
 
 WORLD = "toy"
+TABLE_COLUMNS = ("success_rate", "collision_rate", "timeout_rate", "intervention_change_rate", "cruise_speed_error")
+TABLE_LABELS = {"success_rate": "success %", "collision_rate": "collision %", "timeout_rate": "timeout %",
+                "intervention_change_rate": "intervention change %", "cruise_speed_error": "cruise speed error %"}
 TOY_METHODS = ("BCSO", "BCOH", "OURS")
 DEMO_SEED = 0  # demonstration episodes use env seeds 0, 1, 2, ...
 EVAL_SEED = 100_000  # evaluation episodes use env seeds 100000, 100001, ... (never seen in training)
@@ -294,9 +297,18 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--overwrite", action="store_true", help="replace existing records")
     parser.add_argument("--no-records", action="store_true", help="do not write records")
     parser.add_argument("--workers", type=int, default=None, help="runs at once, one core each (default: the preset's)")
+    parser.add_argument("--table", action="store_true", help="print the recorded table of the preset and exit")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     preset = get_preset(args.preset)
+    if args.table:
+        records = sorted(load_records(preset.name, WORLD), key=lambda r: TOY_METHODS.index(r["method"]))
+        if not records:
+            print(f"no {preset.name} records under data/results/{preset.name}/{WORLD}/: run without --table first")
+            return 1
+        print(f"{preset.name} toy world, mean ± std over seeds (percentages), from data/results/{preset.name}/{WORLD}/")
+        print(markdown_table(summary_table(records, TABLE_COLUMNS), TABLE_LABELS, scale=100))
+        return 0
     t0 = time.perf_counter()
     runs = run_toy_experiment(
         preset, tuple(args.methods), args.seeds, write_records=not args.no_records, overwrite=args.overwrite,
