@@ -33,7 +33,7 @@ from ..demos import (
     save_demonstrations,
 )
 from ..evaluate import Evaluation, rollout_policy
-from ..methods import METHODS, Method, make_method
+from ..methods import METHODS, Method, make_method, train_dagger
 from ..paths import cache_dir
 from ..presets import Preset, ToySettings, get_preset
 from ..records import load_records, markdown_table, now_iso, record_path, summary_table, write_record
@@ -49,6 +49,12 @@ TOY_METHODS = ("BCSO", "BCOH", "OURS")
 DEMO_SEED = 0  # demonstration episodes use env seeds 0, 1, 2, ...
 EVAL_SEED = 100_000  # evaluation episodes use env seeds 100000, 100001, ... (never seen in training)
 RECORDED_INFO = ("cruise_speed", "target_speed")  # hidden state kept per step for plots and metrics
+
+
+def method_order(name: str) -> tuple[int, str]:
+    """Sort key for tables: the registry's order (BCSO, BCOH, OURS, then the baselines), unknown names last."""
+    names = list(METHODS)
+    return (names.index(name) if name in names else len(names), name)
 
 
 def make_toy_env(settings: ToySettings) -> CopycatDrivingEnv:
@@ -106,6 +112,7 @@ def train_toy_method(
 ) -> tuple[Method, TrainResult]:
     generator = seed_everything(seed)
     method = build_toy_method(name, settings)
+    method.prepare(train_batches.demos, train_batches.rows.cpu().numpy())  # e.g. Keyframe's sample weights
     result = train(
         method,
         train_batches,
@@ -193,7 +200,24 @@ def run_one(name: str, seed: int, settings: ToySettings, data, progress: bool = 
     train_demos, val_demos = data
     train_b = HistoryBatches(train_demos, settings.history_frames, first_timestep=settings.takeover_step)
     val_b = HistoryBatches(val_demos, settings.history_frames, first_timestep=settings.takeover_step)
-    model, result = train_toy_method(name, settings, seed, train_b, val_b, progress=progress)
+    extra = {}
+    if name == "DAgger":  # the oracle also drives and asks the expert (copycat_lite/methods/dagger.py)
+        generator = seed_everything(seed)
+
+        def fit(method, demos):
+            batches = HistoryBatches(demos, settings.history_frames, first_timestep=settings.takeover_step)
+            return train(method, batches, val_b, iterations=settings.iterations, batch_size=settings.batch_size,
+                         learning_rate=settings.learning_rate, generator=generator, eval_every=settings.eval_every,
+                         progress=progress, desc=f"{name} seed {seed}")
+
+        # env seeds 50000, 50001, ...: neither the demonstrations' (0, 1, ...) nor the evaluation's (100000, ...)
+        dagger = train_dagger(build_toy_method(name, settings), train_demos, fit, lambda: make_toy_env(settings),
+                              takeover_step=settings.takeover_step, env_seed=50_000, progress=progress)
+        model, result = dagger.method, dagger.train_results[-1]
+        extra = {"expert_queries": dagger.expert_queries, "dagger_rounds": len(dagger.rounds),
+                 "dagger_train_s": round(sum(r.wall_s for r in dagger.train_results), 2)}
+    else:
+        model, result = train_toy_method(name, settings, seed, train_b, val_b, progress=progress)
     evaluation = evaluate_toy(model, settings, progress=progress)
     intervention = toy_intervention_change(model, val_b, val_demos.state["speed"])
     rates = evaluation.rates()
@@ -210,6 +234,7 @@ def run_one(name: str, seed: int, settings: ToySettings, data, progress: bool = 
         "ms_per_iteration": round(result.ms_per_iteration, 3),
         "intervention_change_rate": intervention["change_rate"],
         "intervention_eligible_states": intervention["eligible_states"],
+        **extra,
     }
     return ToyRun(name, seed, model, result, evaluation, metrics)
 
@@ -302,7 +327,7 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     preset = get_preset(args.preset)
     if args.table:
-        records = sorted(load_records(preset.name, WORLD), key=lambda r: TOY_METHODS.index(r["method"]))
+        records = sorted(load_records(preset.name, WORLD), key=lambda r: method_order(r["method"]))
         if not records:
             print(f"no {preset.name} records under data/results/{preset.name}/{WORLD}/: run without --table first")
             return 1

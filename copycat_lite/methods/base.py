@@ -7,8 +7,11 @@ A method is an ``nn.Module`` with
   with a dict of floats to log;
 * ``forward(history)`` - the predicted action ``a_t`` for ``(B, K, C, H, W)`` histories;
 * ``features(history)`` - the representation a probe reads (named by ``feature_name``);
-* ``train_step(batch, optimizer)`` - one optimisation step (methods with several
-  optimisers, such as adversarial ones, override it).
+* ``train_step(batch, optimizer)`` - one optimisation step (adversarial methods such as
+  FCA override it to alternate the updates of their parts);
+* ``prepare(demos, rows)`` - a look at the training demonstrations before training
+  (per-row sample weights, for instance); a no-op unless a method needs it. The
+  caller calls it, not :func:`~copycat_lite.train.train`.
 
 Histories always carry ``history_frames`` frames, frame 0 the current one; a method
 that reads only ``o_t`` simply ignores the rest.
@@ -37,6 +40,9 @@ class Method(nn.Module):
             raise ValueError(
                 f"{self.name} expects histories of shape (B, {self.history_frames}, C, H, W), got {tuple(history.shape)}"
             )
+
+    def prepare(self, demos, rows: np.ndarray | None = None) -> None:
+        """Called once with the training demonstrations before training; ``rows`` are those served."""
 
     def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
         raise NotImplementedError
