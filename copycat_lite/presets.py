@@ -36,11 +36,50 @@ class ToySettings:
     workers: int = 2  # (method, seed) runs trained at once, one process and one CPU core each
 
 
+# The three tasks of the paper's Table 3, then the appendix's Table 10.
+MAIN_TASKS = ("Hopper-v5", "Walker2d-v5", "HalfCheetah-v5")
+EXTRA_TASKS = ("Ant-v5", "Reacher-v5", "Humanoid-v5")
+ALL_TASKS = MAIN_TASKS + EXTRA_TASKS
+
+# Expert transitions per task in the paper (Sec. 5.1 and "Other MuJoCo Environments").
+PAPER_DEMO_TRANSITIONS = {
+    "Hopper-v5": 20_000,
+    "Walker2d-v5": 20_000,
+    "HalfCheetah-v5": 1_000,
+    "Ant-v5": 1_000,
+    "Reacher-v5": 5_000,
+    "Humanoid-v5": 200_000,
+}
+
+
+@dataclass(frozen=True)
+class MujocoSettings:
+    """What a preset sets for MuJoCo-Image."""
+
+    name: str
+    image_size: int  # side of the square RGB frame, pixels
+    demo_transitions: dict[str, int] = field(default_factory=lambda: dict(PAPER_DEMO_TRANSITIONS))
+    tasks: tuple[str, ...] = MAIN_TASKS  # the tasks a preset's notebooks and commands use
+    deterministic_expert: bool = True  # the expert's mean action (no sampling) labels the demonstrations
+    demo_seed: int = 0  # demonstration episodes use env seeds demo_seed, demo_seed + 1, ...
+    expert_eval_episodes: int = 30  # episodes the expert evaluation in notebook 03 re-runs (a recorded one has >= 20)
+    rollout_steps: int = 150  # length of the expert rollout strip/GIF in notebook 03
+
+    def transitions(self, task: str) -> int:
+        if task not in self.demo_transitions:
+            raise KeyError(f"no demonstration size for {task!r}; known tasks: {', '.join(self.demo_transitions)}")
+        return self.demo_transitions[task]
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+
 @dataclass(frozen=True)
 class Preset:
     name: str
     description: str
     toy: ToySettings = field(default_factory=ToySettings)
+    mujoco: MujocoSettings = field(default_factory=lambda: MujocoSettings(name="lite", image_size=64))
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -58,11 +97,21 @@ PRESETS: dict[str, Preset] = {
             eval_episodes=4,
             seeds=(0, 1),
         ),
+        mujoco=MujocoSettings(
+            name="smoke",
+            image_size=32,
+            demo_transitions={task: 120 for task in ALL_TASKS},
+            expert_eval_episodes=2,
+            rollout_steps=24,
+        ),
     ),
     "lite": Preset(
         name="lite",
         description="the default: minutes per notebook on a 2-core CPU",
         toy=ToySettings(),
+        # the paper's dataset sizes at a quarter of its pixels: about 4 minutes of collection
+        # for the three tasks on a 2-core CPU, 0.5 GB on disk
+        mujoco=MujocoSettings(name="lite", image_size=64, expert_eval_episodes=5),
     ),
     "paper": Preset(
         name="paper",
@@ -76,6 +125,8 @@ PRESETS: dict[str, Preset] = {
             eval_episodes=100,
             seeds=(0, 1, 2, 3, 4),
         ),
+        # the main three tasks; Ant, Reacher and Humanoid join once their experts are trained
+        mujoco=MujocoSettings(name="paper", image_size=128, expert_eval_episodes=20),
     ),
 }
 

@@ -192,10 +192,11 @@ def summary_table(records: Iterable[Mapping[str, Any]], metrics: Iterable[str]) 
     grouped: dict[str, list[Mapping[str, Any]]] = {}
     for record in records:
         grouped.setdefault(record["method"], []).append(record["metrics"])
-    return {
-        method: {m: summarise(r[m] for r in rows if m in r and r[m] is not None) for m in metrics}
-        for method, rows in grouped.items()
-    }
+    def cell(rows, metric):  # seeds where a metric is undefined (None) are left out, and counted in n
+        values = [r[metric] for r in rows if r.get(metric) is not None]
+        return summarise(values) if values else Summary(math.nan, math.nan, 0)
+
+    return {method: {m: cell(rows, m) for m in metrics} for method, rows in grouped.items()}
 
 
 def markdown_table(table: Mapping[str, Mapping[str, Summary]], labels: Mapping[str, str] | None = None,
@@ -209,6 +210,10 @@ def markdown_table(table: Mapping[str, Mapping[str, Summary]], labels: Mapping[s
     rule = "|---|" + "---|" * (len(metrics) + 1)
     rows = []
     for method, cells in table.items():
-        values = " | ".join(f"{scale * s.mean:.{digits}f} ± {scale * s.std:.{digits}f}" for s in cells.values())
+        values = " | ".join(
+            f"{scale * s.mean:.{digits}f} ± {scale * s.std:.{digits}f}" + ("" if s.n == n_max else f" (n={s.n})")
+            if s.n else "n/a"
+            for s, n_max in zip(cells.values(), [max(c.n for c in cells.values())] * len(cells))
+        )
         rows.append(f"| {method} | {values} | {max(s.n for s in cells.values())} |")
     return "\n".join([head, rule, *rows])

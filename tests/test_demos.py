@@ -4,7 +4,9 @@ import torch
 
 from copycat_lite.demos import (
     DemonstrationFileError,
+    DemonstrationWriter,
     HistoryBatches,
+    action_change_fractions,
     collect_demonstrations,
     load_demonstrations,
     save_demonstrations,
@@ -83,8 +85,6 @@ def test_batches_shapes_and_split(demos):
 
 
 # -- the memory-mapped folder form and the Table 1 bins ----------------------------------------
-
-from copycat_lite.demos import DemonstrationWriter, action_change_fractions  # noqa: E402
 
 
 def test_folder_form_roundtrips_toy_demos_memory_mapped(tmp_path, demos):

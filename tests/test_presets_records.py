@@ -85,3 +85,17 @@ def test_summarise_mean_and_sample_std():
     s = summarise([1.0, 2.0, 3.0])
     assert s.mean == 2.0 and s.std == pytest.approx(1.0) and s.n == 3
     assert summarise([4.0]).std == 0.0
+
+
+def test_undefined_metrics_are_none_and_tables_say_so(tmp_path):
+    from copycat_lite.records import markdown_table, summary_table
+
+    for seed, change in enumerate([0.5, None]):
+        write_record(world="toy", method="HD", preset="smoke", seed=seed, metrics={"change": change, "ok": 1.0},
+                     config={}, command="c", started="s", wall_s=0, root=tmp_path)
+    table = summary_table(load_records("smoke", "toy", root=tmp_path), ["change", "ok"])
+    assert table["HD"]["change"].n == 1 and table["HD"]["ok"].n == 2
+    assert "(n=1)" in markdown_table(table)
+    write_record(world="toy", method="FCA", preset="smoke", seed=0, metrics={"change": None, "ok": 1.0},
+                 config={}, command="c", started="s", wall_s=0, root=tmp_path)
+    assert "n/a" in markdown_table(summary_table(load_records("smoke", "toy", root=tmp_path), ["change", "ok"]))

@@ -24,7 +24,7 @@ def intervene_history(history: torch.Tensor) -> torch.Tensor:
 @torch.no_grad()
 def toy_intervention_change(
     method: Method, batches: HistoryBatches, speed: np.ndarray, min_speed: float = 0.05, batch_size: int = 512
-) -> dict[str, float]:
+) -> dict[str, float | None]:
     """The paper's metric on the toy world's demonstrations.
 
     Among states where the car moves (``speed > min_speed``) and the policy drives
@@ -45,5 +45,6 @@ def toy_intervention_change(
     return {
         "eligible_states": moving_driving,
         "changed_states": changed,
-        "change_rate": changed / moving_driving if moving_driving else float("nan"),
+        # undefined (None) for a policy that never drives on in a moving state
+        "change_rate": changed / moving_driving if moving_driving else None,
     }

@@ -176,13 +176,14 @@ def free_road_speeds(evaluation: Evaluation, takeover_step: int) -> tuple[np.nda
     return np.asarray(cruise_speeds), np.asarray(driven)
 
 
-def cruise_speed_error(evaluation: Evaluation, takeover_step: int) -> float:
+def cruise_speed_error(evaluation: Evaluation, takeover_step: int) -> float | None:
     """Mean relative gap between the free-road speed driven and the episode's cruise speed.
 
     A driver that cannot see speed cannot hold it: this is BCSO's own failure.
+    ``None`` when no episode has enough free-road steps after takeover.
     """
     cruise, driven = free_road_speeds(evaluation, takeover_step)
-    return float(np.mean(np.abs(driven - cruise) / cruise)) if len(cruise) else float("nan")
+    return float(np.mean(np.abs(driven - cruise) / cruise)) if len(cruise) else None
 
 
 @dataclass
@@ -341,8 +342,9 @@ def main(argv: list[str] | None = None) -> int:
     )
     for run in runs:
         m = run.metrics
-        print(f"{run.method:5s} seed {run.seed}: success {m['success_rate']:.2f} collision {m['collision_rate']:.2f} "
-              f"timeout {m['timeout_rate']:.2f} intervention {m['intervention_change_rate']:.3f} "
+        change = m["intervention_change_rate"]
+        print(f"{run.method:8s} seed {run.seed}: success {m['success_rate']:.2f} collision {m['collision_rate']:.2f} "
+              f"timeout {m['timeout_rate']:.2f} intervention {'n/a' if change is None else f'{change:.3f}'} "
               f"val mse {m['val_action_mse']:.4f} ({m['ms_per_iteration']:.1f} ms/it)")
     print(f"total {time.perf_counter() - t0:.1f} s")
     return 0

@@ -1,0 +1,155 @@
+"""MuJoCo-Image demonstrations: the TRPO expert drives on state, the recorder keeps the frames.
+
+``mujoco_demonstrations(task)`` returns the preset's demonstrations of one task,
+collected once into the git-ignored cache (a ``.demos`` folder keyed by a hash of
+everything that shapes it: task, image size, transitions, seed, expert files,
+renderer) and reused afterwards. Taught in ``notebooks/03_mujoco_image.ipynb``.
+
+Command line (collect every task of a preset, e.g. before opening notebook 03)::
+
+    COPYCAT_PRESET=lite python -m copycat_lite.experiments.mujoco_image collect
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..demos import (
+    FORMAT_VERSION,
+    Demonstrations,
+    DemonstrationFileError,
+    DemonstrationWriter,
+    config_hash,
+    load_demonstrations,
+)
+from ..experts import Expert, load_expert
+from ..mujoco_settings import MujocoSettings, mujoco_settings
+from ..paths import cache_dir
+from ..worlds.mujoco_image import RENDERER_VERSION, MujocoImageEnv
+
+WORLD = "mujoco_image"
+STATE_KEYS = ("state", "qpos", "qvel", "reward")  # hidden per-row side information (never an image policy's input)
+
+
+def demo_config(task: str, settings: MujocoSettings, expert: Expert) -> dict:
+    """Everything that shapes a demonstration set: its hash is the cache key."""
+    return {
+        "world": WORLD,
+        "task": task,
+        "image_size": settings.image_size,
+        "transitions": settings.transitions(task),
+        "seed": settings.demo_seed,
+        "deterministic_expert": settings.deterministic_expert,
+        "expert_sha256": expert.info["files"]["model"]["sha256"],
+        "renderer_version": RENDERER_VERSION,
+        "format_version": FORMAT_VERSION,
+    }
+
+
+def demo_path(config: dict) -> Path:
+    name = f"{config['task']}-{config['image_size']}px-{config['transitions']}-{config_hash(config)}.demos"
+    return cache_dir() / "demos" / WORLD / name
+
+
+def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: Expert, path: Path,
+                                  progress: bool = True) -> Demonstrations:
+    """Run ``expert`` on ``task`` until ``settings.transitions(task)`` transitions are recorded.
+
+    Episodes use env seeds ``demo_seed, demo_seed + 1, ...``; the last one is cut
+    where the budget ends (as the paper counts samples, not episodes). Each row
+    holds the frame o_t the expert's state s_t was rendered to, the expert's a_t
+    (clipped to the action bounds), and s_t, qpos, qvel and the reward r_t.
+    """
+    n = settings.transitions(task)
+    config = demo_config(task, settings, expert)
+    env = MujocoImageEnv(task, image_size=settings.image_size)
+    state_specs = {
+        "state": (env.state_space.shape, "<f4"),
+        "qpos": ((env.mj_model.nq,), "<f4"),
+        "qvel": ((env.mj_model.nv,), "<f4"),
+        "reward": ((), "<f4"),
+    }
+    meta = {"world": WORLD, "task": task, "config": config, "config_hash": config_hash(config)}
+    started = time.perf_counter()
+    episode_returns, episode_lengths, outcomes = [], [], {"terminated": 0, "truncated": 0, "cut_by_budget": 0}
+    with DemonstrationWriter(path, n, env.observation_space.shape, env.action_space.shape[0], state_specs, meta) as writer:
+        episode, bar = 0, tqdm(total=n, desc=f"collecting {task} demonstrations", disable=not progress)
+        while writer.rows < n:
+            frame, info = env.reset(seed=settings.demo_seed + episode)
+            t, total, done = 0, 0.0, False
+            while not done and writer.rows < n:
+                action = expert.act(info["state"], deterministic=settings.deterministic_expert)
+                next_frame, reward, terminated, truncated, next_info = env.step(action)
+                writer.append(frame, action, t, episode, {**{k: info[k] for k in ("state", "qpos", "qvel")}, "reward": reward})
+                bar.update(1)
+                frame, info, t, total = next_frame, next_info, t + 1, total + reward
+                done = terminated or truncated
+            outcomes["terminated" if done and terminated else "truncated" if done else "cut_by_budget"] += 1
+            episode_returns.append(round(total, 2))
+            episode_lengths.append(t)
+            episode += 1
+        bar.close()
+        writer.meta["collection"] = {
+            "episodes": episode,
+            "episode_returns": episode_returns,
+            "episode_lengths": episode_lengths,
+            "outcomes": outcomes,
+            "wall_s": round(time.perf_counter() - started, 1),
+        }
+        writer.finish()
+    env.close()
+    return load_demonstrations(path, expect={"world": WORLD, "config_hash": meta["config_hash"]}, verify=False)
+
+
+def mujoco_demonstrations(task: str, settings: MujocoSettings | None = None, progress: bool = True,
+                          verbose: bool = True) -> Demonstrations:
+    """The preset's demonstrations of ``task``: from the cache if there, else collected (and cached)."""
+    settings = settings or mujoco_settings()
+    expert = load_expert(task)
+    config = demo_config(task, settings, expert)
+    path = demo_path(config)
+    expect = {"world": WORLD, "task": task, "config_hash": config_hash(config)}
+    if path.exists():
+        try:
+            demos = load_demonstrations(path, expect=expect)
+            if verbose:
+                print(f"reusing {len(demos)} cached {task} demonstrations ({settings.image_size} px) from {path}")
+            return demos
+        except DemonstrationFileError as err:
+            print(f"cached demonstrations unusable ({err}); collecting them again")
+    demos = collect_mujoco_demonstrations(task, settings, expert, path, progress=progress)
+    if verbose:
+        wall = demos.meta["collection"]["wall_s"]
+        print(f"collected {len(demos)} {task} demonstrations ({demos.num_episodes} episodes, {settings.image_size} px) "
+              f"in {wall:.0f} s into {path} ({folder_megabytes(path):.0f} MB)")
+    return demos
+
+
+def folder_megabytes(path: Path) -> float:
+    return sum(f.stat().st_size for f in Path(path).iterdir()) / 1e6
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m copycat_lite.experiments.mujoco_image",
+                                     description="Collect (or reuse) MuJoCo-Image expert demonstrations for a preset.")
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    collect = sub.add_parser("collect", help="collect the preset's demonstrations into the cache")
+    collect.add_argument("tasks", nargs="*", help="tasks (default: the preset's)")
+    collect.add_argument("--preset", default=None, help="smoke, lite or paper (default: $COPYCAT_PRESET, else lite)")
+    args = parser.parse_args(argv)
+    settings = mujoco_settings(args.preset)
+    for task in args.tasks or settings.tasks:
+        demos = mujoco_demonstrations(task, settings)
+        rewards = demos.rewards
+        print(f"  {task}: {len(demos)} transitions, {demos.num_episodes} episodes, frames {demos.frames.shape[1:]}, "
+              f"mean reward per step {float(np.mean(rewards)):.2f}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

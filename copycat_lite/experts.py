@@ -1,0 +1,498 @@
+"""MuJoCo experts: TRPO on the full state (the paper's expert), trained, saved, checked and loaded.
+
+The paper collects its MuJoCo-Image demonstrations with TRPO agents that see the
+simulator's state vector (Sec. 5.1). This module trains one such agent per task
+with sb3-contrib's ``TRPO``, observation and reward normalisation (``VecNormalize``)
+and hyper-parameters in the spirit of rl-baselines3-zoo's MuJoCo TRPO settings.
+Training keeps the best checkpoint by periodic evaluation (sb3's ``EvalCallback``),
+stops early when evaluation stops improving, then evaluates that checkpoint on
+fresh episodes and writes, under ``data/experts/``:
+
+* ``<task>.zip`` - the policy, sb3's own ``save`` format (tens of KB);
+* ``<task>.vecnormalize.pkl`` - the observation statistics the policy expects;
+* ``<task>.json`` - how it was made (command, seed, steps, wall time, package
+  versions, machine) and its measured return over at least 20 episodes.
+
+Make one with ``python -m copycat_lite.experts train Hopper-v5`` (about 10 minutes
+per million steps on one CPU core). ``load_expert(task)`` refuses a missing or
+mismatched expert with one :class:`ExpertFileError` that names that command.
+Taught in ``notebooks/03_mujoco_image.ipynb``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import json
+import math
+import os
+import shutil
+import sys
+import time
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .mujoco_settings import ALL_TASKS
+from .paths import DATA_DIR, cache_dir
+
+EXPERTS_DIR = DATA_DIR / "experts"
+EXPERT_FORMAT_VERSION = 1
+EVAL_SEED = 10_000  # final expert evaluation uses env seeds 10000, 10001, ... (demonstrations use 0, 1, ...)
+MIN_EVAL_EPISODES = 20
+
+# rl-baselines3-zoo's MuJoCo TRPO settings (normalised observations and rewards,
+# 2 envs, 1024 steps per env per update, 20 critic updates, lr 1e-3, 64x64 MLPs).
+ZOO_MUJOCO_TRPO = {
+    "n_envs": 2,
+    "n_steps": 1024,
+    "batch_size": 128,
+    "gamma": 0.99,
+    "gae_lambda": 0.95,
+    "sub_sampling_factor": 1,
+    "cg_max_steps": 25,
+    "cg_damping": 0.1,
+    "n_critic_updates": 20,
+    "learning_rate": 1e-3,
+}
+
+# Steps of training per task (an upper bound: training stops early once evaluation plateaus).
+DEFAULT_STEPS = {
+    "Hopper-v5": 1_000_000,
+    "Walker2d-v5": 1_000_000,
+    "HalfCheetah-v5": 1_000_000,
+    "Ant-v5": 2_000_000,
+    "Reacher-v5": 500_000,
+    "Humanoid-v5": 5_000_000,
+}
+
+PACKAGES = ("stable-baselines3", "sb3-contrib", "gymnasium", "mujoco", "torch", "numpy")
+
+
+class ExpertFileError(FileNotFoundError):
+    """A missing, corrupt or mismatched expert file."""
+
+
+def train_command(task: str) -> str:
+    return f"python -m copycat_lite.experts train {task}"
+
+
+def expert_paths(task: str, root: Path | None = None) -> dict[str, Path]:
+    root = EXPERTS_DIR if root is None else Path(root)
+    return {"model": root / f"{task}.zip", "vecnormalize": root / f"{task}.vecnormalize.pkl", "info": root / f"{task}.json"}
+
+
+def package_versions() -> dict[str, str]:
+    versions = {}
+    for name in PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = "not installed"
+    return versions
+
+
+def file_digest(path: Path) -> str:
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _check_task(task: str) -> str:
+    if task not in ALL_TASKS:
+        raise ValueError(f"unknown MuJoCo task {task!r}; choose one of {', '.join(ALL_TASKS)}")
+    return task
+
+
+# -- the expert a collector or an analysis uses -------------------------------
+
+@dataclass
+class Expert:
+    """A trained TRPO policy with its observation normalisation: state in, action out."""
+
+    task: str
+    model: Any  # sb3_contrib.TRPO
+    normalizer: Any  # stable_baselines3 VecNormalize (evaluation mode)
+    info: dict = field(default_factory=dict)
+
+    def act(self, state: np.ndarray, deterministic: bool = True) -> np.ndarray:
+        """The expert's action for one state vector (or a batch), clipped to the action bounds."""
+        state = np.asarray(state, np.float32)
+        batch = state.ndim == 2
+        obs = self.normalizer.normalize_obs(state if batch else state[None])
+        action, _ = self.model.predict(obs, deterministic=deterministic)
+        space = self.model.action_space
+        action = np.clip(action, space.low, space.high).astype(np.float32)
+        return action if batch else action[0]
+
+    @property
+    def measured_return(self) -> tuple[float, float, int]:
+        """(mean, std, episodes) of the recorded evaluation in the expert's JSON."""
+        ev = self.info["evaluation"]
+        return ev["mean_return"], ev["std_return"], ev["episodes"]
+
+
+def read_expert_info(task: str, root: Path | None = None) -> dict:
+    """The JSON written next to an expert, validated; raises :class:`ExpertFileError`."""
+    _check_task(task)
+    paths = expert_paths(task, root)
+    remedy = f"Make it with: {train_command(task)}"
+    missing = [str(p) for p in paths.values() if not p.exists()]
+    if missing:
+        raise ExpertFileError(f"No trained expert for {task}: missing {', '.join(missing)}. {remedy}")
+    try:
+        info = json.loads(paths["info"].read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as err:
+        raise ExpertFileError(f"{paths['info']} is not valid JSON ({err}). {remedy}") from None
+    problems = []
+    if not isinstance(info, dict):
+        raise ExpertFileError(f"{paths['info']} does not hold a JSON object. {remedy}")
+    if info.get("format_version") != EXPERT_FORMAT_VERSION:
+        problems.append(f"format_version is {info.get('format_version')!r}, this package reads {EXPERT_FORMAT_VERSION}")
+    if not isinstance(info.get("evaluation"), dict):
+        problems.append("it has no recorded evaluation (training was interrupted before the final evaluation)")
+    if info.get("task") != task:
+        problems.append(f"it was trained on {info.get('task')!r}, not {task!r}")
+    for kind in ("model", "vecnormalize"):
+        want = info.get("files", {}).get(kind, {}).get("sha256")
+        if want != file_digest(paths[kind]):
+            problems.append(f"{paths[kind].name} does not match the sha256 recorded in {paths['info'].name}")
+    if problems:
+        raise ExpertFileError(f"Expert for {task} in {paths['info'].parent} is mismatched: {'; '.join(problems)}. {remedy}")
+    return info
+
+
+def load_expert(task: str, root: Path | None = None) -> Expert:
+    """Load the committed TRPO expert of ``task`` (sb3's own ``load``), after checking its files."""
+    import gymnasium as gym
+    from sb3_contrib import TRPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    info = read_expert_info(task, root)
+    paths = expert_paths(task, root)
+    remedy = f"Make it again with: {train_command(task)}"
+    venv = DummyVecEnv([lambda: gym.make(task)])
+    try:
+        model = TRPO.load(paths["model"], device="cpu")
+        normalizer = VecNormalize.load(str(paths["vecnormalize"]), venv)
+    except Exception as err:  # sb3 raises many kinds here (zip, pickle, space mismatch)
+        raise ExpertFileError(f"Could not load the expert for {task} ({type(err).__name__}: {err}). {remedy}") from None
+    finally:
+        venv.close()
+    normalizer.training = False
+    normalizer.norm_reward = False
+    if model.observation_space.shape != venv.observation_space.shape or model.action_space.shape != venv.action_space.shape:
+        raise ExpertFileError(
+            f"Expert for {task} expects observations {model.observation_space.shape} and actions "
+            f"{model.action_space.shape}, but {task} has {venv.observation_space.shape} and {venv.action_space.shape}. {remedy}"
+        )
+    return Expert(task=task, model=model, normalizer=normalizer, info=info)
+
+
+def evaluate_expert(expert: Expert, episodes: int, seed: int = EVAL_SEED, deterministic: bool = True,
+                    progress: bool = True) -> dict[str, list]:
+    """Run ``expert`` on the state env for ``episodes`` episodes (env seeds ``seed, seed+1, ...``)."""
+    import gymnasium as gym
+    from tqdm.auto import tqdm
+
+    env = gym.make(expert.task)
+    returns, lengths = [], []
+    for k in tqdm(range(episodes), desc=f"evaluating {expert.task} expert", disable=not progress):
+        state, _ = env.reset(seed=seed + k)
+        total, steps, done = 0.0, 0, False
+        while not done:
+            state, reward, terminated, truncated, _ = env.step(expert.act(state, deterministic))
+            total, steps, done = total + float(reward), steps + 1, terminated or truncated
+        returns.append(total)
+        lengths.append(steps)
+    env.close()
+    return {"returns": returns, "lengths": lengths, "seeds": [seed + k for k in range(episodes)]}
+
+
+# -- training -----------------------------------------------------------------
+
+def train_expert(
+    task: str,
+    total_timesteps: int | None = None,
+    seed: int = 0,
+    eval_every: int = 50_000,
+    eval_episodes_during_training: int = 5,
+    patience_evals: int = 8,
+    final_eval_episodes: int = 30,
+    out_dir: Path | None = None,
+    work_dir: Path | None = None,
+    command: str | None = None,
+    verbose: int = 1,
+) -> dict:
+    """Train a TRPO expert on ``task``'s state, keep the best checkpoint, evaluate it, write its files.
+
+    Evaluation during training (every ``eval_every`` steps, ``eval_episodes_during_training``
+    deterministic episodes) picks the checkpoint; training stops early after
+    ``patience_evals`` evaluations without a new best. The chosen checkpoint is then
+    evaluated afresh on ``final_eval_episodes`` episodes with unseen seeds: that is the
+    return the JSON reports.
+    """
+    import torch
+    from sb3_contrib import TRPO
+    from stable_baselines3.common.callbacks import BaseCallback, EvalCallback, StopTrainingOnNoModelImprovement
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from .records import now_iso
+
+    _check_task(task)
+    if final_eval_episodes < MIN_EVAL_EPISODES:
+        raise ValueError(f"final_eval_episodes must be at least {MIN_EVAL_EPISODES}, got {final_eval_episodes}")
+    torch.set_num_threads(1)
+    total_timesteps = int(total_timesteps or DEFAULT_STEPS[task])
+    hyper = dict(ZOO_MUJOCO_TRPO)
+    n_envs = hyper.pop("n_envs")
+    out_dir = EXPERTS_DIR if out_dir is None else Path(out_dir)
+    work_dir = (cache_dir() / "experts" / f"{task}-seed{seed}") if work_dir is None else Path(work_dir)
+    if work_dir.exists():
+        shutil.rmtree(work_dir)
+    work_dir.mkdir(parents=True)
+    started, t0 = now_iso(), time.perf_counter()
+    (work_dir / "started.json").write_text(json.dumps({"started": started, "unix_time": time.time(), "seed": seed,
+                                                       "total_timesteps": total_timesteps}))
+
+    train_env = VecNormalize(make_vec_env(task, n_envs=n_envs, seed=seed), gamma=hyper["gamma"])
+    eval_env = VecNormalize(make_vec_env(task, n_envs=1, seed=seed + 1000), training=False, norm_reward=False)
+
+    class SaveNormalizerOnBest(BaseCallback):
+        """Saves the observation statistics together with each new best policy."""
+
+        def _on_step(self) -> bool:
+            self.model.get_vec_normalize_env().save(str(work_dir / "best_vecnormalize.pkl"))
+            return True
+
+    on_best = SaveNormalizerOnBest()
+    evaluator = EvalCallback(
+        eval_env,
+        callback_on_new_best=on_best,
+        callback_after_eval=StopTrainingOnNoModelImprovement(patience_evals, min_evals=patience_evals, verbose=verbose),
+        n_eval_episodes=eval_episodes_during_training,
+        eval_freq=max(eval_every // n_envs, 1),
+        best_model_save_path=str(work_dir),
+        log_path=str(work_dir),
+        deterministic=True,
+        verbose=verbose,
+    )
+    model = TRPO("MlpPolicy", train_env, seed=seed, device="cpu", verbose=0, **hyper)
+    stopped = None
+    try:
+        model.learn(total_timesteps=total_timesteps, callback=evaluator, progress_bar=False)
+    except KeyboardInterrupt:  # Ctrl-C keeps the best checkpoint so far and still evaluates it
+        stopped = "interrupted by hand (Ctrl-C); the best checkpoint so far was kept"
+    steps_trained = int(model.num_timesteps)
+    train_wall = time.perf_counter() - t0
+    train_env.close()
+    eval_env.close()
+    if not (work_dir / "best_model.zip").exists():  # no evaluation ran (a tiny budget): the final policy is the expert
+        model.save(work_dir / "best_model.zip")
+        model.get_vec_normalize_env().save(str(work_dir / "best_vecnormalize.pkl"))
+    if stopped is None:
+        stopped = ("budget reached" if steps_trained >= total_timesteps else
+                   f"early stop: {patience_evals} evaluations without a new best")
+    return publish_expert(
+        task, work_dir, out_dir, seed=seed, total_timesteps=total_timesteps, steps_trained=steps_trained,
+        train_wall_s=train_wall, started=started, stopped=stopped, command=command,
+        selection_rule=_selection_rule(eval_episodes_during_training, eval_every, patience_evals),
+        final_eval_episodes=final_eval_episodes, verbose=verbose,
+    )
+
+
+def _selection_rule(episodes: int, every: int, patience: int) -> str:
+    return (f"best mean return of {episodes} deterministic episodes, evaluated every {every} steps "
+            f"(sb3 EvalCallback); stop after {patience} evaluations without improvement")
+
+
+def publish_expert(task: str, work_dir: Path, out_dir: Path | None, *, seed: int, total_timesteps: int,
+                   steps_trained: int | None, train_wall_s: float, started: str, stopped: str, command: str | None,
+                   selection_rule: str, final_eval_episodes: int = 30, verbose: int = 1) -> dict:
+    """Evaluate the best checkpoint in ``work_dir`` on fresh episodes and write the expert's three files.
+
+    Used at the end of :func:`train_expert`, and by ``python -m copycat_lite.experts finalize``
+    for a training run that was stopped before it could do this itself.
+    """
+    from .records import git_commit, machine_description
+
+    t_publish = time.perf_counter()
+    work_dir = Path(work_dir)
+    out_dir = EXPERTS_DIR if out_dir is None else Path(out_dir)
+    staged = {"model": work_dir / "best_model.zip", "vecnormalize": work_dir / "best_vecnormalize.pkl"}
+    missing = [str(p) for p in staged.values() if not p.exists()]
+    if missing:
+        raise ExpertFileError(f"no checkpoint to publish: missing {', '.join(missing)}. Train with: {train_command(task)}")
+    curve = np.load(work_dir / "evaluations.npz") if (work_dir / "evaluations.npz").exists() else None
+    curve_steps = curve["timesteps"].tolist() if curve is not None else []
+    curve_mean = curve["results"].mean(axis=1) if curve is not None else np.array([])
+    # EvalCallback keeps a new best only when the mean return is strictly higher: the first maximum.
+    best_step = int(curve_steps[int(np.argmax(curve_mean))]) if curve_steps else int(steps_trained or 0)
+    steps_trained = int(steps_trained if steps_trained is not None else (curve_steps[-1] if curve_steps else 0))
+    out_dir.mkdir(parents=True, exist_ok=True)
+    paths = expert_paths(task, out_dir)
+    info = {
+        "format_version": EXPERT_FORMAT_VERSION,
+        "task": task,
+        "algorithm": "TRPO (sb3-contrib), MlpPolicy 64x64 tanh, VecNormalize(obs, reward)",
+        "hyperparameters": {**ZOO_MUJOCO_TRPO, "seed": seed, "total_timesteps_budget": int(total_timesteps)},
+        "selection": {
+            "rule": selection_rule,
+            "stopped": stopped,
+            "best_step": best_step,
+            "steps_trained": steps_trained,
+            "curve_steps": curve_steps,
+            "curve_mean_return": curve_mean.round(1).tolist(),
+        },
+        "files": {kind: {"name": paths[kind].name, "sha256": file_digest(p), "bytes": p.stat().st_size}
+                  for kind, p in staged.items()},
+    }
+    for kind, p in staged.items():
+        shutil.copyfile(p, paths[kind])
+    info_tmp = paths["info"].with_suffix(".json.partial")
+    info_tmp.write_text(json.dumps({**info, "evaluation": None}, indent=2))
+    os.replace(info_tmp, paths["info"])  # until the evaluation is in, read_expert_info refuses this expert
+
+    expert = _load_unchecked(task, out_dir, info)
+    t_eval = time.perf_counter()
+    result = evaluate_expert(expert, final_eval_episodes, progress=verbose > 1)
+    returns = np.asarray(result["returns"])
+    info["evaluation"] = {
+        "episodes": final_eval_episodes,
+        "deterministic": True,
+        "mean_return": round(float(returns.mean()), 1),
+        "std_return": round(float(returns.std(ddof=1)), 1),
+        "min_return": round(float(returns.min()), 1),
+        "max_return": round(float(returns.max()), 1),
+        "mean_length": round(float(np.mean(result["lengths"])), 1),
+        "returns": [round(r, 2) for r in result["returns"]],
+        "lengths": result["lengths"],
+        "seeds": f"{EVAL_SEED}..{EVAL_SEED + final_eval_episodes - 1}",
+        "wall_s": round(time.perf_counter() - t_eval, 1),
+    }
+    info["provenance"] = {
+        "command": command or train_command(task),
+        "git_commit": git_commit(),
+        "started": started,
+        "train_wall_s": round(train_wall_s, 1),
+        "steps_per_s": round(steps_trained / train_wall_s, 1) if train_wall_s > 0 else None,
+        "publish_wall_s": round(time.perf_counter() - t_publish, 1),
+        "packages": package_versions(),
+        "machine": machine_description(),
+        "niceness": os.nice(0) if hasattr(os, "nice") else None,
+        "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
+    }
+    info_tmp.write_text(json.dumps(info, indent=2) + "\n")
+    os.replace(info_tmp, paths["info"])
+    return info
+
+
+def _load_unchecked(task: str, root: Path, info: dict) -> Expert:
+    """Load freshly written files before their JSON is final (used only by :func:`train_expert`)."""
+    import gymnasium as gym
+    from sb3_contrib import TRPO
+    from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+    paths = expert_paths(task, root)
+    venv = DummyVecEnv([lambda: gym.make(task)])
+    normalizer = VecNormalize.load(str(paths["vecnormalize"]), venv)
+    normalizer.training, normalizer.norm_reward = False, False
+    return Expert(task=task, model=TRPO.load(paths["model"], device="cpu"), normalizer=normalizer, info=info)
+
+
+def expert_table(tasks=ALL_TASKS, root: Path | None = None) -> list[dict]:
+    """One row per task with a committed expert: measured return and how it was made."""
+    rows = []
+    for task in tasks:
+        try:
+            info = read_expert_info(task, root)
+        except ExpertFileError:
+            continue
+        ev, prov = info["evaluation"], info["provenance"]
+        rows.append({
+            "task": task,
+            "return_mean": ev["mean_return"],
+            "return_std": ev["std_return"],
+            "episodes": ev["episodes"],
+            "mean_length": ev["mean_length"],
+            "best_step": info["selection"]["best_step"],
+            "steps_trained": info["selection"]["steps_trained"],
+            "train_wall_s": prov["train_wall_s"],
+        })
+    return rows
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m copycat_lite.experts", description=__doc__.split("\n\n")[0])
+    sub = parser.add_subparsers(dest="cmd", required=True)
+    train = sub.add_parser("train", help="train TRPO experts on state and write them to data/experts/")
+    train.add_argument("tasks", nargs="+", choices=ALL_TASKS)
+    train.add_argument("--steps", type=int, default=None, help="training budget (default: per task, e.g. 1M for Hopper)")
+    train.add_argument("--seed", type=int, default=0)
+    train.add_argument("--eval-every", type=int, default=50_000)
+    train.add_argument("--patience", type=int, default=8, help="evaluations without improvement before stopping")
+    train.add_argument("--final-episodes", type=int, default=30)
+    train.add_argument("--out", type=Path, default=None, help="folder for the expert files (default data/experts)")
+    finalize = sub.add_parser("finalize", help="evaluate and publish the best checkpoint of a training run that was "
+                                               "stopped before it could (its work folder is in the cache)")
+    finalize.add_argument("task", choices=ALL_TASKS)
+    finalize.add_argument("--seed", type=int, default=0)
+    finalize.add_argument("--steps", type=int, default=None, help="the budget the run was started with")
+    finalize.add_argument("--started", default=None, help="ISO time the run started (default: from its started.json)")
+    finalize.add_argument("--train-wall-s", type=float, default=None,
+                          help="training wall time (default: last evaluation file's time minus the start)")
+    finalize.add_argument("--eval-every", type=int, default=50_000)
+    finalize.add_argument("--patience", type=int, default=8)
+    finalize.add_argument("--final-episodes", type=int, default=30)
+    finalize.add_argument("--out", type=Path, default=None)
+    finalize.add_argument("--command", default=None, help="the command that trained it (for the provenance)")
+    show = sub.add_parser("show", help="print the committed experts' measured returns")
+    show.add_argument("tasks", nargs="*", default=list(ALL_TASKS))
+    args = parser.parse_args(argv)
+    if args.cmd == "train":
+        for task in args.tasks:
+            command = "python -m copycat_lite.experts " + " ".join(sys.argv[1:] if argv is None else argv)
+            info = train_expert(task, args.steps, seed=args.seed, eval_every=args.eval_every, patience_evals=args.patience,
+                                final_eval_episodes=args.final_episodes, out_dir=args.out, command=command.strip())
+            ev = info["evaluation"]
+            print(f"{task}: return {ev['mean_return']:.0f} ± {ev['std_return']:.0f} over {ev['episodes']} episodes "
+                  f"(best at {info['selection']['best_step']} of {info['selection']['steps_trained']} steps, "
+                  f"{info['provenance']['train_wall_s']:.0f} s)", flush=True)
+    elif args.cmd == "finalize":
+        from datetime import datetime
+
+        work_dir = cache_dir() / "experts" / f"{args.task}-seed{args.seed}"
+        started_file = work_dir / "started.json"
+        started = args.started or (json.loads(started_file.read_text())["started"] if started_file.exists() else None)
+        if started is None:
+            parser.error("no started.json in the work folder: pass --started")
+        evaluations = work_dir / "evaluations.npz"
+        wall = args.train_wall_s
+        if wall is None:
+            wall = evaluations.stat().st_mtime - datetime.fromisoformat(started).timestamp()
+        budget = args.steps or DEFAULT_STEPS[args.task]
+        info = publish_expert(
+            args.task, work_dir, args.out, seed=args.seed, total_timesteps=budget, steps_trained=None,
+            train_wall_s=wall, started=started, command=args.command,
+            stopped="stopped by hand (process ended) before the budget; finalized from the best checkpoint by "
+                    "python -m copycat_lite.experts " + " ".join(sys.argv[1:] if argv is None else argv),
+            selection_rule=_selection_rule(5, args.eval_every, args.patience), final_eval_episodes=args.final_episodes,
+        )
+        ev = info["evaluation"]
+        print(f"{args.task}: return {ev['mean_return']:.0f} ± {ev['std_return']:.0f} over {ev['episodes']} episodes "
+              f"(best at {info['selection']['best_step']} of {info['selection']['steps_trained']} steps)", flush=True)
+    else:
+        rows = expert_table(args.tasks)
+        for row in rows:
+            print(f"{row['task']:16s} {row['return_mean']:8.1f} ± {row['return_std']:6.1f} ({row['episodes']} episodes, "
+                  f"best at {row['best_step']} steps, {row['train_wall_s']:.0f} s)")
+        missing = sorted(set(args.tasks) - {r["task"] for r in rows})
+        for task in missing:
+            print(f"{task:16s} no expert: {train_command(task)}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,92 @@
+"""TRPO experts: training writes loadable files with provenance; bad files give one clear error."""
+
+import json
+import shutil
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from copycat_lite.experts import (
+    EXPERTS_DIR,
+    MIN_EVAL_EPISODES,
+    ExpertFileError,
+    evaluate_expert,
+    expert_paths,
+    load_expert,
+    read_expert_info,
+    train_expert,
+)
+from copycat_lite.mujoco_settings import MAIN_TASKS
+
+
+@pytest.fixture(scope="module")
+def tiny_expert_dir(tmp_path_factory):
+    """A TRPO 'expert' trained for one update: tests the machinery, not the skill."""
+    out = tmp_path_factory.mktemp("experts")
+    train_expert("Hopper-v5", total_timesteps=2048, eval_every=10**9, final_eval_episodes=MIN_EVAL_EPISODES,
+                 out_dir=out, work_dir=out / "work", command="pytest", verbose=0)
+    return out
+
+
+def test_training_writes_small_files_with_provenance(tiny_expert_dir):
+    paths = expert_paths("Hopper-v5", tiny_expert_dir)
+    assert all(p.exists() for p in paths.values())
+    assert paths["model"].stat().st_size < 200_000 and paths["vecnormalize"].stat().st_size < 20_000
+    info = json.loads(paths["info"].read_text())
+    assert info["task"] == "Hopper-v5" and info["evaluation"]["episodes"] == MIN_EVAL_EPISODES
+    assert len(info["evaluation"]["returns"]) == MIN_EVAL_EPISODES
+    for key in ("command", "git_commit", "train_wall_s", "packages", "machine", "started"):
+        assert key in info["provenance"], key
+    assert "sb3-contrib" in info["provenance"]["packages"]
+
+
+def test_loaded_expert_acts_within_bounds(tiny_expert_dir):
+    expert = load_expert("Hopper-v5", tiny_expert_dir)
+    env = gym.make("Hopper-v5")
+    state, _ = env.reset(seed=0)
+    action = expert.act(state)
+    assert action.shape == (3,) and action.dtype == np.float32 and np.all(np.abs(action) <= 1)
+    assert np.array_equal(action, expert.act(state))  # deterministic
+    assert expert.act(np.stack([state, state])).shape == (2, 3)
+    result = evaluate_expert(expert, episodes=2, progress=False)
+    assert len(result["returns"]) == 2
+
+
+def test_missing_expert_names_the_command(tmp_path):
+    with pytest.raises(ExpertFileError, match="python -m copycat_lite.experts train Walker2d-v5"):
+        load_expert("Walker2d-v5", tmp_path)
+
+
+def test_mismatched_files_are_refused(tmp_path, tiny_expert_dir):
+    # An expert for one task filed under another's name.
+    for kind, path in expert_paths("Hopper-v5", tiny_expert_dir).items():
+        shutil.copyfile(path, expert_paths("Walker2d-v5", tmp_path)[kind])
+    with pytest.raises(ExpertFileError, match="trained on 'Hopper-v5', not 'Walker2d-v5'.*train Walker2d-v5"):
+        load_expert("Walker2d-v5", tmp_path)
+    # A policy file that is not the one its JSON describes.
+    for kind, path in expert_paths("Hopper-v5", tiny_expert_dir).items():
+        shutil.copyfile(path, expert_paths("Hopper-v5", tmp_path)[kind])
+    model = expert_paths("Hopper-v5", tmp_path)["model"]
+    model.write_bytes(model.read_bytes()[:-100])
+    with pytest.raises(ExpertFileError, match="Hopper-v5.zip does not match the sha256.*train Hopper-v5"):
+        load_expert("Hopper-v5", tmp_path)
+    expert_paths("Hopper-v5", tmp_path)["info"].write_text("{")
+    with pytest.raises(ExpertFileError, match="not valid JSON"):
+        read_expert_info("Hopper-v5", tmp_path)
+
+
+def test_unknown_task_is_refused():
+    with pytest.raises(ValueError, match="unknown MuJoCo task"):
+        load_expert("CartPole-v1")
+
+
+@pytest.mark.parametrize("task", MAIN_TASKS)
+def test_committed_experts_load_and_report_a_measured_return(task):
+    info = read_expert_info(task)
+    assert info["evaluation"]["episodes"] >= MIN_EVAL_EPISODES
+    assert np.isclose(np.mean(info["evaluation"]["returns"]), info["evaluation"]["mean_return"], atol=0.1)
+    expert = load_expert(task)
+    state, _ = gym.make(task).reset(seed=0)
+    assert expert.act(state).shape == gym.make(task).action_space.shape
+    assert expert_paths(task)["model"].parent == EXPERTS_DIR

@@ -1,0 +1,254 @@
+"""MuJoCo-Image: the wrapper, the fast renderer, and the demonstration folders it produces."""
+
+import json
+from dataclasses import replace
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+
+from copycat_lite.demos import (
+    DemonstrationFileError,
+    Demonstrations,
+    action_change_fractions,
+    load_demonstrations,
+    save_demonstrations,
+)
+from copycat_lite.experiments import mujoco_image as experiment
+from copycat_lite.mujoco_settings import MAIN_TASKS, MUJOCO_SETTINGS, mujoco_settings
+from copycat_lite.presets import UnknownPresetError
+from copycat_lite.worlds import MUJOCO_IMAGE_ENV_IDS, MujocoImageEnv, RenderBackendError
+from copycat_lite.worlds import mujoco_image as world
+
+SIZE = 32
+
+
+class LinearExpert:
+    """A stand-in for the TRPO expert: a fixed linear map of the state (fast, deterministic)."""
+
+    def __init__(self, task):
+        env = gym.make(task)
+        rng = np.random.default_rng(0)
+        self.weights = rng.normal(0, 0.3, (env.action_space.shape[0], env.observation_space.shape[0]))
+        self.info = {"files": {"model": {"sha256": f"linear-{task}"}}}
+        self.calls = 0
+
+    def act(self, state, deterministic=True):
+        self.calls += 1
+        return np.clip(self.weights @ state, -1, 1).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def hopper():
+    env = MujocoImageEnv("Hopper-v5", image_size=SIZE)
+    yield env
+    env.close()
+
+
+def small_settings(n=60):
+    return replace(MUJOCO_SETTINGS["smoke"], image_size=SIZE, demo_transitions={t: n for t in MAIN_TASKS})
+
+
+def test_env_checker_passes_for_every_registered_task():
+    for env_id in MUJOCO_IMAGE_ENV_IDS[:3]:
+        env = gym.make(env_id, image_size=SIZE)
+        check_env(env.unwrapped, skip_render_check=True)
+        assert env.observation_space == gym.spaces.Box(0, 255, (SIZE, SIZE, 3), np.uint8)
+        env.close()
+
+
+def test_frames_are_deterministic_under_a_seed(hopper):
+    other = MujocoImageEnv("Hopper-v5", image_size=SIZE)
+    actions = np.random.default_rng(1).uniform(-1, 1, (20, 3)).astype(np.float32)
+    for env in (hopper, other):
+        frames = [env.reset(seed=7)[0]]
+        frames += [env.step(a)[0] for a in actions]
+        env.frames = np.stack(frames)
+    assert np.array_equal(hopper.frames, other.frames)
+    assert len({f.tobytes() for f in hopper.frames}) > 10  # the picture moves
+    other.close()
+
+
+def test_observation_is_the_image_alone(hopper):
+    obs, info = hopper.reset(seed=0)
+    assert isinstance(obs, np.ndarray) and obs.dtype == np.uint8 and obs.shape == (SIZE, SIZE, 3)
+    assert hopper.observation_space.contains(obs)
+    assert info["state"].shape == hopper.state_space.shape  # the expert's input lives in info only
+    # Velocities are hidden: the same pose with other velocities renders the same frame.
+    data = hopper.mj_data
+    data.qvel[:] = np.random.default_rng(0).normal(0, 3, data.qvel.shape)
+    import mujoco
+
+    mujoco.mj_forward(hopper.mj_model, data)
+    assert np.array_equal(hopper.renderer.render(data), obs)
+    data.qpos[2] += 0.5  # a different pose does show
+    mujoco.mj_forward(hopper.mj_model, data)
+    assert not np.array_equal(hopper.renderer.render(data), obs)
+
+
+def test_render_flags_are_off_and_background_is_black(hopper):
+    frame, _ = hopper.reset(seed=0)
+    import mujoco
+
+    for flag in (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX):
+        assert hopper.renderer._renderer.scene.flags[flag] == 0
+    assert frame[0].max() == 0  # the sky is black without the skybox
+
+
+def test_missing_gl_context_gives_one_clear_error(monkeypatch):
+    def broken(*args, **kwargs):
+        raise RuntimeError("Cannot initialize a EGL device display")
+
+    monkeypatch.setattr(world.mujoco, "Renderer", broken)
+    with pytest.raises(RenderBackendError, match=r"(?s)MUJOCO_GL=.*egl.*libegl1.*osmesa.*libosmesa6.*glfw"):
+        MujocoImageEnv("Hopper-v5", image_size=SIZE)
+
+
+def test_unknown_backend_gives_the_same_help():
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "MUJOCO_GL": "no-such-backend"}
+    run = subprocess.run([sys.executable, "-c", "import copycat_lite.worlds"], env=env, capture_output=True, text=True,
+                         timeout=120)
+    assert run.returncode != 0
+    assert "RenderBackendError" in run.stderr and "MUJOCO_GL=osmesa" in run.stderr and "libegl1" in run.stderr
+
+
+def test_settings_per_preset():
+    assert mujoco_settings("paper").image_size == 128
+    assert mujoco_settings("paper").transitions("Hopper-v5") == 20_000
+    assert mujoco_settings("paper").transitions("HalfCheetah-v5") == 1_000
+    assert mujoco_settings("smoke").image_size < mujoco_settings("lite").image_size
+    with pytest.raises(UnknownPresetError):
+        mujoco_settings("huge")
+
+
+@pytest.fixture(scope="module")
+def collected(tmp_path_factory):
+    path = tmp_path_factory.mktemp("demos") / "hopper.demos"
+    demos = experiment.collect_mujoco_demonstrations("Hopper-v5", small_settings(), LinearExpert("Hopper-v5"), path,
+                                                     progress=False)
+    return path, demos
+
+
+def test_collected_fields(collected):
+    path, demos = collected
+    assert len(demos) == 60 and demos.frames.shape == (60, SIZE, SIZE, 3) and demos.frames.dtype == np.uint8
+    assert isinstance(demos.frames, np.memmap)  # large sets are read lazily
+    starts = np.flatnonzero(demos.episode_starts)
+    assert starts[0] == 0 and np.all(demos.prev_actions[starts] == 0)
+    inside = np.setdiff1d(np.arange(1, len(demos)), starts)
+    assert np.array_equal(demos.prev_actions[inside], demos.actions[inside - 1])
+    assert set(demos.state) == {"state", "qpos", "qvel", "reward"}
+    assert demos.rewards.shape == (60,) and demos.state["state"].shape == (60, 11)
+    assert demos.meta["task"] == "Hopper-v5" and sum(demos.meta["collection"]["episode_lengths"]) == 60
+    # The frame in each row is the rendering of that row's state.
+    env = MujocoImageEnv("Hopper-v5", image_size=SIZE)
+    frame, info = env.reset(seed=0)
+    assert np.array_equal(frame, demos.frames[0]) and np.allclose(info["state"], demos.state["state"][0])
+    assert np.allclose(sum(action_change_fractions(demos).values()), 1.0)
+
+
+def test_folder_roundtrip_and_npz_still_work(tmp_path, collected):
+    _, demos = collected
+    for name in ("copy.demos", "copy.npz"):
+        loaded = load_demonstrations(save_demonstrations(demos, tmp_path / name), expect={"task": "Hopper-v5"})
+        for key in ("frames", "actions", "prev_actions", "episode_starts", "timesteps", "episode_index"):
+            assert np.array_equal(getattr(loaded, key), getattr(demos, key)), key
+        assert np.array_equal(loaded.state["qvel"], demos.state["qvel"])
+    assert not list(tmp_path.glob("*.partial"))
+
+
+def _copy(tmp_path, collected, name="bad.demos"):
+    _, demos = collected
+    return save_demonstrations(demos, tmp_path / name)
+
+
+def test_truncated_frames_are_refused(tmp_path, collected):
+    path = _copy(tmp_path, collected)
+    frames = path / "frames.npy"
+    frames.write_bytes(frames.read_bytes()[:-1000])
+    with pytest.raises(DemonstrationFileError, match="frames.npy is corrupt or truncated.*Delete"):
+        load_demonstrations(path)
+    assert path.exists()
+
+
+def test_flipped_byte_is_refused(tmp_path, collected):
+    path = _copy(tmp_path, collected)
+    actions = path / "actions.npy"
+    raw = bytearray(actions.read_bytes())
+    raw[-3] ^= 0xFF
+    actions.write_bytes(bytes(raw))
+    with pytest.raises(DemonstrationFileError, match="actions.npy is corrupt: its sha256"):
+        load_demonstrations(path)
+
+
+def test_wrong_dtype_is_refused(tmp_path, collected):
+    path = _copy(tmp_path, collected)
+    np.save(path / "frames.npy", np.load(path / "frames.npy").astype(np.float32))
+    with pytest.raises(DemonstrationFileError, match="frames.npy holds .*float32.*uint8"):
+        load_demonstrations(path, verify=False)
+
+
+def test_wrong_shape_is_refused(tmp_path, collected):
+    path = _copy(tmp_path, collected)
+    np.save(path / "actions.npy", np.load(path / "actions.npy")[:, :2])
+    with pytest.raises(DemonstrationFileError, match="actions.npy holds"):
+        load_demonstrations(path, verify=False)
+
+
+def test_mismatched_task_and_version_are_refused(tmp_path, collected):
+    path = _copy(tmp_path, collected)
+    with pytest.raises(DemonstrationFileError, match="task='Hopper-v5', but 'Walker2d-v5' was asked for"):
+        load_demonstrations(path, expect={"task": "Walker2d-v5"})
+    meta = json.loads((path / "meta.json").read_text())
+    (path / "meta.json").write_text(json.dumps({**meta, "format_version": 99}))
+    with pytest.raises(DemonstrationFileError, match="format version 99"):
+        load_demonstrations(path)
+    (path / "meta.json").write_text("{not json")
+    with pytest.raises(DemonstrationFileError, match="meta.json is corrupt"):
+        load_demonstrations(path)
+
+
+def test_interrupted_collection_leaves_nothing_that_looks_complete(tmp_path):
+    class FailingExpert(LinearExpert):
+        def act(self, state, deterministic=True):
+            if self.calls == 25:
+                raise KeyboardInterrupt("user pressed stop")
+            return super().act(state)
+
+    path = tmp_path / "hopper.demos"
+    with pytest.raises(KeyboardInterrupt):
+        experiment.collect_mujoco_demonstrations("Hopper-v5", small_settings(), FailingExpert("Hopper-v5"), path,
+                                                 progress=False)
+    assert not path.exists() and not list(tmp_path.iterdir())
+    # A partial folder left by a killed process is refused too.
+    partial = tmp_path / "killed.demos"
+    partial.mkdir()
+    np.save(partial / "frames.npy", np.zeros((3, 4, 4, 3), np.uint8))
+    with pytest.raises(DemonstrationFileError, match="no meta.json: it is incomplete"):
+        load_demonstrations(partial)
+
+
+def test_second_run_reuses_the_cache_and_says_so(tmp_cache, monkeypatch, capsys):
+    monkeypatch.setattr(experiment, "load_expert", LinearExpert)
+    settings = small_settings(40)
+    first = experiment.mujoco_demonstrations("Hopper-v5", settings, progress=False)
+    assert "collected 40 Hopper-v5 demonstrations" in capsys.readouterr().out
+    second = experiment.mujoco_demonstrations("Hopper-v5", settings, progress=False)
+    assert "reusing 40 cached Hopper-v5 demonstrations" in capsys.readouterr().out
+    assert np.array_equal(first.frames, second.frames)
+    # A damaged cache entry is noticed, reported, and collected again.
+    path = experiment.demo_path(experiment.demo_config("Hopper-v5", settings, LinearExpert("Hopper-v5")))
+    (path / "timesteps.npy").write_bytes(b"garbage")
+    third = experiment.mujoco_demonstrations("Hopper-v5", settings, progress=False)
+    assert "cached demonstrations unusable" in capsys.readouterr().out
+    assert np.array_equal(third.actions, first.actions)
+
+
+def test_demonstrations_validate_memmaps_like_arrays(collected):
+    _, demos = collected
+    assert isinstance(demos.subset(slice(0, 10)), Demonstrations)
