@@ -183,6 +183,14 @@ class CopycatDrivingEnv(gym.Env):
         y0 = self.state.car_y
         return (dashed_length_below(y0 + self._row_hi) - dashed_length_below(y0 + self._row_lo)) / self._metres_per_row
 
+    def _pedestrian_cover(self, ped: "Pedestrian") -> np.ndarray:
+        """``(H, W)`` fraction of each pixel that a pedestrian covers."""
+        rel = ped.y - self.state.car_y
+        return np.outer(
+            self._cover_y(rel - PED_HALF_SIZE, rel + PED_HALF_SIZE),
+            self._cover_x(ped.x - PED_HALF_SIZE, ped.x + PED_HALF_SIZE),
+        )
+
     @staticmethod
     def _paint(image: np.ndarray, coverage: np.ndarray, color: tuple[int, int, int]) -> None:
         alpha = np.clip(coverage, 0.0, 1.0)[..., None]
@@ -205,11 +213,7 @@ class CopycatDrivingEnv(gym.Env):
         for x in (-DASH_X, DASH_X):
             self._paint(image, np.outer(dash, self._cover_x(x - 0.2, x + 0.2)), COLORS["dash"])
         for ped in self.state.pedestrians:
-            rel = ped.y - self.state.car_y
-            cover = np.outer(
-                self._cover_y(rel - PED_HALF_SIZE, rel + PED_HALF_SIZE),
-                self._cover_x(ped.x - PED_HALF_SIZE, ped.x + PED_HALF_SIZE),
-            )
+            cover = self._pedestrian_cover(ped)
             if cover.any():
                 self._paint(image, cover, COLORS["pedestrian"])
         car = np.outer(self._cover_y(-CAR_LENGTH, 0.0), self._cover_x(-CAR_HALF_WIDTH, CAR_HALF_WIDTH))
@@ -225,12 +229,7 @@ class CopycatDrivingEnv(gym.Env):
         """Boolean ``(H, W)`` mask of the pixels a pedestrian covers (for attribution analyses)."""
         mask = np.zeros((self.image_size, self.image_size), bool)
         for ped in self.state.pedestrians:
-            rel = ped.y - self.state.car_y
-            cover = np.outer(
-                self._cover_y(rel - PED_HALF_SIZE, rel + PED_HALF_SIZE),
-                self._cover_x(ped.x - PED_HALF_SIZE, ped.x + PED_HALF_SIZE),
-            )
-            mask |= cover > 0.25
+            mask |= self._pedestrian_cover(ped) > 0.25
         return mask
 
     # -- world ---------------------------------------------------------------
