@@ -99,3 +99,15 @@ def test_undefined_metrics_are_none_and_tables_say_so(tmp_path):
     write_record(world="toy", method="FCA", preset="smoke", seed=0, metrics={"change": None, "ok": 1.0},
                  config={}, command="c", started="s", wall_s=0, root=tmp_path)
     assert "n/a" in markdown_table(summary_table(load_records("smoke", "toy", root=tmp_path), ["change", "ok"]))
+
+
+def test_paper_tables_load_with_their_source():
+    from copycat_lite.paper import paper_source, paper_table
+
+    table1 = paper_table("table1_carla100_action_change")
+    assert len(table1["bins"]) == len(table1["fraction"]) == 4 and abs(sum(table1["fraction"]) - 0.999) < 0.01
+    table3 = paper_table("table3_mujoco_image_reward")
+    assert all(len(table3[task]["mean"]) == len(table3["methods"]) for task in ("Hopper", "Walker2D", "HalfCheetah"))
+    assert "ECCV 2022" in paper_source()
+    with pytest.raises(KeyError, match="known"):
+        paper_table("table99")
