@@ -288,28 +288,27 @@ def run_toy_experiment(
             else:
                 jobs.append((name, seed, settings))
 
-    def finished(results):
-        for run, started, wall_s in results:
-            if write_records:
-                write_record(
-                    world=WORLD, method=run.method, preset=preset.name, seed=run.seed, metrics=run.metrics,
-                    config={"toy": asdict(settings), "demo_seed": DEMO_SEED, "eval_seed": EVAL_SEED},
-                    command=command, started=started, wall_s=wall_s, root=results_root, overwrite=overwrite,
-                )
-            yield run
+    def keep(result: tuple[ToyRun, str, float]) -> None:
+        run, started, wall_s = result
+        if write_records:  # as soon as the run ends, so an interrupted sweep loses only runs in flight
+            write_record(
+                world=WORLD, method=run.method, preset=preset.name, seed=run.seed, metrics=run.metrics,
+                config={"toy": asdict(settings), "demo_seed": DEMO_SEED, "eval_seed": EVAL_SEED},
+                command=command, started=started, wall_s=wall_s, root=results_root, overwrite=overwrite,
+            )
+        runs.append(run)
+        bar.update()
 
     bar = tqdm(total=len(jobs), desc=f"toy experiment ({preset.name})", disable=not progress)
-    runs = []
+    runs: list[ToyRun] = []
     if workers == 1 or len(jobs) <= 1:
         for job in jobs:
-            runs.extend(finished([_run_job(job)]))
-            bar.update()
+            keep(_run_job(job))
     else:
         context = multiprocessing.get_context("spawn")  # no forked torch or Jupyter state in workers
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
             for future in concurrent.futures.as_completed([pool.submit(_run_job, job) for job in jobs]):
-                runs.extend(finished([future.result()]))
-                bar.update()
+                keep(future.result())
     bar.close()
     order = {name: k for k, name in enumerate(methods)}
     return sorted(runs, key=lambda run: (run.seed, order[run.method]))
