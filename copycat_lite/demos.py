@@ -444,7 +444,9 @@ class HistoryBatches:
     """Serves batches of ``{"history", "action", "prev_action", "rows"}`` tensors from demonstrations.
 
     ``history`` is ``(B, K, C, H, W)`` float in [0, 1], frame 0 the current one.
-    The frames stay uint8 in memory and are converted batch by batch. Only rows
+    The frames stay where the demonstrations keep them (in memory, or memory-mapped
+    on disk for the folder form) as uint8, and only a batch's frames are read and
+    converted. Only rows
     with ``timestep >= first_timestep`` are served (their histories may still
     reach back to earlier frames): worlds where the learner takes over a moving
     car train on what the learner will meet.
@@ -455,7 +457,6 @@ class HistoryBatches:
         self.demos = demos
         self.history_frames = history_frames
         self.device = torch.device(device)
-        self.frames = torch.from_numpy(np.ascontiguousarray(demos.frames.transpose(0, 3, 1, 2))).to(self.device)
         self.actions = torch.from_numpy(demos.actions).to(self.device)
         self.prev_actions = torch.from_numpy(demos.prev_actions).to(self.device)
         self.indices = torch.from_numpy(demos.history_indices(history_frames)).long().to(self.device)
@@ -468,7 +469,8 @@ class HistoryBatches:
 
     def batch(self, rows: torch.Tensor) -> dict[str, torch.Tensor]:
         """The batch of the given demonstration rows (indices into the demonstrations)."""
-        history = self.frames[self.indices[rows]].float().div_(255.0)
+        frames = self.demos.frames[self.indices[rows].cpu().numpy()]  # (B, K, H, W, C) uint8: reads only these
+        history = torch.from_numpy(frames).to(self.device).permute(0, 1, 4, 2, 3).contiguous().float().div_(255.0)
         return {"history": history, "action": self.actions[rows], "prev_action": self.prev_actions[rows], "rows": rows}
 
     def sample(self, batch_size: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
