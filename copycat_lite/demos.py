@@ -126,6 +126,34 @@ class Demonstrations:
         first_val = int(np.flatnonzero(self.episode_starts)[self.num_episodes - val_episodes])
         return self.subset(slice(0, first_val)), self.subset(slice(first_val, len(self)))
 
+    def split_transitions(self, val_fraction: float) -> tuple["Demonstrations", "Demonstrations"]:
+        """Split into (train, validation) at a row: the last ``val_fraction`` of the transitions validate.
+
+        For sets with few episodes (HalfCheetah's 1k transitions are one episode). An
+        episode cut by the split continues in the validation part as an episode of its
+        own that starts at the cut (timesteps from 0, ``a_{-1} = 0``, its first frame
+        repeated as history), so no validation history reaches into training frames.
+        """
+        if not 0.0 < val_fraction < 1.0:
+            raise ValueError(f"val_fraction must be between 0 and 1, got {val_fraction}")
+        cut = len(self) - int(round(val_fraction * len(self)))
+        if not 0 < cut < len(self):
+            raise ValueError(f"{len(self)} transitions cannot give both parts a row at val_fraction={val_fraction}")
+        train_part = self.subset(slice(0, cut))
+        rows = slice(cut, len(self))
+        timesteps = self.timesteps[rows].copy()
+        episode = self.episode_index[rows]
+        first = episode == episode[0]
+        timesteps[first] -= timesteps[0]
+        prev = self.prev_actions[rows].copy()
+        prev[0] = 0.0
+        val_part = Demonstrations(
+            frames=self.frames[rows], actions=self.actions[rows], prev_actions=prev, episode_starts=timesteps == 0,
+            timesteps=timesteps, episode_index=episode - episode[0], state={k: v[rows] for k, v in self.state.items()},
+            meta=dict(self.meta),
+        )
+        return train_part, val_part
+
     def subset(self, rows: slice) -> "Demonstrations":
         return Demonstrations(
             frames=self.frames[rows],

@@ -64,6 +64,24 @@ class MujocoSettings:
     demo_seed: int = 0  # demonstration episodes use env seeds demo_seed, demo_seed + 1, ...
     expert_eval_episodes: int = 30  # episodes the expert evaluation in notebook 03 re-runs (a recorded one has >= 20)
     rollout_steps: int = 150  # length of the expert rollout strip/GIF in notebook 03
+    # -- training and evaluating the image policies (notebook 04, experiments.mujoco_image sweep) --
+    history_frames: int = 2  # [o_t, o_{t-1}]: the paper's H = 1 for BCOH
+    feature_dim: int = 300  # each stream's CNN feature (the paper's appendix)
+    iterations: int = 3000
+    batch_size: int = 64
+    learning_rate: float = 1e-3  # Adam; the paper's table says 0.1, see copycat_lite/experiments/mujoco_image.py
+    weight_decay: float = 0.0
+    eval_every: int = 250  # iterations between validations (LR plateau decay and early stopping read them)
+    lr_patience: int = 2  # validations without improvement before the LR is multiplied by 0.1
+    early_stop_patience: int = 4  # validations without improvement before training stops
+    shift_pad: int = 4  # random-shift augmentation of training frames, pixels (0: none)
+    val_fraction: float = 0.1  # the last 10% of each task's transitions validate
+    eval_episodes: int = 10  # closed-loop episodes per trained policy
+    seeds: tuple[int, ...] = (0, 1, 2)
+    workers: int = 2  # runs at once in the sweep, one process and one CPU core each
+    dagger_rounds: int = 4
+    dagger_queries: int = 1000  # the paper's expert-query budget on MuJoCo
+    dagger_round_iterations: int = 1000  # training iterations after each DAgger round (continuing from the weights)
 
     def transitions(self, task: str) -> int:
         if task not in self.demo_transitions:
@@ -103,6 +121,15 @@ PRESETS: dict[str, Preset] = {
             demo_transitions={task: 120 for task in ALL_TASKS},
             expert_eval_episodes=2,
             rollout_steps=24,
+            feature_dim=32,
+            iterations=20,
+            batch_size=16,
+            eval_every=10,
+            eval_episodes=2,
+            seeds=(0,),
+            dagger_rounds=2,
+            dagger_queries=40,
+            dagger_round_iterations=10,
         ),
     ),
     "lite": Preset(
@@ -126,7 +153,12 @@ PRESETS: dict[str, Preset] = {
             seeds=(0, 1, 2, 3, 4),
         ),
         # the main three tasks; Ant, Reacher and Humanoid join once their experts are trained
-        mujoco=MujocoSettings(name="paper", image_size=128, expert_eval_episodes=20),
+        # the paper's Table 9: 120k iterations, batch 128, Adam with weight decay 0.03, LR decay after 40k
+        # stale iterations (here: 40 validations of 1000); Adam at 2e-4 (its CARLA value) instead of 0.1
+        mujoco=MujocoSettings(name="paper", image_size=128, expert_eval_episodes=20, iterations=120_000,
+                              batch_size=128, learning_rate=2e-4, weight_decay=0.03, eval_every=1000,
+                              lr_patience=40, early_stop_patience=80, eval_episodes=50, seeds=(0, 1, 2, 3, 4),
+                              dagger_round_iterations=20_000),
     ),
 }
 

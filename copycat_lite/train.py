@@ -1,17 +1,28 @@
-"""One training loop for every method: Adam, plateau LR decay, early stopping, seeds, progress bar."""
+"""One training loop for every method: Adam, plateau LR decay, early stopping, seeds, progress bar.
+
+With ``checkpoint_path`` a run is resumable: the whole training state (weights,
+optimiser, LR schedule, best weights so far, logs, and the random generators) is
+saved at every validation and when the run is interrupted, and a later call with
+the same path continues from it instead of starting again.
+"""
 
 from __future__ import annotations
 
 import copy
+import os
 import time
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
 
 import numpy as np
 import torch
 from tqdm.auto import tqdm
 
+from .augment import Augmentation
 from .demos import HistoryBatches
 from .methods.base import Method
+
+CHECKPOINT_VERSION = 1
 
 
 @dataclass
@@ -45,6 +56,17 @@ def validation_losses(method: Method, batches: HistoryBatches, batch_size: int =
     return {k: v / count for k, v in totals.items()}
 
 
+class CheckpointError(ValueError):
+    """A checkpoint that does not belong to this run (another method, or different settings)."""
+
+
+def _save_checkpoint(path: Path, state: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save(state, tmp)
+    os.replace(tmp, path)  # atomic: a crash while saving leaves the previous checkpoint intact
+
+
 def train(
     method: Method,
     train_batches: HistoryBatches,
@@ -59,6 +81,9 @@ def train(
     lr_factor: float = 0.1,
     min_lr: float = 1e-6,
     early_stop_patience: int = 4,
+    weight_decay: float = 0.0,
+    augment: Augmentation | None = None,
+    checkpoint_path: Path | None = None,
     progress: bool = True,
     desc: str | None = None,
 ) -> TrainResult:
@@ -67,40 +92,91 @@ def train(
     Every ``eval_every`` iterations the validation loss is computed; the learning
     rate is multiplied by ``lr_factor`` after ``lr_patience`` validations without
     improvement (torch's ``ReduceLROnPlateau``), and training stops early after
-    ``early_stop_patience`` validations without improvement.
+    ``early_stop_patience`` validations without improvement. ``augment(history,
+    generator)`` transforms training histories (never validation ones).
+
+    ``checkpoint_path``: where the training state is kept. If a checkpoint is there,
+    training continues from it (a finished one just restores the result); it must
+    come from the same method and settings, else :class:`CheckpointError`. The file
+    stays after training ends: the caller deletes it once the run's result is safe.
     """
     if iterations < 1 or batch_size < 1 or eval_every < 1:
         raise ValueError("iterations, batch_size and eval_every must be positive")
-    optimizer = method.configure_optimizer(learning_rate)
+    optimizer = method.configure_optimizer(learning_rate, weight_decay)
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
         optimizer, mode="min", factor=lr_factor, patience=lr_patience, min_lr=min_lr
     )
+    settings = {"method": method.name, "iterations": iterations, "batch_size": batch_size,
+                "learning_rate": learning_rate, "eval_every": eval_every, "lr_patience": lr_patience,
+                "lr_factor": lr_factor, "early_stop_patience": early_stop_patience, "weight_decay": weight_decay,
+                "augment": augment is not None, "train_rows": len(train_batches), "val_rows": len(val_batches)}
     best = (float("inf"), 0, copy.deepcopy(method.state_dict()))
-    stale = 0
+    stale, finished, wall_before = 0, False, 0.0
     result = TrainResult(0, 0.0, float("inf"), 0)
+    checkpoint_path = Path(checkpoint_path) if checkpoint_path is not None else None
+    if checkpoint_path is not None and checkpoint_path.exists():
+        state = torch.load(checkpoint_path, weights_only=False)
+        if state.get("version") != CHECKPOINT_VERSION or state.get("settings") != settings:
+            raise CheckpointError(
+                f"{checkpoint_path} was saved by another run ({state.get('settings')}), not this one ({settings}). "
+                "Delete it to start this run afresh, or pass the settings it was made with."
+            )
+        method.load_state_dict(state["model"])
+        optimizer.load_state_dict(state["optimizer"])
+        scheduler.load_state_dict(state["scheduler"])
+        best, stale, finished = (state["best_loss"], state["best_iteration"], state["best_model"]), state["stale"], state["finished"]
+        generator.set_state(state["generator"])
+        torch.set_rng_state(state["torch_rng"])
+        result = TrainResult(**state["result"])
+        wall_before = result.wall_s
+
+    def checkpoint(done: bool) -> None:
+        if checkpoint_path is not None:
+            result.wall_s = wall_before + time.perf_counter() - start
+            _save_checkpoint(checkpoint_path, {
+                "version": CHECKPOINT_VERSION, "settings": settings, "model": method.state_dict(),
+                "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
+                "best_loss": best[0], "best_iteration": best[1], "best_model": best[2], "stale": stale,
+                "finished": done, "generator": generator.get_state(), "torch_rng": torch.get_rng_state(),
+                "result": asdict(result),
+            })
+
     start = time.perf_counter()
     method.train()
-    bar = tqdm(range(1, iterations + 1), desc=desc or f"training {method.name}", disable=not progress, leave=False)
-    for iteration in bar:
-        logs = method.train_step(train_batches.sample(batch_size, generator), optimizer)
-        result.iterations = iteration
-        if iteration % 25 == 0:
-            result.train_log.append({"iteration": iteration, **logs})
-        if iteration % eval_every == 0 or iteration == iterations:
-            val = validation_losses(method, val_batches)
-            result.val_log.append({"iteration": iteration, "lr": optimizer.param_groups[0]["lr"], **val})
-            scheduler.step(val["loss"])
-            if val["loss"] < best[0]:
-                best, stale = (val["loss"], iteration, copy.deepcopy(method.state_dict())), 0
-            else:
-                stale += 1
-            bar.set_postfix(val_loss=f"{val['loss']:.4f}", lr=f"{optimizer.param_groups[0]['lr']:.0e}")
-            if stale >= early_stop_patience:
-                break
+    first = result.iterations + 1
+    bar = tqdm(range(first, iterations + 1), desc=desc or f"training {method.name}",
+               disable=not progress or finished, leave=False)
+    try:
+        for iteration in ([] if finished else bar):
+            batch = train_batches.sample(batch_size, generator)
+            if augment is not None:
+                batch = {**batch, "history": augment(batch["history"], generator)}
+            logs = method.train_step(batch, optimizer)
+            result.iterations = iteration
+            if iteration % 25 == 0:
+                result.train_log.append({"iteration": iteration, **logs})
+            if iteration % eval_every == 0 or iteration == iterations:
+                val = validation_losses(method, val_batches)
+                result.val_log.append({"iteration": iteration, "lr": optimizer.param_groups[0]["lr"], **val})
+                scheduler.step(val["loss"])
+                if val["loss"] < best[0]:
+                    best, stale = (val["loss"], iteration, copy.deepcopy(method.state_dict())), 0
+                else:
+                    stale += 1
+                bar.set_postfix(val_loss=f"{val['loss']:.4f}", lr=f"{optimizer.param_groups[0]['lr']:.0e}")
+                if stale >= early_stop_patience:
+                    break
+                checkpoint(done=False)
+    except BaseException:  # interrupted (Ctrl-C, a killed notebook cell): keep every finished iteration
+        checkpoint(done=False)
+        raise
+    finally:
+        bar.close()
+    result.wall_s = wall_before + time.perf_counter() - start
+    result.best_val_loss, result.best_iteration = best[0], best[1]
+    checkpoint(done=True)
     method.load_state_dict(best[2])
     method.eval()
-    result.wall_s = time.perf_counter() - start
-    result.best_val_loss, result.best_iteration = best[0], best[1]
     return result
 
 

@@ -84,6 +84,20 @@ def test_batches_shapes_and_split(demos):
     assert torch.equal(batch["history"][:, 0], expected)
 
 
+def test_split_by_transitions_cuts_an_episode_into_a_validation_episode_of_its_own(demos):
+    train, val = demos.split_transitions(0.25)
+    assert len(train) + len(val) == len(demos) and len(val) == round(0.25 * len(demos))
+    cut = len(train)
+    assert demos.timesteps[cut] > 0  # the cut falls inside an episode here
+    assert val.timesteps[0] == 0 and val.episode_starts[0] and np.all(val.prev_actions[0] == 0)
+    assert np.array_equal(val.frames, demos.frames[cut:]) and np.array_equal(val.actions, demos.actions[cut:])
+    # no validation history reaches back across the cut
+    assert val.history_indices(3).min() >= 0
+    assert np.all(val.history_indices(3)[0] == 0)
+    with pytest.raises(ValueError, match="between 0 and 1"):
+        demos.split_transitions(1.0)
+
+
 # -- the memory-mapped folder form and the Table 1 bins ----------------------------------------
 
 

@@ -5,9 +5,13 @@ collected once into the git-ignored cache (a ``.demos`` folder keyed by a hash o
 everything that shapes it: task, image size, transitions, seed, expert files,
 renderer) and reused afterwards. Taught in ``notebooks/03_mujoco_image.ipynb``.
 
-Command line (collect every task of a preset, e.g. before opening notebook 03)::
+Command line::
 
-    COPYCAT_PRESET=lite python -m copycat_lite.experiments.mujoco_image collect
+    COPYCAT_PRESET=lite python -m copycat_lite.experiments.mujoco_image collect   # demonstrations (notebook 03)
+    python -m copycat_lite.experiments.mujoco_image sweep --preset lite            # every method (notebook 04)
+    python -m copycat_lite.experiments.mujoco_image table --preset lite            # Table 3 beside the paper
+
+Training and evaluation live in :mod:`copycat_lite.experiments.mujoco_runs`.
 """
 
 from __future__ import annotations
@@ -136,18 +140,50 @@ def folder_megabytes(path: Path) -> float:
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m copycat_lite.experiments.mujoco_image",
-                                     description="Collect (or reuse) MuJoCo-Image expert demonstrations for a preset.")
+                                     description="MuJoCo-Image: collect demonstrations, train every method, show Table 3.")
     sub = parser.add_subparsers(dest="cmd", required=True)
     collect = sub.add_parser("collect", help="collect the preset's demonstrations into the cache")
     collect.add_argument("tasks", nargs="*", help="tasks (default: the preset's)")
     collect.add_argument("--preset", default=None, help="smoke, lite or paper (default: $COPYCAT_PRESET, else lite)")
+    sweep = sub.add_parser("sweep", help="train and evaluate a grid of methods x tasks x seeds; one record per run, "
+                                         "runs with a record are skipped, an interrupted run resumes")
+    sweep.add_argument("--preset", default=None, help="smoke, lite or paper (default: $COPYCAT_PRESET, else lite)")
+    sweep.add_argument("--methods", nargs="+", default=None, help="methods (default: all seven)")
+    sweep.add_argument("--tasks", nargs="+", default=None, help="tasks (default: the preset's)")
+    sweep.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: the preset's)")
+    sweep.add_argument("--workers", type=int, default=None, help="runs at once, one core each (default: the preset's)")
+    table = sub.add_parser("table", help="print the recorded Table 3 (mean ± std over seeds) beside the paper's")
+    table.add_argument("--preset", default=None, help="smoke, lite or paper (default: $COPYCAT_PRESET, else lite)")
+    table.add_argument("--tasks", nargs="+", default=None, help="tasks (default: the preset's)")
     args = parser.parse_args(argv)
-    settings = mujoco_settings(args.preset)
-    for task in args.tasks or settings.tasks:
-        demos = mujoco_demonstrations(task, settings)
-        rewards = demos.rewards
-        print(f"  {task}: {len(demos)} transitions, {demos.num_episodes} episodes, frames {demos.frames.shape[1:]}, "
-              f"mean reward per step {float(np.mean(rewards)):.2f}", flush=True)
+    if args.cmd == "collect":
+        settings = mujoco_settings(args.preset)
+        for task in args.tasks or settings.tasks:
+            demos = mujoco_demonstrations(task, settings)
+            rewards = demos.rewards
+            print(f"  {task}: {len(demos)} transitions, {demos.num_episodes} episodes, frames {demos.frames.shape[1:]}, "
+                  f"mean reward per step {float(np.mean(rewards)):.2f}", flush=True)
+        return 0
+    from . import mujoco_runs  # training pulls in torch and every method: only when asked for
+
+    if args.cmd == "sweep":
+        import torch
+
+        torch.set_num_threads(1)
+        t0 = time.perf_counter()
+        written = mujoco_runs.sweep(args.preset, methods=tuple(args.methods or mujoco_runs.MUJOCO_METHODS),
+                                    tasks=args.tasks, seeds=args.seeds, workers=args.workers)
+        print(f"{len(written)} records written in {time.perf_counter() - t0:.0f} s")
+        for path in written:
+            print(f"  {path}")
+        return 0
+    rows = mujoco_runs.reward_table(args.preset, tasks=args.tasks)
+    if not any(r["seeds"] for r in rows):
+        name = mujoco_settings(args.preset).name
+        print(f"no {name} MuJoCo-Image records under data/results/{name}/: run the sweep first")
+        return 1
+    print("Average return, mean ± std over seeds (ours: data/results; paper: Table 3, 5 seeds). DAgger is an oracle.")
+    print(mujoco_runs.format_reward_table(rows))
     return 0
 
 

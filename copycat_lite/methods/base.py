@@ -50,8 +50,9 @@ class Method(nn.Module):
     def features(self, history: torch.Tensor) -> torch.Tensor:
         raise NotImplementedError
 
-    def configure_optimizer(self, learning_rate: float) -> torch.optim.Optimizer:
-        return torch.optim.Adam(self.parameters(), lr=learning_rate)
+    def configure_optimizer(self, learning_rate: float, weight_decay: float = 0.0) -> torch.optim.Optimizer:
+        """Adam over every parameter (``weight_decay``: Adam's L2 penalty, as the paper's table lists it)."""
+        return torch.optim.Adam(self.parameters(), lr=learning_rate, weight_decay=weight_decay)
 
     def train_step(self, batch: dict[str, torch.Tensor], optimizer: torch.optim.Optimizer) -> dict[str, float]:
         optimizer.zero_grad(set_to_none=True)

@@ -79,11 +79,11 @@ class FightingCopycatAgents(Method):
     def adversary_mse(self, embedding: torch.Tensor, action: torch.Tensor, prev_action: torch.Tensor) -> torch.Tensor:
         return mse(self.adversary(torch.cat([embedding, action], dim=1)), prev_action)
 
-    def configure_optimizer(self, learning_rate: float) -> torch.optim.Optimizer:
+    def configure_optimizer(self, learning_rate: float, weight_decay: float = 0.0) -> torch.optim.Optimizer:
         return torch.optim.Adam([
             {"params": list(self.adversary.parameters()), "name": "adversary"},
             {"params": self.policy_parameters(), "name": "encoder and head"},
-        ], lr=learning_rate)
+        ], lr=learning_rate, weight_decay=weight_decay)
 
     def loss(self, batch):
         embedding = self.features(batch["history"])

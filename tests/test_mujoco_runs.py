@@ -1,0 +1,81 @@
+"""MuJoCo-Image training runs at smoke size: evaluation sees what training saw; the sweep records and resumes."""
+
+import json
+
+import numpy as np
+import pytest
+import torch
+
+from copycat_lite.demos import HistoryBatches
+from copycat_lite.experiments import mujoco_image, mujoco_runs
+from copycat_lite.presets import UnknownPresetError, get_preset
+from copycat_lite.records import record_path
+
+TASK = "Hopper-v5"
+
+
+@pytest.fixture
+def smoke(tmp_cache):
+    return get_preset("smoke").mujoco
+
+
+def test_evaluation_renders_exactly_the_demonstration_frames(smoke):
+    demos = mujoco_image.mujoco_demonstrations(TASK, smoke, progress=False, verbose=False)
+    env = mujoco_runs.make_image_env(TASK, smoke)
+    frame, _ = env.reset(seed=smoke.demo_seed)
+    assert np.array_equal(frame, demos.frames[0])
+    for t in range(10):  # the expert's recorded actions replayed give the recorded frames, byte for byte
+        frame, *_ = env.step(demos.actions[t])
+        assert np.array_equal(frame, demos.frames[t + 1]), f"frame {t + 1} differs"
+    env.close()
+
+
+def test_the_first_history_in_evaluation_is_the_first_history_in_training(smoke):
+    demos = mujoco_image.mujoco_demonstrations(TASK, smoke, progress=False, verbose=False)
+    seen = []
+
+    def policy(history):
+        seen.append(history.clone())
+        return np.zeros((len(history), 3), np.float32)
+
+    env = mujoco_runs.make_image_env(TASK, smoke)
+    # evaluate on the demonstrations' first seed so the two first frames are the same state
+    from copycat_lite.evaluate import rollout_policy
+    rollout_policy(policy, lambda: env, seeds=[smoke.demo_seed], history_frames=smoke.history_frames, progress=False)
+    first = HistoryBatches(demos, smoke.history_frames).batch(torch.tensor([0]))["history"]
+    assert seen[0].shape == first.shape
+    assert torch.equal(seen[0], first)  # o_{-1} = o_0, same frame order, same scaling to [0, 1]
+
+
+def test_sweep_records_every_run_and_skips_recorded_ones(smoke, tmp_path):
+    methods = ("BCSO", "OURS", "DAgger")
+    written = mujoco_runs.sweep("smoke", methods=methods, tasks=[TASK], seeds=[0], workers=1,
+                                results_root=tmp_path, progress=False, command="test")
+    assert len(written) == 3
+    for method in methods:
+        record = json.loads(record_path("smoke", TASK, method, 0, tmp_path).read_text())
+        m = record["metrics"]
+        assert m["eval_episodes"] == smoke.eval_episodes == len(m["episode_returns"])
+        assert np.isclose(m["mean_return"], np.mean(m["episode_returns"]), atol=0.01)
+        assert record["provenance"]["command"] == "test"
+    dagger = json.loads(record_path("smoke", TASK, "DAgger", 0, tmp_path).read_text())["metrics"]
+    assert dagger["expert_queries"] == smoke.dagger_queries and dagger["dagger_rounds"] == smoke.dagger_rounds
+    # checkpoints are dropped once the records are safe
+    assert not list((mujoco_runs.cache_dir() / "checkpoints").rglob("*.ckpt"))
+    before = {m: record_path("smoke", TASK, m, 0, tmp_path).read_bytes() for m in methods}
+    assert mujoco_runs.sweep("smoke", methods=methods, tasks=[TASK], seeds=[0], workers=1, results_root=tmp_path,
+                             progress=False) == []
+    assert before == {m: record_path("smoke", TASK, m, 0, tmp_path).read_bytes() for m in methods}
+    rows = mujoco_runs.reward_table("smoke", tasks=[TASK], root=tmp_path)
+    by_method = {r["method"]: r for r in rows}
+    assert by_method["BCSO"]["seeds"] == 1 and by_method["HD"]["seeds"] == 0
+    assert by_method["OURS"]["paper_mean"] == 894  # read from data/paper/tables.json
+    text = mujoco_runs.format_reward_table(rows)
+    assert "DAgger (oracle)" in text and "n/a" in text
+
+
+def test_bad_grid_names_give_one_clear_error(smoke, tmp_path):
+    with pytest.raises(ValueError, match="Known methods"):
+        mujoco_runs.sweep("smoke", methods=("BCXX",), tasks=[TASK], results_root=tmp_path, progress=False)
+    with pytest.raises(UnknownPresetError, match="Valid presets"):
+        mujoco_runs.sweep("huge", tasks=[TASK], results_root=tmp_path, progress=False)

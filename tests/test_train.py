@@ -1,0 +1,129 @@
+"""The training loop: resumable from a checkpoint, augmentation on training batches only."""
+
+import numpy as np
+import pytest
+import torch
+
+from copycat_lite.augment import random_shift, shift_augmentation
+from copycat_lite.demos import HistoryBatches
+from copycat_lite.methods import make_method
+from copycat_lite.seeding import seed_everything
+from copycat_lite.train import CheckpointError, train
+
+from test_baselines import synthetic_demos
+
+SIZES = dict(history_frames=2, action_dim=2, image_size=16, feature_dim=8)
+SETTINGS = dict(iterations=40, batch_size=8, learning_rate=1e-2, eval_every=10, early_stop_patience=100)
+
+
+class Interrupted(Exception):
+    pass
+
+
+class CountingBatches(HistoryBatches):
+    """Counts the batches served; raises before serving batch number ``fail_at`` (1-based)."""
+
+    def __init__(self, *args, fail_at=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.served, self.fail_at = 0, fail_at
+
+    def sample(self, batch_size, generator):
+        if self.fail_at is not None and self.served + 1 == self.fail_at:
+            raise Interrupted
+        self.served += 1
+        return super().sample(batch_size, generator)
+
+
+def fresh(name="HD", seed=0):
+    generator = seed_everything(seed)
+    return make_method(name, **SIZES), generator
+
+
+@pytest.mark.parametrize("name", ["HD", "OURS"])  # HD also draws from torch's global generator
+def test_an_interrupted_run_resumes_where_it_stopped_and_ends_as_an_uninterrupted_one(tmp_path, name):
+    demos = synthetic_demos((30, 20))
+    train_b, val_b = HistoryBatches(demos, 2), HistoryBatches(demos, 2)
+    augment = shift_augmentation(2)
+
+    method, generator = fresh(name)
+    straight = train(method, CountingBatches(demos, 2), val_b, generator=generator, progress=False, augment=augment,
+                     **SETTINGS)
+    expected = {k: v.clone() for k, v in method.state_dict().items()}
+
+    path = tmp_path / "run.ckpt"
+    method, generator = fresh(name)
+    interrupted = CountingBatches(demos, 2, fail_at=24)  # in the middle of a validation interval
+    with pytest.raises(Interrupted):
+        train(method, interrupted, val_b, generator=generator, progress=False, augment=augment,
+              checkpoint_path=path, **SETTINGS)
+    assert interrupted.served == 23 and path.exists()
+
+    method, generator = fresh(name, seed=123)  # a new process: other initial weights and generator state
+    resumed_batches = CountingBatches(demos, 2)
+    resumed = train(method, resumed_batches, val_b, generator=generator, progress=False, augment=augment,
+                    checkpoint_path=path, **SETTINGS)
+    assert resumed_batches.served == SETTINGS["iterations"] - 23  # nothing repeated, nothing lost
+    assert all(torch.equal(expected[k], v) for k, v in method.state_dict().items())
+    assert resumed.best_iteration == straight.best_iteration and resumed.iterations == straight.iterations
+    assert resumed.val_log == straight.val_log
+    assert [r["iteration"] for r in resumed.train_log] == [r["iteration"] for r in straight.train_log]
+    del train_b
+
+
+def test_a_finished_checkpoint_restores_the_result_without_training(tmp_path):
+    demos = synthetic_demos((30, 20))
+    path = tmp_path / "run.ckpt"
+    method, generator = fresh("BCOH")
+    first = train(method, HistoryBatches(demos, 2), HistoryBatches(demos, 2), generator=generator, progress=False,
+                  checkpoint_path=path, **SETTINGS)
+    weights = {k: v.clone() for k, v in method.state_dict().items()}
+    method, generator = fresh("BCOH", seed=5)
+    batches = CountingBatches(demos, 2)
+    again = train(method, batches, HistoryBatches(demos, 2), generator=generator, progress=False,
+                  checkpoint_path=path, **SETTINGS)
+    assert batches.served == 0
+    assert again.best_val_loss == first.best_val_loss
+    assert all(torch.equal(weights[k], v) for k, v in method.state_dict().items())
+
+
+def test_a_checkpoint_of_another_run_is_refused_and_kept(tmp_path):
+    demos = synthetic_demos((30, 20))
+    path = tmp_path / "run.ckpt"
+    method, generator = fresh("BCOH")
+    train(method, HistoryBatches(demos, 2), HistoryBatches(demos, 2), generator=generator, progress=False,
+          checkpoint_path=path, **SETTINGS)
+    saved = path.read_bytes()
+    method, generator = fresh("BCOH")
+    with pytest.raises(CheckpointError, match="Delete it"):
+        train(method, HistoryBatches(demos, 2), HistoryBatches(demos, 2), generator=generator, progress=False,
+              checkpoint_path=path, **{**SETTINGS, "learning_rate": 1e-3})
+    assert path.read_bytes() == saved
+
+
+def test_random_shift_moves_every_frame_of_a_history_by_the_same_offset():
+    g = torch.Generator().manual_seed(0)
+    history = torch.rand(16, 3, 3, 12, 12, generator=g)
+    history[:, 1] = history[:, 0]  # two identical frames must stay identical
+    shifted = random_shift(history, 3, torch.Generator().manual_seed(1))
+    assert shifted.shape == history.shape
+    assert torch.equal(shifted[:, 0], shifted[:, 1])
+    # interior pixels are the input's, moved by an offset in [-3, 3]^2, the same for all frames
+    for i in range(16):
+        found = [(dy, dx) for dy in range(-3, 4) for dx in range(-3, 4)
+                 if torch.equal(shifted[i, :, :, 3:9, 3:9], history[i, :, :, 3 + dy : 9 + dy, 3 + dx : 9 + dx])]
+        assert found, f"sample {i} is not a shift of its input"
+    assert not torch.equal(shifted, history)  # some sample moved
+    assert torch.equal(random_shift(history, 0, g), history)
+    assert shift_augmentation(0) is None
+
+
+def test_random_shift_is_reproducible_and_refuses_bad_input():
+    history = torch.rand(4, 2, 3, 8, 8)
+    a = random_shift(history, 2, torch.Generator().manual_seed(7))
+    b = random_shift(history, 2, torch.Generator().manual_seed(7))
+    assert torch.equal(a, b)
+    with pytest.raises(ValueError, match="B, K, C, H, W"):
+        random_shift(history[0], 2, torch.Generator())
+    with pytest.raises(ValueError, match="non-negative"):
+        random_shift(history, -1, torch.Generator())
+    assert np.isfinite(a.numpy()).all()
