@@ -79,3 +79,14 @@ def test_bad_grid_names_give_one_clear_error(smoke, tmp_path):
         mujoco_runs.sweep("smoke", methods=("BCXX",), tasks=[TASK], results_root=tmp_path, progress=False)
     with pytest.raises(UnknownPresetError, match="Valid presets"):
         mujoco_runs.sweep("huge", tasks=[TASK], results_root=tmp_path, progress=False)
+
+
+def test_the_sweep_keeps_trained_weights_for_the_analyses(smoke, tmp_path):
+    mujoco_runs.sweep("smoke", methods=("OURS",), tasks=[TASK], seeds=[0], workers=1, results_root=tmp_path,
+                      progress=False)
+    model = mujoco_runs.load_trained("smoke", TASK, "OURS", 0)
+    assert model.name == "OURS" and not model.training
+    history = torch.rand(2, smoke.history_frames, 3, smoke.image_size, smoke.image_size)
+    assert model(history).shape == (2, 3)
+    with pytest.raises(FileNotFoundError, match="sweep"):
+        mujoco_runs.load_trained("smoke", TASK, "BCOH", 0)

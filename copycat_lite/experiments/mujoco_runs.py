@@ -94,6 +94,40 @@ def checkpoint_path(preset: str, task: str, method: str, seed: int) -> Path:
     return cache_dir() / "checkpoints" / preset / task / method / f"seed{seed}.ckpt"
 
 
+def model_path(preset: str, task: str, method: str, seed: int) -> Path:
+    """Where the sweep keeps a run's trained weights for the analyses (git-ignored cache, not committed)."""
+    return cache_dir() / "models" / preset / task / method / f"seed{seed}.pt"
+
+
+def save_trained(model: Method, preset: str, task: str, seed: int, settings: MujocoSettings) -> Path:
+    path = model_path(preset, task, model.name, seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save({"method": model.name, "task": task, "seed": seed, "action_dim": model.action_dim,
+                "settings": asdict(settings),
+                "state_dict": model.state_dict()}, tmp)
+    tmp.replace(path)
+    return path
+
+
+def load_trained(preset: str, task: str, method: str, seed: int) -> Method:
+    """A model the sweep trained (from the cache), in eval mode; a clear error if it was never trained here."""
+    path = model_path(preset, task, method, seed)
+    if not path.exists():
+        raise FileNotFoundError(
+            f"no trained {method} for {task} seed {seed} ({preset}) at {path}: the sweep keeps the weights of the "
+            f"runs it trains on this machine. Train it with: python -m copycat_lite.experiments.mujoco_image sweep "
+            f"--preset {preset} --tasks {task} --methods {method} --seeds {seed} (delete its record first if one "
+            f"exists, or train it live with copycat_lite.experiments.mujoco_runs.train_mujoco_method)"
+        )
+    saved = torch.load(path, weights_only=False)
+    settings = MujocoSettings(**{**saved["settings"], "seeds": tuple(saved["settings"]["seeds"]),
+                                 "tasks": tuple(saved["settings"]["tasks"])})
+    model = build_mujoco_method(method, settings, saved["action_dim"])
+    model.load_state_dict(saved["state_dict"])
+    return model.eval()
+
+
 def _fit(method: Method, train_demos: Demonstrations, val_batches: HistoryBatches, settings: MujocoSettings,
          generator: torch.Generator, iterations: int, checkpoint: Path | None, progress: bool, desc: str) -> TrainResult:
     batches = HistoryBatches(train_demos, settings.history_frames)
@@ -198,6 +232,7 @@ def _run_job(job: tuple[str, str, int, str, MujocoSettings, str, Path | None, bo
     run = run_one(name, task, seed, settings, checkpoint=checkpoint, progress=False)
     if not write:
         return None
+    save_trained(run.model, preset, task, seed, settings)
     path = write_record(world=task_world(task), method=name, preset=preset, seed=seed, metrics=run.metrics,
                         config={"mujoco": asdict(settings), "eval_seed": EVAL_SEED}, command=command,
                         started=started, wall_s=time.perf_counter() - t0, root=results_root)
