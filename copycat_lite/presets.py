@@ -61,6 +61,7 @@ class MujocoSettings:
     demo_transitions: dict[str, int] = field(default_factory=lambda: dict(PAPER_DEMO_TRANSITIONS))
     tasks: tuple[str, ...] = MAIN_TASKS  # the tasks a preset's notebooks and commands use
     deterministic_expert: bool = True  # the expert's mean action (no sampling) labels the demonstrations
+    stochastic_driver: bool = False  # the expert drives with sampled actions (labels stay its mean): DART-style noise
     demo_seed: int = 0  # demonstration episodes use env seeds demo_seed, demo_seed + 1, ...
     expert_eval_episodes: int = 30  # episodes the expert evaluation in notebook 03 re-runs (a recorded one has >= 20)
     rollout_steps: int = 150  # length of the expert rollout strip/GIF in notebook 03
@@ -74,7 +75,7 @@ class MujocoSettings:
     eval_every: int = 250  # iterations between validations (LR plateau decay and early stopping read them)
     lr_patience: int = 2  # validations without improvement before the LR is multiplied by 0.1
     early_stop_patience: int = 4  # validations without improvement before training stops
-    shift_pad: int = 4  # random-shift augmentation of training frames, pixels (0: none)
+    shift_pad: int = 0  # random-shift augmentation of training frames, pixels (0: none; 4 measured harmful at 64 px)
     val_fraction: float = 0.1  # the last 10% of each task's transitions validate
     eval_episodes: int = 10  # closed-loop episodes per trained policy
     seeds: tuple[int, ...] = (0, 1, 2)

@@ -142,7 +142,8 @@ def test_collected_fields(collected):
     assert starts[0] == 0 and np.all(demos.prev_actions[starts] == 0)
     inside = np.setdiff1d(np.arange(1, len(demos)), starts)
     assert np.array_equal(demos.prev_actions[inside], demos.actions[inside - 1])
-    assert set(demos.state) == {"state", "qpos", "qvel", "reward"}
+    assert set(demos.state) == {"state", "qpos", "qvel", "reward", "executed_action"}
+    assert np.array_equal(demos.state["executed_action"], demos.actions)  # a deterministic driver executes its labels
     assert demos.rewards.shape == (60,) and demos.state["state"].shape == (60, 11)
     assert demos.meta["task"] == "Hopper-v5" and sum(demos.meta["collection"]["episode_lengths"]) == 60
     # The frame in each row is the rendering of that row's state.
@@ -252,3 +253,33 @@ def test_second_run_reuses_the_cache_and_says_so(tmp_cache, monkeypatch, capsys)
 def test_demonstrations_validate_memmaps_like_arrays(collected):
     _, demos = collected
     assert isinstance(demos.subset(slice(0, 10)), Demonstrations)
+
+
+class NoisyExpert(LinearExpert):
+    """Its sampled actions are its mean action plus noise, as a Gaussian policy's are."""
+
+    def act(self, state, deterministic=True):
+        mean = super().act(state)
+        if deterministic:
+            return mean
+        return np.clip(mean + np.random.default_rng(self.calls).normal(0, 0.3, mean.shape), -1, 1).astype(np.float32)
+
+
+def test_a_stochastic_driver_labels_every_row_with_the_mean_action(tmp_path):
+    settings = replace(small_settings(60), stochastic_driver=True)
+    expert = NoisyExpert("Hopper-v5")
+    demos = experiment.collect_mujoco_demonstrations("Hopper-v5", settings, expert, tmp_path / "noisy.demos",
+                                                     progress=False)
+    labels = np.stack([LinearExpert("Hopper-v5").act(s) for s in demos.state["state"]])
+    assert np.allclose(demos.actions, labels)  # labels: the expert's mean action in the state visited
+    executed = demos.state["executed_action"]
+    assert executed.shape == demos.actions.shape and not np.allclose(executed, demos.actions)
+    # the frames follow the executed actions: replaying them gives the recorded frames
+    env = MujocoImageEnv("Hopper-v5", image_size=settings.image_size)
+    frame, _ = env.reset(seed=settings.demo_seed)
+    for t in range(5):
+        frame, *_ = env.step(executed[t])
+        assert np.array_equal(frame, demos.frames[t + 1])
+    env.close()
+    plain = experiment.demo_config("Hopper-v5", small_settings(60), expert)
+    assert experiment.config_hash(experiment.demo_config("Hopper-v5", settings, expert)) != experiment.config_hash(plain)

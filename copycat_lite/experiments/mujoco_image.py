@@ -37,7 +37,7 @@ from ..paths import cache_dir
 from ..worlds.mujoco_image import RENDERER_VERSION, MujocoImageEnv
 
 WORLD = "mujoco_image"
-STATE_KEYS = ("state", "qpos", "qvel", "reward")  # hidden per-row side information (never an image policy's input)
+STATE_KEYS = ("state", "qpos", "qvel", "reward", "executed_action")  # hidden per-row side information (never an image policy's input)
 
 
 def demo_config(task: str, settings: MujocoSettings, expert: Expert) -> dict:
@@ -49,6 +49,7 @@ def demo_config(task: str, settings: MujocoSettings, expert: Expert) -> dict:
         "transitions": settings.transitions(task),
         "seed": settings.demo_seed,
         "deterministic_expert": settings.deterministic_expert,
+        "stochastic_driver": settings.stochastic_driver,
         "expert_sha256": expert.info["files"]["model"]["sha256"],
         "renderer_version": RENDERER_VERSION,
         "format_version": FORMAT_VERSION,
@@ -68,6 +69,13 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
     where the budget ends (as the paper counts samples, not episodes). Each row
     holds the frame o_t the expert's state s_t was rendered to, the expert's a_t
     (clipped to the action bounds), and s_t, qpos, qvel and the reward r_t.
+
+    With ``settings.stochastic_driver`` the expert *drives* with actions sampled from
+    its own Gaussian policy while every row is *labelled* with its mean action (the
+    ``executed_action`` is kept beside it). The demonstrations then visit states a
+    little off the expert's ideal path, each labelled with the expert's correction:
+    DART-style noise injection (Laskey et al. 2017), as the CARLA100 data the paper
+    uses injects noise, with the expert's own exploration noise as the level.
     """
     n = settings.transitions(task)
     config = demo_config(task, settings, expert)
@@ -81,6 +89,11 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
     meta = {"world": WORLD, "task": task, "config": config, "config_hash": config_hash(config)}
     started = time.perf_counter()
     episode_returns, episode_lengths, outcomes = [], [], {"terminated": 0, "truncated": 0, "cut_by_budget": 0}
+    state_specs["executed_action"] = (env.action_space.shape, "<f4")
+    if settings.stochastic_driver:
+        import torch  # sb3 samples the expert's actions from torch's global generator
+
+        torch.manual_seed(settings.demo_seed)
     with DemonstrationWriter(path, n, env.observation_space.shape, env.action_space.shape[0], state_specs, meta) as writer:
         episode, bar = 0, tqdm(total=n, desc=f"collecting {task} demonstrations", disable=not progress)
         while writer.rows < n:
@@ -88,8 +101,10 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
             t, total, done = 0, 0.0, False
             while not done and writer.rows < n:
                 action = expert.act(info["state"], deterministic=settings.deterministic_expert)
-                next_frame, reward, terminated, truncated, next_info = env.step(action)
-                writer.append(frame, action, t, episode, {**{k: info[k] for k in ("state", "qpos", "qvel")}, "reward": reward})
+                executed = expert.act(info["state"], deterministic=False) if settings.stochastic_driver else action
+                next_frame, reward, terminated, truncated, next_info = env.step(executed)
+                writer.append(frame, action, t, episode, {**{k: info[k] for k in ("state", "qpos", "qvel")},
+                                                          "reward": reward, "executed_action": executed})
                 bar.update(1)
                 frame, info, t, total = next_frame, next_info, t + 1, total + reward
                 done = terminated or truncated
