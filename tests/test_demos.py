@@ -131,3 +131,27 @@ def test_action_change_fractions_use_the_papers_bins(demos):
     d.prev_actions = np.array([[0.0], [0.0], [0.01], [0.1], [0.3]], np.float32)
     d.episode_starts = np.array([True, False, False, False, False])
     assert action_change_fractions(d) == {"[0, 1e-3)": 0.25, "[1e-3, 1e-2)": 0.25, "[1e-2, 1e-1)": 0.25, ">= 1e-1": 0.25}
+
+
+def test_a_second_writer_of_the_same_folder_is_refused_while_the_first_lives(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    from copycat_lite.demos import DemonstrationWriter
+
+    path = tmp_path / "set.demos"
+    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    try:
+        (tmp_path / "set.demos.lock").write_text(str(sleeper.pid))  # a live writer holds the lock
+        with pytest.raises(DemonstrationFileError, match=f"pid {sleeper.pid}"):
+            DemonstrationWriter(path, 2, (4, 4, 3), 1)
+    finally:
+        sleeper.kill()
+        sleeper.wait()
+    # its process is gone: the stale lock is taken over, and released when the set is finished
+    with DemonstrationWriter(path, 1, (4, 4, 3), 1) as writer:
+        assert (tmp_path / "set.demos.lock").read_text() == str(os.getpid())
+        writer.append(np.zeros((4, 4, 3), np.uint8), np.zeros(1, np.float32), 0, 0)
+        writer.finish()
+    assert path.exists() and not (tmp_path / "set.demos.lock").exists()
