@@ -153,7 +153,7 @@ def train(
                 batch = {**batch, "history": augment(batch["history"], generator)}
             logs = method.train_step(batch, optimizer)
             result.iterations = iteration
-            if iteration % 25 == 0:
+            if iteration % min(25, eval_every) == 0:  # a training-loss point at least every validation
                 result.train_log.append({"iteration": iteration, **logs})
             if iteration % eval_every == 0 or iteration == iterations:
                 val = validation_losses(method, val_batches)
