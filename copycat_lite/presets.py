@@ -62,6 +62,7 @@ class MujocoSettings:
     tasks: tuple[str, ...] = MAIN_TASKS  # the tasks a preset's notebooks and commands use
     deterministic_expert: bool = True  # the expert's mean action (no sampling) labels the demonstrations
     stochastic_driver: bool = False  # the expert drives with sampled actions (labels stay its mean): DART-style noise
+    demo_episode_steps: int | None = None  # cut each demonstration episode after this many steps (None: the task's end)
     demo_seed: int = 0  # demonstration episodes use env seeds demo_seed, demo_seed + 1, ...
     expert_eval_episodes: int = 30  # episodes the expert evaluation in notebook 03 re-runs (a recorded one has >= 20)
     rollout_steps: int = 150  # length of the expert rollout strip/GIF in notebook 03
@@ -78,6 +79,7 @@ class MujocoSettings:
     shift_pad: int = 0  # random-shift augmentation of training frames, pixels (0: none; 4 measured harmful at 64 px)
     val_fraction: float = 0.1  # the last 10% of each task's transitions validate
     eval_episodes: int = 10  # closed-loop episodes per trained policy
+    eval_max_steps: int | None = None  # cut evaluation episodes after this many steps (None: the task's 1000)
     seeds: tuple[int, ...] = (0, 1, 2)
     workers: int = 2  # runs at once in the sweep, one process and one CPU core each
     dagger_rounds: int = 4
@@ -127,6 +129,7 @@ PRESETS: dict[str, Preset] = {
             batch_size=16,
             eval_every=10,
             eval_episodes=2,
+            eval_max_steps=50,  # CI only: returns of 50-step episodes are not comparable with anything
             seeds=(0,),
             dagger_rounds=2,
             dagger_queries=40,

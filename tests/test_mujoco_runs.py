@@ -90,3 +90,75 @@ def test_the_sweep_keeps_trained_weights_for_the_analyses(smoke, tmp_path):
     assert model(history).shape == (2, 3)
     with pytest.raises(FileNotFoundError, match="sweep"):
         mujoco_runs.load_trained("smoke", TASK, "BCOH", 0)
+
+
+def test_every_method_trains_and_evaluates_on_every_task_in_parallel_workers(smoke, tmp_path):
+    written = mujoco_runs.sweep("smoke", tasks=smoke.tasks, seeds=[0], workers=2, results_root=tmp_path,
+                                progress=False)
+    assert len(written) == len(mujoco_runs.MUJOCO_METHODS) * len(smoke.tasks)
+    for task in smoke.tasks:
+        for method in mujoco_runs.MUJOCO_METHODS:
+            m = json.loads(record_path("smoke", task, method, 0, tmp_path).read_text())["metrics"]
+            assert 1 <= max(m["episode_lengths"]) <= smoke.eval_max_steps
+            assert m["iterations_run"] >= 1 and m["ms_per_iteration"] > 0
+
+
+SWEEP_SCRIPT = """
+import sys
+from dataclasses import replace
+from copycat_lite import presets
+from copycat_lite.experiments import mujoco_runs
+smoke = presets.PRESETS["smoke"]
+presets.PRESETS["smoke"] = replace(smoke, mujoco=replace(smoke.mujoco, iterations=100000, eval_every=5,
+                                                         early_stop_patience=10**6))
+mujoco_runs.interrupt_on_sigterm()
+mujoco_runs.sweep("smoke", methods=("BCSO", "BCOH"), tasks=["Hopper-v5"], seeds=[0], workers=2,
+                  results_root=sys.argv[1], progress=False)
+"""
+
+
+def test_a_stopped_sweep_stops_its_workers_and_they_keep_their_checkpoints(smoke, tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    mujoco_image.mujoco_demonstrations(TASK, smoke, progress=False, verbose=False)  # collected before the clock
+    sweep = subprocess.Popen([sys.executable, "-c", SWEEP_SCRIPT, str(tmp_path)], env=os.environ.copy())
+    checkpoints = [mujoco_runs.checkpoint_path("smoke", TASK, m, 0) for m in ("BCSO", "BCOH")]
+    deadline = time.time() + 120
+    while not all(p.exists() for p in checkpoints) and time.time() < deadline:
+        time.sleep(0.5)
+    assert all(p.exists() for p in checkpoints), "the workers never saved a checkpoint"
+    workers = [pid for pid in _children(sweep.pid) if "spawn_main" in _cmdline(pid)]
+    assert len(workers) == 2
+    sweep.send_signal(signal.SIGTERM)
+    assert sweep.wait(timeout=120) != 0
+    time.sleep(1)
+    alive = [pid for pid in workers if _cmdline(pid)]  # a finished process has no command line left
+    assert not alive, f"workers {alive} outlived the sweep"
+    assert not record_path("smoke", TASK, "BCSO", 0, tmp_path).exists()
+    saved = torch.load(checkpoints[0], weights_only=False)
+    assert saved["result"]["iterations"] > 0 and not saved["finished"]
+
+
+def _children(pid):
+    from pathlib import Path
+
+    found = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            if int(stat.read_text().rsplit(")", 1)[1].split()[1]) == pid:
+                found.append(int(stat.parent.name))
+        except (OSError, ValueError, IndexError):
+            pass
+    return found
+
+
+def _cmdline(pid):
+    try:
+        with open(f"/proc/{pid}/cmdline", "rb") as cmd:
+            return cmd.read().decode(errors="replace")
+    except OSError:
+        return ""

@@ -48,3 +48,63 @@ def toy_intervention_change(
         # undefined (None) for a policy that never drives on in a moving state
         "change_rate": changed / moving_driving if moving_driving else None,
     }
+
+
+def reads_history(method: Method) -> bool:
+    """Whether a method's action can depend on the past frames (BCSO's cannot: it reads ``o_t`` alone)."""
+    return getattr(method, "frames_read", method.history_frames) > 1
+
+
+def expert_residual_scale(demos, quantile: float = 0.5) -> float:
+    """The expert's typical one-step action change: a quantile (default the median) of ``||a_t - a_{t-1}||``.
+
+    Rows at an episode start are left out (their ``a_{-1} = 0`` is a convention, not
+    a change the expert made). Read it on the *training* split.
+    """
+    inside = ~np.asarray(demos.episode_starts, bool)
+    if not inside.any():
+        raise ValueError("no rows inside an episode: the expert's action change is undefined")
+    change = np.linalg.norm(demos.actions[inside] - demos.prev_actions[inside], axis=1)
+    return float(np.quantile(change, quantile))
+
+
+@torch.no_grad()
+def continuous_intervention_change(
+    method: Method, batches: HistoryBatches, threshold: float, batch_size: int = 512
+) -> dict[str, float | int]:
+    """The intervention on continuous actions (MuJoCo-Image), where "stops" has no meaning.
+
+    The toy metric asks whether a driving policy stops once its history stands still.
+    A hopper has no "stop"; what carries over is *how much the action moves when only
+    the motion in the history is taken away*. With ``d = ||pi(do(o~_t)) - pi(o~_t)||``
+    (actions clipped to [-1, 1], as the policy acts):
+
+    * ``change_rate``: the share of states with ``d > threshold``. Pass the expert's
+      typical one-step change, :func:`expert_residual_scale` of the training split:
+      a policy whose action moves by more than the expert's own action usually moves
+      in a step has changed its behaviour by an amount that matters, not by noise;
+      the Table 4 analogue (lower: fewer copycat reactions);
+    * ``relative_change``: ``mean(d) / mean(||pi(o~_t)||)``, the size of the change
+      against the size of the actions. A ratio of means rather than a mean of
+      ratios: single states with a near-zero action would dominate the latter;
+    * ``mean_change`` (action units) and ``states``.
+
+    A method that reads only ``o_t`` (BCSO) gives exactly 0: the intervention leaves
+    its input unchanged.
+    """
+    if threshold <= 0:
+        raise ValueError(f"threshold must be positive, got {threshold}")
+    changes, sizes = [], []
+    for batch in batches.iterate(batch_size):
+        original = method.act(batch["history"])
+        intervened = method.act(intervene_history(batch["history"]))
+        changes.append(np.linalg.norm(intervened - original, axis=1))
+        sizes.append(np.linalg.norm(original, axis=1))
+    change, size = np.concatenate(changes), np.concatenate(sizes)
+    return {
+        "states": int(len(change)),
+        "threshold": float(threshold),
+        "change_rate": float(np.mean(change > threshold)),
+        "relative_change": float(change.mean() / max(size.mean(), 1e-12)),
+        "mean_change": float(change.mean()),
+    }

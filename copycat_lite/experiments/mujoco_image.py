@@ -50,6 +50,7 @@ def demo_config(task: str, settings: MujocoSettings, expert: Expert) -> dict:
         "seed": settings.demo_seed,
         "deterministic_expert": settings.deterministic_expert,
         "stochastic_driver": settings.stochastic_driver,
+        "episode_steps": settings.demo_episode_steps,
         "expert_sha256": expert.info["files"]["model"]["sha256"],
         "renderer_version": RENDERER_VERSION,
         "format_version": FORMAT_VERSION,
@@ -88,7 +89,9 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
     }
     meta = {"world": WORLD, "task": task, "config": config, "config_hash": config_hash(config)}
     started = time.perf_counter()
-    episode_returns, episode_lengths, outcomes = [], [], {"terminated": 0, "truncated": 0, "cut_by_budget": 0}
+    episode_returns, episode_lengths = [], []
+    outcomes = {"terminated": 0, "truncated": 0, "cut_by_budget": 0, "cut_by_episode_steps": 0}
+    cap = settings.demo_episode_steps or np.iinfo(np.int64).max
     state_specs["executed_action"] = (env.action_space.shape, "<f4")
     if settings.stochastic_driver:
         import torch  # sb3 samples the expert's actions from torch's global generator
@@ -99,7 +102,7 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
         while writer.rows < n:
             frame, info = env.reset(seed=settings.demo_seed + episode)
             t, total, done = 0, 0.0, False
-            while not done and writer.rows < n:
+            while not done and writer.rows < n and t < cap:
                 action = expert.act(info["state"], deterministic=settings.deterministic_expert)
                 executed = expert.act(info["state"], deterministic=False) if settings.stochastic_driver else action
                 next_frame, reward, terminated, truncated, next_info = env.step(executed)
@@ -108,7 +111,8 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
                 bar.update(1)
                 frame, info, t, total = next_frame, next_info, t + 1, total + reward
                 done = terminated or truncated
-            outcomes["terminated" if done and terminated else "truncated" if done else "cut_by_budget"] += 1
+            outcomes["terminated" if done and terminated else "truncated" if done
+                     else "cut_by_episode_steps" if t >= cap else "cut_by_budget"] += 1
             episode_returns.append(round(total, 2))
             episode_lengths.append(t)
             episode += 1
@@ -185,6 +189,7 @@ def main(argv: list[str] | None = None) -> int:
         import torch
 
         torch.set_num_threads(1)
+        mujoco_runs.interrupt_on_sigterm()  # `kill <pid>` stops the workers too, each saving its checkpoint
         t0 = time.perf_counter()
         written = mujoco_runs.sweep(args.preset, methods=tuple(args.methods or mujoco_runs.MUJOCO_METHODS),
                                     tasks=args.tasks, seeds=args.seeds, workers=args.workers)

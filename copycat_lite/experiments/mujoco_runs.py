@@ -13,9 +13,10 @@ Choices where the paper is silent or implausible (written here once, used everyw
 
 * **Learning rate.** The paper's MuJoCo table gives Adam an initial LR of 0.1 (its
   CARLA table: 2e-4). Adam's steps are about LR in size whatever the gradient's scale,
-  so 0.1 moves every weight by about 0.1 per step: measured here (lite, Hopper, BCSO)
-  it diverges to a constant policy. ``lite`` uses the LR its tuning measured best,
-  ``paper`` the paper's CARLA value 2e-4 (see ``presets.py``).
+  so 0.1 moves every weight by about 0.1 per step. Measured (lite, Hopper, BCSO, seed
+  0, 500 iterations): validation MSE 0.365 at LR 0.1, which is the action variance
+  (0.36): a constant policy; 0.073 at 1e-3. ``lite`` uses 1e-3, ``paper`` the paper's
+  CARLA value 2e-4 (see ``presets.py``).
 * **Evaluation.** Episodes on env seeds ``100000, 100001, ...`` (the demonstrations
   use ``0, 1, ...``), at most the task's 1000 steps; the return is the sum of the
   task's rewards. At t = 0 the history repeats ``o_0``, exactly as the demonstrations
@@ -36,6 +37,7 @@ from __future__ import annotations
 import concurrent.futures
 import multiprocessing
 import shlex
+import signal
 import sys
 import time
 from dataclasses import asdict, dataclass, replace
@@ -77,8 +79,12 @@ def mujoco_splits(task: str, settings: MujocoSettings) -> tuple[Demonstrations, 
 
 
 def make_image_env(task: str, settings: MujocoSettings) -> MujocoImageEnv:
-    """The environment evaluation runs in: the demonstrations' renderer, camera and frame size."""
-    return MujocoImageEnv(task, image_size=settings.image_size)
+    """The environment evaluation runs in: the demonstrations' renderer, camera and frame size.
+
+    ``settings.eval_max_steps`` shortens episodes (``smoke`` only, to keep CI fast).
+    """
+    limit = {} if settings.eval_max_steps is None else {"max_episode_steps": settings.eval_max_steps}
+    return MujocoImageEnv(task, image_size=settings.image_size, **limit)
 
 
 def build_mujoco_method(name: str, settings: MujocoSettings, action_dim: int) -> Method:
@@ -223,10 +229,19 @@ def run_one(name: str, task: str, seed: int, settings: MujocoSettings, checkpoin
     return MujocoRun(task, name, seed, model, result, evaluation, metrics)
 
 
+def interrupt_on_sigterm() -> None:
+    """Turn SIGTERM (``kill``, a job scheduler's stop) into KeyboardInterrupt, so a run saves its checkpoint."""
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    signal.signal(signal.SIGTERM, handler)
+
+
 def _run_job(job: tuple[str, str, int, str, MujocoSettings, str, Path | None, bool]) -> Path | None:
     """One run in a worker process (one torch thread): train, evaluate, write its record, drop its checkpoint."""
     name, task, seed, preset, settings, command, results_root, write = job
     torch.set_num_threads(1)
+    interrupt_on_sigterm()
     started, t0 = now_iso(), time.perf_counter()
     checkpoint = checkpoint_path(preset, task, name, seed) if write else None
     run = run_one(name, task, seed, settings, checkpoint=checkpoint, progress=False)
@@ -283,9 +298,19 @@ def sweep(preset: str | None = None, methods=MUJOCO_METHODS, tasks=None, seeds=N
     else:
         context = multiprocessing.get_context("spawn")  # no forked torch or Jupyter state in workers
         with concurrent.futures.ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            for future in concurrent.futures.as_completed([pool.submit(_run_job, job) for job in jobs]):
-                written.append(future.result())
-                bar.update()
+            try:
+                for future in concurrent.futures.as_completed([pool.submit(_run_job, job) for job in jobs]):
+                    written.append(future.result())
+                    bar.update()
+            except BaseException:  # Ctrl-C, SIGTERM or a failed run: stop the workers, each saving its checkpoint
+                processes = list((getattr(pool, "_processes", None) or {}).values())
+                pool.shutdown(wait=False, cancel_futures=True)
+                for process in processes:
+                    if process.is_alive():
+                        process.terminate()  # SIGTERM: the worker's handler saves the run's checkpoint
+                for process in processes:
+                    process.join(timeout=60)
+                raise
     bar.close()
     return [p for p in written if p is not None]
 
