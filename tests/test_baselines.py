@@ -132,6 +132,22 @@ def test_fca_half_steps_move_the_right_parameters():
     assert len(snapshots) == 5
 
 
+def test_fca_gains_nothing_from_an_adversary_already_worse_than_guessing():
+    """Past the uninformed adversary's error the encoder's gradient is the imitation gradient alone."""
+    fca = FightingCopycatAgents(**SIZES)
+    with torch.no_grad():
+        fca.adversary[-1].bias.fill_(100.0)  # D's error is far above that of predicting the mean a_{t-1}
+    b = batch()
+    optimizer = fca.configure_optimizer(0.0)  # lr 0: the step leaves the weights, and the gradients, in place
+    fca.train_step(b, optimizer)
+    with_adversary = [p.grad.clone() for p in fca.policy_parameters()]
+    fca.zero_grad(set_to_none=True)
+    mse(fca(b["history"]), b["action"]).backward()
+    assert all(torch.allclose(g, p.grad) for g, p in zip(with_adversary, fca.policy_parameters()))
+    uninformed = FightingCopycatAgents.uninformed_mse(b["prev_action"])
+    assert torch.isclose(uninformed, ((b["prev_action"] - b["prev_action"].mean(0)) ** 2).mean())
+
+
 def test_fca_validation_loss_is_the_action_mse():
     fca = FightingCopycatAgents(**SIZES)
     b = batch()

@@ -12,7 +12,7 @@ Training alternates two half-steps on every batch, as the authors' code does (no
 gradient-reversal layer):
 
 1. ``loss_D = MSE(D([sg(e_t), a_t]), a_{t-1})``, a step on ``D`` only;
-2. ``loss_G = MSE(F(e_t), a_t) - lambda * MSE(D([e_t, a_t]), a_{t-1})``, a step on
+2. ``loss_G = MSE(F(e_t), a_t) - lambda * min(MSE(D([e_t, a_t]), a_{t-1}), c)``, a step on
    ``E`` and ``F`` only: imitate ``a_t``, and make the (just updated) adversary fail.
 
 Choices the paper leaves open, and ours:
@@ -30,6 +30,15 @@ Choices the paper leaves open, and ours:
   2e-4. Each half-step clears the other part's gradients to ``None`` before
   ``optimizer.step()``: Adam skips a parameter without a gradient, so neither its
   weights nor its moment estimates move.
+* **The adversarial reward is capped** at ``c``, the error of an *uninformed* adversary
+  (one that predicts the batch's mean ``a_{t-1}``; detached). Without a cap the encoder's
+  objective is unbounded below: scaling the embedding up makes ``D``'s error as large as
+  it likes, and that term then swamps the imitation term. Measured without the cap (lite
+  MuJoCo-Image, Hopper, seed 0): the validation action MSE was 3e7 at every validation
+  and the policy fell after 16 steps. An adversary doing worse than guessing the mean is
+  already fooled; past that point the encoder gains nothing (its gradient is zero), so
+  the cap removes only the degenerate solution. (The authors' encoder has BatchNorm in
+  its hidden layers but an unbounded last layer; their code has no cap.)
 * MSE is the mean over batch *and* action dimensions, like every method here (the
   authors sum over action dimensions); both terms scale alike, so ``lambda`` keeps
   its meaning.
@@ -79,6 +88,11 @@ class FightingCopycatAgents(Method):
     def adversary_mse(self, embedding: torch.Tensor, action: torch.Tensor, prev_action: torch.Tensor) -> torch.Tensor:
         return mse(self.adversary(torch.cat([embedding, action], dim=1)), prev_action)
 
+    @staticmethod
+    def uninformed_mse(prev_action: torch.Tensor) -> torch.Tensor:
+        """The error of an adversary that knows nothing: it predicts the batch's mean ``a_{t-1}`` (the cap ``c``)."""
+        return mse(prev_action.mean(dim=0, keepdim=True).expand_as(prev_action), prev_action).detach()
+
     def configure_optimizer(self, learning_rate: float, weight_decay: float = 0.0) -> torch.optim.Optimizer:
         return torch.optim.Adam([
             {"params": list(self.adversary.parameters()), "name": "adversary"},
@@ -105,7 +119,8 @@ class FightingCopycatAgents(Method):
         optimizer.zero_grad(set_to_none=True)
         action_loss = mse(self.head(embedding), action)
         fooled = self.adversary_mse(embedding, action, prev_action)
-        (action_loss - self.adversary_weight * fooled).backward()
+        capped = torch.minimum(fooled, self.uninformed_mse(prev_action))  # no reward past an uninformed adversary
+        (action_loss - self.adversary_weight * capped).backward()
         for parameter in self.adversary.parameters():
             parameter.grad = None  # D must not move in this half-step
         optimizer.step()
