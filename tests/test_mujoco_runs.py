@@ -112,7 +112,7 @@ smoke = presets.PRESETS["smoke"]
 presets.PRESETS["smoke"] = replace(smoke, mujoco=replace(smoke.mujoco, iterations=100000, eval_every=5,
                                                          early_stop_patience=10**6))
 mujoco_runs.interrupt_on_sigterm()
-mujoco_runs.sweep("smoke", methods=("BCSO", "BCOH"), tasks=["Hopper-v5"], seeds=[0], workers=2,
+mujoco_runs.sweep("smoke", methods=("BCSO", "BCOH", "HD", "OURS"), tasks=["Hopper-v5"], seeds=[0], workers=2,
                   results_root=sys.argv[1], progress=False)
 """
 
@@ -134,11 +134,12 @@ def test_a_stopped_sweep_stops_its_workers_and_they_keep_their_checkpoints(smoke
     workers = [pid for pid in _children(sweep.pid) if "spawn_main" in _cmdline(pid)]
     assert len(workers) == 2
     sweep.send_signal(signal.SIGTERM)
-    assert sweep.wait(timeout=120) != 0
+    assert sweep.wait(timeout=90) != 0  # more jobs than workers are queued: none of them may start
     time.sleep(1)
     alive = [pid for pid in workers if _cmdline(pid)]  # a finished process has no command line left
     assert not alive, f"workers {alive} outlived the sweep"
     assert not record_path("smoke", TASK, "BCSO", 0, tmp_path).exists()
+    assert not mujoco_runs.checkpoint_path("smoke", TASK, "HD", 0).exists()  # the queued runs never started
     saved = torch.load(checkpoints[0], weights_only=False)
     assert saved["result"]["iterations"] > 0 and not saved["finished"]
 

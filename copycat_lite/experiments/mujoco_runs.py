@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import concurrent.futures
 import multiprocessing
+import os
 import shlex
 import signal
 import sys
@@ -244,7 +245,10 @@ def _run_job(job: tuple[str, str, int, str, MujocoSettings, str, Path | None, bo
     interrupt_on_sigterm()
     started, t0 = now_iso(), time.perf_counter()
     checkpoint = checkpoint_path(preset, task, name, seed) if write else None
-    run = run_one(name, task, seed, settings, checkpoint=checkpoint, progress=False)
+    try:
+        run = run_one(name, task, seed, settings, checkpoint=checkpoint, progress=False)
+    except KeyboardInterrupt:  # stopped: train() has saved the checkpoint; leave now, take no further job
+        os._exit(130)
     if not write:
         return None
     save_trained(run.model, preset, task, seed, settings)
