@@ -1,0 +1,81 @@
+"""Milliseconds per training iteration of every method at a preset's MuJoCo-Image sizes.
+
+Each method takes ``--warmup`` untimed steps, then ``--steps`` timed ones, on batches
+drawn from synthetic frames of the preset's size (the network and optimiser cost; the
+sweep's records also include reading batches from the demonstrations). One torch
+thread, as in the sweep. Prints the median and the interquartile range per method and
+the ratio to BCSO. Usage::
+
+    python benchmarks/train_speed.py                      # lite sizes (64 px, batch 64)
+    python benchmarks/train_speed.py --preset paper --steps 20
+
+Run it on an otherwise idle machine: on a shared or virtual CPU the figures move with
+the load (the lite Hopper records show 60-146 ms for the same method).
+"""
+
+from __future__ import annotations
+
+import argparse
+import platform
+import time
+
+import numpy as np
+import torch
+
+from copycat_lite.experiments.mujoco_runs import build_mujoco_method
+from copycat_lite.methods import METHODS
+from copycat_lite.presets import get_preset
+
+ACTION_DIM = 3  # Hopper's
+
+
+def synthetic_batch(settings, generator: torch.Generator) -> dict[str, torch.Tensor]:
+    b, k, s = settings.batch_size, settings.history_frames, settings.image_size
+    return {
+        "history": torch.rand(b, k, 3, s, s, generator=generator),
+        "action": torch.rand(b, ACTION_DIM, generator=generator) * 2 - 1,
+        "prev_action": torch.rand(b, ACTION_DIM, generator=generator) * 2 - 1,
+        "rows": torch.arange(b),
+    }
+
+
+def time_method(name: str, settings, steps: int, warmup: int) -> np.ndarray:
+    generator = torch.Generator().manual_seed(0)
+    method = build_mujoco_method(name, settings, ACTION_DIM)
+    if name == "Keyframe":  # its loss looks up per-row weights: give every row weight 1
+        method.row_weights = torch.ones(settings.batch_size)
+    optimizer = method.configure_optimizer(settings.learning_rate, settings.weight_decay)
+    method.train()
+    times = []
+    for i in range(warmup + steps):
+        batch = synthetic_batch(settings, generator)
+        start = time.perf_counter()
+        method.train_step(batch, optimizer)
+        if i >= warmup:
+            times.append(time.perf_counter() - start)
+    return 1000.0 * np.asarray(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--preset", default="lite")
+    parser.add_argument("--steps", type=int, default=50)
+    parser.add_argument("--warmup", type=int, default=5)
+    parser.add_argument("--methods", nargs="+", default=list(METHODS))
+    args = parser.parse_args()
+    torch.set_num_threads(1)
+    settings = get_preset(args.preset).mujoco
+    print(f"{args.preset}: {settings.image_size} px, history {settings.history_frames}, batch {settings.batch_size}, "
+          f"feature {settings.feature_dim}; torch {torch.__version__}, 1 thread, {platform.processor() or platform.machine()}")
+    medians = {}
+    print(f"{'method':9s} {'median ms':>10s} {'IQR':>14s} {'x BCSO':>7s}")
+    for name in args.methods:
+        ms = time_method(name, settings, args.steps, args.warmup)
+        medians[name] = float(np.median(ms))
+        q1, q3 = np.percentile(ms, [25, 75])
+        ratio = medians[name] / medians["BCSO"] if "BCSO" in medians else float("nan")
+        print(f"{name:9s} {medians[name]:10.1f} {q1:6.1f} - {q3:5.1f} {ratio:7.2f}", flush=True)
+
+
+if __name__ == "__main__":
+    main()
