@@ -306,6 +306,15 @@ def _provenance_of(record: dict | None, preset: str, world: str, method: str, se
             "training_git_commit": record["provenance"]["git_commit"]}
 
 
+def priority_order(methods, seeds) -> list[tuple[str, int]]:
+    """(method, seed) jobs: the paper's Table 4 methods (and BCSO, the reference) for every seed, then the rest.
+
+    On a busy machine an interrupted run has then finished what Table 4 needs first.
+    """
+    first = [m for m in methods if m in ("BCSO",) + PAPER_METHODS]
+    return [(m, s) for s in seeds for m in first] + [(m, s) for s in seeds for m in methods if m not in first]
+
+
 def analyse_toy(preset: str | None = None, methods=TOY_METHODS, seeds=None, write: bool = True,
                 overwrite: bool = False, command: str | None = None, progress: bool = True) -> list[dict]:
     """The toy analyses for every (method, seed); returns the metrics (and writes records)."""
@@ -317,7 +326,7 @@ def analyse_toy(preset: str | None = None, methods=TOY_METHODS, seeds=None, writ
     data = toy_experiment.toy_demonstrations(settings, progress=progress, verbose=progress)
     frames = pedestrian_frames(settings)
     results = []
-    jobs = [(m, s) for s in seeds for m in methods]
+    jobs = priority_order(methods, seeds)
     for name, seed in tqdm(jobs, desc=f"toy analyses ({preset.name})", disable=not progress):
         if write and record_path(preset.name, world, name, seed).exists() and not overwrite:
             print(f"skipping {name} seed {seed}: its analysis record exists")
@@ -355,7 +364,11 @@ def _show(value) -> str:
 
 def analyse_mujoco(task: str, preset: str | None = None, methods=tuple(METHODS), seeds=None, write: bool = True,
                    overwrite: bool = False, command: str | None = None, progress: bool = True) -> list[dict]:
-    """The MuJoCo-Image analyses of the sweep's cached models for one task."""
+    """The MuJoCo-Image analyses of the sweep's cached models for one task.
+
+    Runs whose weights are not in the cache yet are skipped and listed (``"missing": True``
+    in the result); with no weights at all it raises ``FileNotFoundError`` naming the sweep.
+    """
     from .mujoco_runs import load_trained, model_path, mujoco_splits  # MuJoCo loads only when asked for
 
     preset = get_preset(preset)
@@ -363,16 +376,20 @@ def analyse_mujoco(task: str, preset: str | None = None, methods=tuple(METHODS),
     seeds = settings.seeds if seeds is None else tuple(seeds)
     world = analysis_world(task)
     command = command or "python -m copycat_lite.experiments.analysis " + shlex.join(sys.argv[1:])
-    todo = [(m, s) for s in seeds for m in methods
+    todo = [(m, s) for m, s in priority_order(methods, seeds)
             if overwrite or not write or not record_path(preset.name, world, m, s).exists()]
-    missing = [f"{m} seed {s}" for m, s in todo if not model_path(preset.name, task, m, s).exists()]
+    missing = [(m, s) for m, s in todo if not model_path(preset.name, task, m, s).exists()]
+    hint = (f"They come from the sweep: python -m copycat_lite.experiments.mujoco_image sweep --preset {preset.name} "
+            f"--tasks {task}")
+    if todo and len(missing) == len(todo):
+        raise FileNotFoundError(f"no trained weights for {task} ({preset.name}) in {cache_dir() / 'models'}. {hint}")
     if missing:
-        raise FileNotFoundError(
-            f"no trained weights for {task} ({preset.name}): {', '.join(missing)}. They come from the sweep: "
-            f"python -m copycat_lite.experiments.mujoco_image sweep --preset {preset.name} --tasks {task}")
+        print(f"skipping {len(missing)} runs without trained weights yet "
+              f"({', '.join(f'{m} seed {s}' for m, s in missing)}). {hint}; then run this command again.")
+        todo = [job for job in todo if job not in missing]
     data = mujoco_splits(task, settings)
     threshold = expert_residual_scale(data[0])
-    results = []
+    results = [{"method": m, "seed": s, "missing": True} for m, s in missing]
     for name, seed in tqdm(todo, desc=f"{task} analyses ({preset.name})", disable=not progress):
         started, t0 = now_iso(), time.perf_counter()
         model = load_trained(preset.name, task, name, seed)
@@ -380,7 +397,7 @@ def analyse_mujoco(task: str, preset: str | None = None, methods=tuple(METHODS),
         record = _training_record(preset.name, task, name, seed)
         if record is not None:
             metrics["mean_return"] = record["metrics"]["mean_return"]
-        results.append({"method": name, "seed": seed, "metrics": metrics})
+        results.append({"method": name, "seed": seed, "metrics": metrics, "missing": False})
         if write:
             write_record(world=world, method=name, preset=preset.name, seed=seed, metrics=metrics,
                          config={"mujoco": asdict(settings), "task": task,
@@ -443,17 +460,17 @@ def main(argv: list[str] | None = None) -> int:
         if args.world == TOY_WORLD:
             analyse_toy(preset.name, methods, args.seeds, write=not args.no_records, overwrite=args.overwrite)
         else:
-            analyse_mujoco(args.world, preset.name, methods, args.seeds, write=not args.no_records,
-                           overwrite=args.overwrite)
+            results = analyse_mujoco(args.world, preset.name, methods, args.seeds, write=not args.no_records,
+                                     overwrite=args.overwrite)
+            if any(r["missing"] for r in results):
+                print(f"total {time.perf_counter() - t0:.1f} s; some runs had no weights yet (see above)")
+                return 3
     except FileNotFoundError as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
     print(f"total {time.perf_counter() - t0:.1f} s")
     return 0
 
-
-if __name__ == "__main__":
-    raise SystemExit(main())
 
 
 # -- for the notebooks: Table 4 beside the paper, orderings, live MuJoCo models ----------
@@ -579,3 +596,7 @@ def mujoco_live_models(task: str, methods=PAPER_METHODS, seed: int = 0, preset: 
                   f"leaves them there). Smoke-size models were trained now instead, to show the mechanics; "
                   f"their numbers mean little. The recorded {preset.name} analyses below are the real ones.")
     return LiveMujocoModels(models, settings, data, source)
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,314 @@
+"""The analyses of lessons 5 and 6: intervention on histories, probes of a_{t-1}, Grad-CAM attention."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import torch
+from torch import nn
+
+from copycat_lite.analysis import probe as probe_module
+from copycat_lite.analysis.attention import (
+    attribution_forward,
+    dilate,
+    grad_cam,
+    gradcam_layers,
+    layer_output_size,
+    mass_inside,
+    method_grad_cam,
+    pointing_hits,
+)
+from copycat_lite.analysis.intervention import (
+    continuous_intervention_change,
+    expert_residual_scale,
+    intervene_history,
+    reads_history,
+)
+from copycat_lite.analysis.probe import frozen_outputs, probe_model, probe_scores
+from copycat_lite.demos import Demonstrations, HistoryBatches
+from copycat_lite.methods import BCOH, BCSO, ResidualActionPrediction
+from copycat_lite.methods.base import Method
+
+IMAGE = 16
+
+
+def synthetic_demos(n_episodes=3, steps=20, action_dim=2, seed=0) -> Demonstrations:
+    rng = np.random.default_rng(seed)
+    n = n_episodes * steps
+    actions = rng.uniform(-1, 1, (n, action_dim)).astype(np.float32)
+    timesteps = np.tile(np.arange(steps, dtype=np.int32), n_episodes)
+    starts = timesteps == 0
+    prev = np.zeros_like(actions)
+    prev[1:] = actions[:-1]
+    prev[starts] = 0.0
+    return Demonstrations(
+        frames=rng.integers(0, 256, (n, IMAGE, IMAGE, 3), dtype=np.uint8), actions=actions, prev_actions=prev,
+        episode_starts=starts, timesteps=timesteps, episode_index=np.repeat(np.arange(n_episodes, dtype=np.int32), steps),
+    )
+
+
+# -- intervention -----------------------------------------------------------------
+
+def test_intervention_replaces_every_history_frame_by_the_current_one_and_nothing_else():
+    history = torch.rand(4, 3, 3, IMAGE, IMAGE)
+    before = history.clone()
+    intervened = intervene_history(history)
+    assert intervened.shape == history.shape
+    for k in range(history.shape[1]):
+        assert torch.equal(intervened[:, k], history[:, 0]), f"frame {k} is not the current frame"
+    assert torch.equal(history, before), "the original history must be left untouched"
+    intervened[:, 0] += 1.0
+    assert torch.equal(history, before), "the intervened history must be a copy, not a view"
+    with pytest.raises(ValueError):
+        intervene_history(history[0])
+
+
+class FrameReader(Method):
+    """A 'policy' whose action is the mean of one history frame (records every input it is given)."""
+
+    name = "FrameReader"
+
+    def __init__(self, frame: int, history_frames: int = 2):
+        super().__init__(history_frames, action_dim=1)
+        self.frame, self.seen = frame, []
+
+    def forward(self, history):
+        self.seen.append(history.clone())
+        return history[:, self.frame].mean(dim=(1, 2, 3))[:, None] * 2 - 1
+
+
+def test_continuous_intervention_feeds_the_true_and_the_intervened_history():
+    demos = synthetic_demos()
+    batches = HistoryBatches(demos, 2)
+    reader = FrameReader(frame=1)
+    out = continuous_intervention_change(reader, batches, threshold=1e-6, batch_size=len(demos))
+    original, intervened = reader.seen
+    assert torch.equal(original, next(batches.iterate(len(demos)))["history"])
+    assert torch.equal(intervened, intervene_history(original))
+    assert out["states"] == len(demos)
+    # rows where o_{t-1} differs from o_t change their action; episode starts (o_{-1} = o_0) cannot
+    assert out["change_rate"] == pytest.approx(1 - demos.episode_starts.mean())
+
+
+def test_a_policy_of_the_current_frame_is_unchanged_by_the_intervention():
+    torch.manual_seed(0)
+    demos = synthetic_demos()
+    bcso = BCSO(history_frames=2, action_dim=2, image_size=IMAGE, feature_dim=8)
+    out = continuous_intervention_change(bcso, HistoryBatches(demos, 2), threshold=1e-9)
+    assert not reads_history(bcso) and reads_history(BCOH(2, 2, IMAGE, 8))
+    assert out["change_rate"] == 0.0 and out["mean_change"] == 0.0 and out["relative_change"] == 0.0
+    assert continuous_intervention_change(FrameReader(frame=1), HistoryBatches(demos, 2), 1e-6)["change_rate"] > 0.5
+
+
+def test_expert_residual_scale_is_the_median_change_inside_episodes():
+    demos = synthetic_demos()
+    inside = ~demos.episode_starts
+    expected = np.median(np.linalg.norm(demos.actions[inside] - demos.prev_actions[inside], axis=1))
+    assert expert_residual_scale(demos) == pytest.approx(expected)
+
+
+# -- probes -----------------------------------------------------------------------
+
+def test_the_probe_never_sees_the_validation_split_while_fitting(monkeypatch):
+    rng = np.random.default_rng(0)
+    train_x, val_x = rng.normal(size=(300, 5)), rng.normal(size=(80, 5)) + 100.0  # validation rows are recognisable
+    train_y, val_y = train_x[:, :2] @ np.array([[1.0], [-1.0]]), val_x[:, :1]
+    fitted_on = []
+    real_fit = probe_module.fit_probe
+
+    def spy(x, y, **kwargs):
+        fitted_on.append((np.array(x), np.array(y)))
+        return real_fit(x, y, **kwargs)
+
+    monkeypatch.setattr(probe_module, "fit_probe", spy)
+    score, probe = probe_scores(train_x, train_y, val_x, val_y, "prev_action", seed=0)
+    assert len(fitted_on) == 1
+    x_seen, y_seen = fitted_on[0]
+    assert np.array_equal(x_seen, train_x) and np.allclose(y_seen, train_y[:, 0])
+    assert np.all(np.abs(x_seen) < 50), "a validation row reached the probe's fit"
+    # the standardisation uses training statistics only
+    np.testing.assert_allclose(probe.regressor_[0].mean_, train_x.mean(axis=0))
+    np.testing.assert_allclose(probe.transformer_.mean_, [train_y.mean()])
+    # and the fitted probe does not depend on the validation data at all
+    _, other = probe_scores(train_x, train_y, -val_x, 3 * val_y, "prev_action", seed=0)
+    for a, b in zip(probe.regressor_[1].coefs_, other.regressor_[1].coefs_):
+        np.testing.assert_array_equal(a, b)
+    assert score.train_rows == 300 and score.val_rows == 80
+
+
+def test_probe_model_fits_on_the_training_rows_only(monkeypatch):
+    torch.manual_seed(0)
+    train, val = synthetic_demos(seed=1), synthetic_demos(n_episodes=2, seed=2)
+    model = BCOH(history_frames=2, action_dim=2, image_size=IMAGE, feature_dim=8)
+    train_b, val_b = HistoryBatches(train, 2), HistoryBatches(val, 2, first_timestep=3)
+    train_features = frozen_outputs(model, train_b)[0]
+    sizes = []
+    real_fit = probe_module.fit_probe
+    monkeypatch.setattr(probe_module, "fit_probe",
+                        lambda x, y, **kw: (sizes.append(len(x)), np.testing.assert_array_equal(x, train_features),
+                                            real_fit(x, y, **kw))[-1])
+    scores = probe_model(model, train_b, val_b)
+    assert sizes == [len(train), len(train)]  # one probe per target, both on the training rows
+    assert set(scores) == {"prev_action", "action"}
+    assert scores["prev_action"].val_rows == len(val_b) < len(val)
+
+
+def test_a_probe_reads_a_previous_action_that_is_in_the_features():
+    rng = np.random.default_rng(3)
+    prev = rng.uniform(-1, 1, (1200, 1))
+    noise = rng.normal(size=(1200, 6))
+    told = np.hstack([prev, noise])
+    train, val = slice(0, 900), slice(900, None)
+    readable, _ = probe_scores(told[train], prev[train], told[val], prev[val], "prev_action")
+    hidden, _ = probe_scores(noise[train], prev[train], noise[val], prev[val], "prev_action")
+    assert readable.normalised_mse < 0.1
+    assert hidden.normalised_mse > 0.8
+
+
+# -- Grad-CAM ---------------------------------------------------------------------
+
+def test_grad_cam_maps_have_the_frames_shape_and_are_finite():
+    torch.manual_seed(0)
+    history = torch.rand(5, 3, 3, 32, 32)
+    bcoh = BCOH(history_frames=3, action_dim=2, image_size=32, feature_dim=16)
+    ours = ResidualActionPrediction(history_frames=3, action_dim=2, image_size=32, feature_dim=16)
+    assert list(gradcam_layers(ours)) == ["policy", "memory"]
+    for model in (bcoh, ours):
+        for stream in gradcam_layers(model):
+            for score in ("norm", 0, 1):
+                maps = method_grad_cam(model, history, score=score, stream=stream)
+                assert maps.shape == (5, 32, 32)
+                assert np.all(np.isfinite(maps)) and np.all(maps >= 0)
+    assert layer_output_size(bcoh, "encoder", history) == (8, 8)
+
+
+def test_ours_memory_map_sees_past_the_stop_gradient_without_changing_the_action():
+    torch.manual_seed(0)
+    history = torch.rand(4, 3, 3, 32, 32)
+    ours = ResidualActionPrediction(history_frames=3, action_dim=1, image_size=32, feature_dim=16).eval()
+    with torch.no_grad():
+        torch.testing.assert_close(attribution_forward(ours)(history), ours(history))
+    with pytest.raises(RuntimeError, match="not have been used in the graph"):  # the stop-gradient hides it
+        grad_cam(ours, gradcam_layers(ours)["memory"], history, score=0)
+    assert np.abs(method_grad_cam(ours, history, score=0, stream="memory", relu=False)).sum() > 0
+
+
+class ColourReader(nn.Module):
+    """Hand-built: reads how red (or how blue) the frame is, through a 1x1 detector and a 2x2 'last conv'.
+
+    The output depends only on the pixels of that colour: in the test frames, one known region.
+    """
+
+    def __init__(self, colour: str):
+        super().__init__()
+        self.detect = nn.Conv2d(3, 2, 1)
+        self.last_conv = nn.Conv2d(2, 2, 2, stride=2, groups=2, bias=False)
+        with torch.no_grad():
+            wanted = {"red": [1.0, -1.0, -1.0], "blue": [-1.0, -1.0, 1.0]}[colour]
+            self.detect.weight[:] = torch.tensor([wanted, [1 / 3, 1 / 3, 1 / 3]])[:, :, None, None]  # colour, brightness
+            self.detect.bias.zero_()
+            self.last_conv.weight.fill_(0.25)  # a 2x2 average per channel
+        self.relu = nn.ReLU()
+
+    def forward(self, frames):
+        maps = self.relu(self.last_conv(self.relu(self.detect(frames))))
+        return maps[:, 0].sum(dim=(1, 2))[:, None]  # only the colour channel reaches the output
+
+
+def colour_frames(n=6, seed=0):
+    """Grey noise, a red square at rows 4-7 x cols 8-11 and a blue one at rows 10-13 x cols 2-5."""
+    rng = np.random.default_rng(seed)
+    frames = np.repeat(rng.uniform(0.2, 0.8, (n, 1, 16, 16)), 3, axis=1)
+    red, blue = np.zeros((16, 16), bool), np.zeros((16, 16), bool)
+    red[4:8, 8:12], blue[10:14, 2:6] = True, True
+    frames[:, :, red] = np.array([0.9, 0.1, 0.1])[None, :, None]
+    frames[:, :, blue] = np.array([0.1, 0.1, 0.9])[None, :, None]
+    return torch.tensor(frames, dtype=torch.float32), red, blue
+
+
+def test_attribution_concentrates_on_the_region_the_output_depends_on():
+    frames, red, blue = colour_frames()
+    for colour, region, other in (("red", red, blue), ("blue", blue, red)):
+        model = ColourReader(colour)
+        elsewhere = frames.clone()
+        elsewhere[:, :, ~region] = torch.rand(int((~region).sum()))  # any change outside the region...
+        with torch.no_grad():
+            torch.testing.assert_close(model(elsewhere), model(frames))  # ...leaves the output alone
+        maps = grad_cam(model, model.relu, frames, score=0)
+        assert maps.shape == (6, 16, 16) and np.all(np.isfinite(maps))
+        masks = np.broadcast_to(region, maps.shape)
+        share, chance = mass_inside(maps, masks)
+        assert np.all(share > 0.75), f"{colour}: only {share.min():.2f} of the attribution on its region"
+        assert np.all(chance == region.mean())
+        assert mass_inside(maps, np.broadcast_to(other, maps.shape))[0].max() < 0.05
+        assert pointing_hits(maps, masks).all()
+
+
+def test_mass_inside_dilate_and_pointing_on_known_maps():
+    maps = np.zeros((2, 4, 4))
+    maps[0, 1, 1], maps[0, 3, 3] = 3.0, 1.0  # three quarters on the mask
+    maps[0, 0, 0] = -5.0  # negative attribution is not mass
+    masks = np.zeros((2, 4, 4), bool)
+    masks[:, 1, 1] = True
+    share, chance = mass_inside(maps, masks)
+    assert share[0] == pytest.approx(0.75) and np.isnan(share[1])  # an all-zero map has no share
+    assert chance == pytest.approx([1 / 16, 1 / 16])
+    assert pointing_hits(maps, masks).tolist() == [True, False]
+    grown = dilate(masks, 1)
+    assert grown[0].sum() == 9 and grown[0, 0, 0] and not grown[0, 3, 3]
+
+
+# -- the toy world's frames -------------------------------------------------------
+
+def test_pedestrian_frames_replay_the_validation_demonstrations(tmp_cache):
+    from copycat_lite import get_preset
+    from copycat_lite.experiments import analysis, toy
+
+    settings = replace(get_preset("smoke").toy, train_episodes=2, val_episodes=1)
+    _, val = toy.toy_demonstrations(settings, progress=False, verbose=False)
+    frames = analysis.pedestrian_frames(settings, first_timestep=0)
+    assert len(frames.masks) > 0 and frames.masks.any(axis=(1, 2)).all()
+    current = (frames.history[:, 0].permute(0, 2, 3, 1).numpy() * 255).round().astype(np.uint8)
+    np.testing.assert_array_equal(current, val.frames[frames.timesteps])
+    np.testing.assert_allclose(frames.expert_actions, val.actions[frames.timesteps, 0])
+    assert frames.history.shape[1] == settings.history_frames
+
+
+# -- the command's bookkeeping ----------------------------------------------------
+
+def test_mujoco_analysis_without_weights_names_the_sweep(tmp_cache):
+    from copycat_lite.experiments import analysis
+
+    with pytest.raises(FileNotFoundError, match="mujoco_image sweep --preset smoke --tasks Hopper-v5"):
+        analysis.analyse_mujoco("Hopper-v5", preset="smoke", methods=("BCOH",), seeds=(0,), write=False, progress=False)
+
+
+def test_ordering_verdicts_and_table4_follow_the_records():
+    from copycat_lite.experiments import analysis
+
+    def record(method, seed, change, probe_mse):
+        return {"method": method, "seed": seed, "metrics": {
+            "intervention_change_rate": change, "probe_prev_action_mse": probe_mse, "reads_history": True,
+            "probe_prev_action_normalised_mse": probe_mse * 10, "probe_action_normalised_mse": 0.1}}
+
+    records = [record("BCOH", s, 0.9 + 0.01 * s, 0.02) for s in range(3)]
+    records += [record("Keyframe", s, 0.5 + 0.01 * s, 0.02 + 0.001 * (s - 1)) for s in range(3)]
+    records += [record("OURS", s, 0.95, 0.5) for s in range(3)]
+    verdicts = analysis.ordering_verdicts(records)
+    assert "holds" in verdicts[0]  # change: Keyframe below BCOH
+    assert "REVERSED" in verdicts[1]  # change: OURS above Keyframe
+    assert "too close to call" in verdicts[2]  # probe: Keyframe vs BCOH within the seeds' spread
+    assert "holds" in verdicts[3]  # probe: OURS above Keyframe
+    table = analysis.table4_markdown(records, "test")
+    paper = analysis.paper_table4()
+    assert f"| {paper['BCOH']['change_percent']} | {paper['BCOH']['probe_mse_x1e-2']} |" in table
+    assert "| OURS | 95.0 ± 0.0 | 50.00 ± 0.00 |" in table
+
+
+def test_a_retrained_model_is_compared_with_its_record_without_timings():
+    from copycat_lite.experiments.analysis import compare_with_record
+
+    record = {"metrics": {"success_rate": 0.5, "train_s": 10.0, "val_action_mse": 0.1}}
+    assert compare_with_record({"success_rate": 0.5, "train_s": 3.0, "val_action_mse": 0.1}, record) == []
+    assert compare_with_record({"success_rate": 0.6, "train_s": 3.0, "val_action_mse": 0.1}, record) == ["success_rate"]
+    assert compare_with_record({}, None) == ["<no training record>"]
