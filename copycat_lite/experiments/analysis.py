@@ -84,8 +84,24 @@ def analysis_world(world: str) -> str:
 
 # -- toy: models ------------------------------------------------------------------
 
+def training_code_hash(name: str) -> str:
+    """A hash of the source that shapes a trained model: its method's module, the shared networks and the loop.
+
+    Part of the toy model cache's key, so that a change to a method's code never
+    serves a model trained by the old one.
+    """
+    import inspect
+
+    from .. import train as train_module
+    from ..methods import base, networks
+
+    modules = [sys.modules[METHODS[name].__module__], base, networks, train_module]
+    return config_hash({m.__name__: inspect.getsource(m) for m in modules})
+
+
 def toy_model_path(preset: str, name: str, seed: int, settings: ToySettings) -> Path:
-    key = config_hash({"toy": asdict(settings), "world_constants": world_constants(), "method": name, "seed": seed})
+    key = config_hash({"toy": asdict(settings), "world_constants": world_constants(), "method": name, "seed": seed,
+                       "code": training_code_hash(name)})
     return cache_dir() / "models" / preset_name(preset) / TOY_WORLD / name / f"seed{seed}-{key}.pt"
 
 
