@@ -15,8 +15,9 @@ Where the models come from:
   the git-ignored cache (``.cache/models/<preset>/toy/``), so notebooks 05 and 06
   reuse them;
 * **MuJoCo-Image**: the weights the sweep (``python -m copycat_lite.experiments.mujoco_image
-  sweep``) keeps in ``.cache/models/<preset>/<task>/``; a model that is not there is
-  an error that names the sweep command.
+  sweep``) keeps in ``.cache/models/<preset>/<task>/``. Runs whose weights are not there
+  yet are skipped and listed (exit status 3; run the command again after the sweep);
+  with no weights at all the command stops with an error that names the sweep command.
 
 What each record holds (Table 4's two rows, and the attention analysis):
 
