@@ -41,7 +41,7 @@ import shlex
 import signal
 import sys
 import time
-from dataclasses import asdict, dataclass, replace
+from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import numpy as np
@@ -67,11 +67,6 @@ EVAL_SEED = 100_000  # evaluation episodes use env seeds 100000, 100001, ...
 DAGGER_ENV_SEED = 50_000  # DAgger's own rollouts (neither the demonstrations' nor the evaluation's seeds)
 MUJOCO_METHODS = tuple(METHODS)  # all seven: BCSO, BCOH, OURS, HD, FCA, Keyframe, DAgger
 PAPER_TASK_NAMES = {"Hopper-v5": "Hopper", "Walker2d-v5": "Walker2D", "HalfCheetah-v5": "HalfCheetah"}
-
-
-def task_world(task: str) -> str:
-    """The ``world`` part of a record's path: the task, e.g. ``Hopper-v5``."""
-    return task
 
 
 def mujoco_splits(task: str, settings: MujocoSettings) -> tuple[Demonstrations, Demonstrations]:
@@ -252,7 +247,7 @@ def _run_job(job: tuple[str, str, int, str, MujocoSettings, str, Path | None, bo
     if not write:
         return None
     save_trained(run.model, preset, task, seed, settings)
-    path = write_record(world=task_world(task), method=name, preset=preset, seed=seed, metrics=run.metrics,
+    path = write_record(world=task, method=name, preset=preset, seed=seed, metrics=run.metrics,
                         config={"mujoco": asdict(settings), "eval_seed": EVAL_SEED}, command=command,
                         started=started, wall_s=time.perf_counter() - t0, root=results_root)
     for stale in checkpoint.parent.glob(f"{checkpoint.stem}*.ckpt"):  # the record is safe: drop the state
@@ -287,7 +282,7 @@ def sweep(preset: str | None = None, methods=MUJOCO_METHODS, tasks=None, seeds=N
     for seed in seeds:
         for task in tasks:
             for method in methods:
-                if write_records and record_path(name, task_world(task), method, seed, results_root).exists():
+                if write_records and record_path(name, task, method, seed, results_root).exists():
                     continue
                 jobs.append((method, task, seed, name, settings, command, results_root, write_records))
     skipped = len(seeds) * len(tasks) * len(methods) - len(jobs)
@@ -326,7 +321,7 @@ def reward_table(preset: str | None = None, tasks=None, root: Path | None = None
     paper = paper_table("table3_mujoco_image_reward")
     rows = []
     for task in tasks:
-        table = summary_table(load_records(name, task_world(task), root=root), ["mean_return"])
+        table = summary_table(load_records(name, task, root=root), ["mean_return"])
         paper_task = paper.get(PAPER_TASK_NAMES.get(task, task))
         for method in MUJOCO_METHODS:
             ours = table.get(method, {}).get("mean_return")
@@ -363,8 +358,3 @@ def format_reward_table(rows: list[dict]) -> str:
         label = f"{method} (oracle)" if method == "DAgger" else method
         lines.append(f"| {label} | " + " | ".join(parts) + " |")
     return "\n".join(lines)
-
-
-def smaller(settings: MujocoSettings, **changes) -> MujocoSettings:
-    """A copy of ``settings`` with some sizes changed (for notebooks and tests)."""
-    return replace(settings, **changes)
