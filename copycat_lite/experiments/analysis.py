@@ -252,6 +252,17 @@ def pedestrian_attribution(model: Method, frames: PedestrianFrames, rows: np.nda
 
 # -- analyses of one model --------------------------------------------------------
 
+def probe_metrics(model: Method, train_b: HistoryBatches, val_b: HistoryBatches, seed: int) -> dict:
+    """The probe columns every analysis record shares (both Table 4 worlds), and what the probes read."""
+    probes = probe_model(model, train_b, val_b, seed=seed)
+    return {
+        **{k: v for score in probes.values() for k, v in score.as_metrics(f"probe_{score.target}").items()},
+        "probe_train_rows": probes["prev_action"].train_rows,
+        "probe_val_rows": probes["prev_action"].val_rows,
+        "feature_name": model.feature_name,
+    }
+
+
 def toy_analysis(trained: ToyModel, settings: ToySettings, data, frames: PedestrianFrames) -> dict:
     """Table 4's rows and the pedestrian attribution for one toy model."""
     train_demos, val_demos = data
@@ -259,16 +270,12 @@ def toy_analysis(trained: ToyModel, settings: ToySettings, data, frames: Pedestr
     val_b = HistoryBatches(val_demos, settings.history_frames, first_timestep=settings.takeover_step)
     model = trained.model
     intervention = toy_intervention_change(model, val_b, val_demos.state["speed"])
-    probes = probe_model(model, train_b, val_b, seed=trained.seed)
     metrics = {
         "reads_history": reads_history(model),
         "intervention_change_rate": intervention["change_rate"],
         "intervention_eligible_states": intervention["eligible_states"],
         "intervention_changed_states": intervention["changed_states"],
-        **{k: v for score in probes.values() for k, v in score.as_metrics(f"probe_{score.target}").items()},
-        "probe_train_rows": probes["prev_action"].train_rows,
-        "probe_val_rows": probes["prev_action"].val_rows,
-        "feature_name": model.feature_name,
+        **probe_metrics(model, train_b, val_b, trained.seed),
     }
     blocking = evenly(np.flatnonzero(frames.blocking), MAX_ATTENTION_FRAMES)
     for stream in gradcam_layers(model):
@@ -289,7 +296,6 @@ def mujoco_analysis(model: Method, data, settings, seed: int, threshold: float |
     val_b = HistoryBatches(val_demos, settings.history_frames)
     threshold = expert_residual_scale(train_demos) if threshold is None else threshold
     intervention = continuous_intervention_change(model, val_b, threshold)
-    probes = probe_model(model, train_b, val_b, seed=seed)
     return {
         "reads_history": reads_history(model),
         "intervention_change_rate": intervention["change_rate"],
@@ -297,10 +303,7 @@ def mujoco_analysis(model: Method, data, settings, seed: int, threshold: float |
         "intervention_mean_change": intervention["mean_change"],
         "intervention_threshold": intervention["threshold"],
         "intervention_states": intervention["states"],
-        **{k: v for score in probes.values() for k, v in score.as_metrics(f"probe_{score.target}").items()},
-        "probe_train_rows": probes["prev_action"].train_rows,
-        "probe_val_rows": probes["prev_action"].val_rows,
-        "feature_name": model.feature_name,
+        **probe_metrics(model, train_b, val_b, seed),
     }
 
 
