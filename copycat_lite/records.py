@@ -101,8 +101,13 @@ def write_record(
     wall_s: float,
     root: Path | None = None,
     overwrite: bool = False,
+    commit: str | None = None,
 ) -> Path:
     """Write one run's record and return its path.
+
+    ``commit`` is the code's commit as read when the run *started* (a sweep reads
+    it once, before its first run); without it the checkout's commit now is used,
+    which names the wrong code if commits land while a long run trains.
 
     An existing record is never replaced unless ``overwrite=True``: a sweep that
     finds a record skips the run, so nothing already saved is lost by accident.
@@ -122,7 +127,7 @@ def write_record(
         "config": dict(config),
         "provenance": {
             "command": command,
-            "git_commit": git_commit(),
+            "git_commit": commit or git_commit(),
             "package_version": __version__,
             "started": started,
             "wall_s": round(float(wall_s), 3),

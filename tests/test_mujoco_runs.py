@@ -47,8 +47,11 @@ def test_the_first_history_in_evaluation_is_the_first_history_in_training(smoke)
     assert torch.equal(seen[0], first)  # o_{-1} = o_0, same frame order, same scaling to [0, 1]
 
 
-def test_sweep_records_every_run_and_skips_recorded_ones(smoke, tmp_path):
+def test_sweep_records_every_run_and_skips_recorded_ones(smoke, tmp_path, monkeypatch):
     methods = ("BCSO", "OURS", "DAgger")
+    # the records name the commit the sweep started from, not whatever is checked out when each run ends
+    monkeypatch.setattr(mujoco_runs, "git_commit", lambda: "commit-at-start")
+    monkeypatch.setattr("copycat_lite.records.git_commit", lambda: "commit-later")
     written = mujoco_runs.sweep("smoke", methods=methods, tasks=[TASK], seeds=[0], workers=1,
                                 results_root=tmp_path, progress=False, command="test")
     assert len(written) == 3
@@ -58,6 +61,7 @@ def test_sweep_records_every_run_and_skips_recorded_ones(smoke, tmp_path):
         assert m["eval_episodes"] == smoke.eval_episodes == len(m["episode_returns"])
         assert np.isclose(m["mean_return"], np.mean(m["episode_returns"]), atol=0.01)
         assert record["provenance"]["command"] == "test"
+        assert record["provenance"]["git_commit"] == "commit-at-start"
     dagger = json.loads(record_path("smoke", TASK, "DAgger", 0, tmp_path).read_text())["metrics"]
     assert dagger["expert_queries"] == smoke.dagger_queries and dagger["dagger_rounds"] == smoke.dagger_rounds
     # checkpoints are dropped once the records are safe

@@ -54,6 +54,12 @@ def test_record_roundtrip_and_layout(tmp_path):
     assert [r["seed"] for r in load_records("smoke", "toy", root=tmp_path)] == [0]
 
 
+def test_a_record_names_the_commit_its_run_started_from(tmp_path, monkeypatch):
+    monkeypatch.setattr("copycat_lite.records.git_commit", lambda: "checked-out-now")
+    assert read_record(_write(tmp_path, seed=0))["provenance"]["git_commit"] == "checked-out-now"
+    assert read_record(_write(tmp_path, seed=1, commit="abc123"))["provenance"]["git_commit"] == "abc123"
+
+
 def test_existing_record_is_never_overwritten_silently(tmp_path):
     path = _write(tmp_path)
     before = path.read_text()

@@ -58,7 +58,7 @@ from ..demos import HistoryBatches, config_hash
 from ..methods import METHODS, Method
 from ..paths import REPO_ROOT, cache_dir
 from ..presets import MAIN_TASKS, ToySettings, get_preset, preset_name
-from ..records import load_records, markdown_table, now_iso, record_path, summary_table, write_record
+from ..records import git_commit, load_records, markdown_table, now_iso, record_path, summary_table, write_record
 from ..worlds.toy import CopycatDrivingEnv, ToyExpert, world_constants
 from . import toy as toy_experiment
 
@@ -343,6 +343,7 @@ def analyse_toy(preset: str | None = None, methods=TOY_METHODS, seeds=None, writ
     seeds = settings.seeds if seeds is None else tuple(seeds)
     world = analysis_world(TOY_WORLD)
     command = command or "python -m copycat_lite.experiments.analysis " + shlex.join(sys.argv[1:])
+    commit = git_commit()  # the code that runs, read before the first analysis
     data = toy_experiment.toy_demonstrations(settings, progress=progress, verbose=progress)
     frames = pedestrian_frames(settings)
     results = []
@@ -367,7 +368,8 @@ def analyse_toy(preset: str | None = None, methods=TOY_METHODS, seeds=None, writ
                                                "max_frames": MAX_ATTENTION_FRAMES},
                                  "model": {"from_cache": trained.cached,
                                            **_provenance_of(record, preset.name, TOY_WORLD, name, seed)}},
-                         command=command, started=started, wall_s=time.perf_counter() - t0, overwrite=overwrite)
+                         command=command, started=started, wall_s=time.perf_counter() - t0, overwrite=overwrite,
+                         commit=commit)
         if progress:
             print(f"{name:8s} seed {seed}: change {_show(metrics['intervention_change_rate'])} "
                   f"probe a_(t-1) {metrics['probe_prev_action_normalised_mse']:.3f} of Var, "
@@ -396,6 +398,7 @@ def analyse_mujoco(task: str, preset: str | None = None, methods=tuple(METHODS),
     seeds = settings.seeds if seeds is None else tuple(seeds)
     world = analysis_world(task)
     command = command or "python -m copycat_lite.experiments.analysis " + shlex.join(sys.argv[1:])
+    commit = git_commit()  # the code that runs, read before the first analysis
     todo = [(m, s) for m, s in priority_order(methods, seeds)
             if overwrite or not write or not record_path(preset.name, world, m, s).exists()]
     missing = [(m, s) for m, s in todo if not model_path(preset.name, task, m, s).exists()]
@@ -426,7 +429,8 @@ def analyse_mujoco(task: str, preset: str | None = None, methods=tuple(METHODS),
                                                   "value": threshold},
                                  "model": {"weights": str(model_path(preset.name, task, name, seed).name),
                                            **_provenance_of(record, preset.name, task, name, seed)}},
-                         command=command, started=started, wall_s=time.perf_counter() - t0, overwrite=overwrite)
+                         command=command, started=started, wall_s=time.perf_counter() - t0, overwrite=overwrite,
+                         commit=commit)
         if progress:
             print(f"{name:8s} seed {seed}: change {metrics['intervention_change_rate']:.3f} (relative "
                   f"{metrics['intervention_relative_change']:.3f}), probe a_(t-1) "

@@ -57,7 +57,7 @@ from ..mujoco_settings import MujocoSettings, mujoco_settings
 from ..paper import paper_table
 from ..paths import cache_dir
 from ..presets import get_preset, preset_name
-from ..records import load_records, now_iso, record_path, summary_table, write_record
+from ..records import git_commit, load_records, now_iso, record_path, summary_table, write_record
 from ..seeding import seed_everything
 from ..train import TrainResult, train
 from ..worlds.mujoco_image import MujocoImageEnv
@@ -233,9 +233,9 @@ def interrupt_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def _run_job(job: tuple[str, str, int, str, MujocoSettings, str, Path | None, bool]) -> Path | None:
+def _run_job(job: tuple[str, str, int, str, MujocoSettings, str, str, Path | None, bool]) -> Path | None:
     """One run in a worker process (one torch thread): train, evaluate, write its record, drop its checkpoint."""
-    name, task, seed, preset, settings, command, results_root, write = job
+    name, task, seed, preset, settings, command, commit, results_root, write = job
     torch.set_num_threads(1)
     interrupt_on_sigterm()
     started, t0 = now_iso(), time.perf_counter()
@@ -249,7 +249,7 @@ def _run_job(job: tuple[str, str, int, str, MujocoSettings, str, Path | None, bo
     save_trained(run.model, preset, task, seed, settings)
     path = write_record(world=task, method=name, preset=preset, seed=seed, metrics=run.metrics,
                         config={"mujoco": asdict(settings), "eval_seed": EVAL_SEED}, command=command,
-                        started=started, wall_s=time.perf_counter() - t0, root=results_root)
+                        started=started, wall_s=time.perf_counter() - t0, root=results_root, commit=commit)
     for stale in checkpoint.parent.glob(f"{checkpoint.stem}*.ckpt"):  # the record is safe: drop the state
         stale.unlink()
     return path
@@ -278,13 +278,14 @@ def sweep(preset: str | None = None, methods=MUJOCO_METHODS, tasks=None, seeds=N
         load_expert(task)
         mujoco_demonstrations(task, settings, progress=progress, verbose=progress)
     command = command or "python -m copycat_lite.experiments.mujoco_image " + shlex.join(sys.argv[1:])
+    commit = git_commit()  # the code the workers run, read before the first run (commits may land meanwhile)
     jobs = []
     for seed in seeds:
         for task in tasks:
             for method in methods:
                 if write_records and record_path(name, task, method, seed, results_root).exists():
                     continue
-                jobs.append((method, task, seed, name, settings, command, results_root, write_records))
+                jobs.append((method, task, seed, name, settings, command, commit, results_root, write_records))
     skipped = len(seeds) * len(tasks) * len(methods) - len(jobs)
     if skipped and progress:
         print(f"{skipped} runs already have records and are skipped")

@@ -36,7 +36,7 @@ from ..evaluate import Evaluation, rollout_policy
 from ..methods import METHODS, Method, make_method, train_dagger
 from ..paths import cache_dir
 from ..presets import Preset, ToySettings, get_preset
-from ..records import load_records, markdown_table, now_iso, record_path, summary_table, write_record
+from ..records import git_commit, load_records, markdown_table, now_iso, record_path, summary_table, write_record
 from ..seeding import seed_everything
 from ..train import TrainResult, train
 from ..worlds.toy import CopycatDrivingEnv, ToyExpert, world_constants
@@ -279,6 +279,7 @@ def run_toy_experiment(
         raise ValueError(f"workers must be at least 1, got {workers}")
     toy_demonstrations(settings, progress=progress)  # collect (or find) them once, before any worker starts
     command = command or "python -m copycat_lite.experiments.toy " + shlex.join(sys.argv[1:])
+    commit = git_commit()  # the code that runs, read before the first run
     jobs = []
     for seed in seeds:
         for name in methods:
@@ -295,6 +296,7 @@ def run_toy_experiment(
                 world=WORLD, method=run.method, preset=preset.name, seed=run.seed, metrics=run.metrics,
                 config={"toy": asdict(settings), "demo_seed": DEMO_SEED, "eval_seed": EVAL_SEED},
                 command=command, started=started, wall_s=wall_s, root=results_root, overwrite=overwrite,
+                commit=commit,
             )
         runs.append(run)
         bar.update()
