@@ -78,6 +78,44 @@ def test_sweep_records_every_run_and_skips_recorded_ones(smoke, tmp_path, monkey
     assert "DAgger (oracle)" in text and "n/a" in text
 
 
+def test_a_variant_is_recorded_beside_the_grid_never_in_it(smoke, tmp_path):
+    grid = mujoco_runs.sweep("smoke", methods=("BCSO",), tasks=[TASK], seeds=[0], workers=1, results_root=tmp_path,
+                             progress=False)
+    grid_bytes = grid[0].read_bytes()
+    written = mujoco_runs.sweep("smoke", methods=("BCSO",), tasks=[TASK], seeds=[0], workers=1, results_root=tmp_path,
+                                progress=False, overrides={"iterations": 10, "learning_rate": 3e-4})
+    world = f"{TASK}+iterations=10,learning_rate=0.0003"
+    assert written == [record_path("smoke", world, "BCSO", 0, tmp_path)]
+    record = json.loads(written[0].read_text())
+    assert record["config"]["mujoco"]["iterations"] == 10 and record["config"]["overrides"] == {
+        "iterations": 10, "learning_rate": 3e-4}
+    assert record["metrics"]["iterations_run"] == 10
+    assert grid[0].read_bytes() == grid_bytes  # the preset's own record is untouched
+    assert mujoco_runs.model_path("smoke", world, "BCSO", 0).exists()
+    rows = mujoco_runs.variant_rows("smoke", TASK, root=tmp_path)
+    variant = next(r for r in rows if r["is_variant"])
+    preset_run = json.loads(grid_bytes)["metrics"]
+    assert variant["preset_returns"] == [preset_run["mean_return"]]  # paired with the preset's run of the same seed
+    assert variant["returns"] == [record["metrics"]["mean_return"]]
+    assert "iterations=10,learning_rate=0.0003" in mujoco_runs.format_variant_rows(rows)
+
+
+def test_bad_variant_settings_give_one_clear_error(smoke, tmp_path):
+    assert mujoco_runs.parse_overrides(["shift_pad=4", "stochastic_driver=true", "demo_episode_steps=none"]) == {
+        "shift_pad": 4, "stochastic_driver": True, "demo_episode_steps": None}
+    with pytest.raises(ValueError, match="KEY one of .*iterations"):
+        mujoco_runs.parse_overrides(["seeds=5"])  # the grid's own axes are not settings of a variant
+    with pytest.raises(ValueError, match="KEY=VALUE"):
+        mujoco_runs.parse_overrides(["iterations"])
+    with pytest.raises(ValueError, match="whole number"):
+        mujoco_runs.parse_overrides(["iterations=1e4"])
+    with pytest.raises(ValueError, match="true or false"):
+        mujoco_runs.parse_overrides(["stochastic_driver=yes"])
+    with pytest.raises(ValueError, match="already the smoke preset's value"):
+        mujoco_runs.sweep("smoke", methods=("BCSO",), tasks=[TASK], seeds=[0], results_root=tmp_path, progress=False,
+                          overrides={"iterations": smoke.iterations})
+
+
 def test_bad_grid_names_give_one_clear_error(smoke, tmp_path):
     with pytest.raises(ValueError, match="Known methods"):
         mujoco_runs.sweep("smoke", methods=("BCXX",), tasks=[TASK], results_root=tmp_path, progress=False)

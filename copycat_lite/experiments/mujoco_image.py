@@ -10,6 +10,7 @@ Command line::
     COPYCAT_PRESET=lite python -m copycat_lite.experiments.mujoco_image collect   # demonstrations (notebook 03)
     python -m copycat_lite.experiments.mujoco_image sweep --preset lite            # every method (notebook 04)
     python -m copycat_lite.experiments.mujoco_image table --preset lite            # Table 3 beside the paper
+    python -m copycat_lite.experiments.mujoco_image variants --task Hopper-v5      # tuning runs (sweep --set)
 
 Training and evaluation live in :mod:`copycat_lite.experiments.mujoco_runs`.
 """
@@ -171,9 +172,16 @@ def main(argv: list[str] | None = None) -> int:
     sweep.add_argument("--tasks", nargs="+", default=None, help="tasks (default: the preset's)")
     sweep.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: the preset's)")
     sweep.add_argument("--workers", type=int, default=None, help="runs at once, one core each (default: the preset's)")
+    sweep.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="overrides",
+                       help="a variant of the preset (e.g. iterations=12000 shift_pad=4): its records go to "
+                            "data/results/<preset>/<task>+KEY=VALUE/, never into the preset's grid")
     table = sub.add_parser("table", help="print the recorded Table 3 (mean ± std over seeds) beside the paper's")
     table.add_argument("--preset", default=None, help="smoke, lite or paper (default: $COPYCAT_PRESET, else lite)")
     table.add_argument("--tasks", nargs="+", default=None, help="tasks (default: the preset's)")
+    variants = sub.add_parser("variants", help="print every recorded variant of a task (sweep --set) beside the "
+                                               "preset's runs on the same seeds")
+    variants.add_argument("--preset", default=None, help="smoke, lite or paper (default: $COPYCAT_PRESET, else lite)")
+    variants.add_argument("--task", default="Hopper-v5", help="the task (default: Hopper-v5)")
     args = parser.parse_args(argv)
     if args.cmd == "collect":
         settings = mujoco_settings(args.preset)
@@ -191,11 +199,26 @@ def main(argv: list[str] | None = None) -> int:
         torch.set_num_threads(1)
         mujoco_runs.interrupt_on_sigterm()  # `kill <pid>` stops the workers too, each saving its checkpoint
         t0 = time.perf_counter()
-        written = mujoco_runs.sweep(args.preset, methods=tuple(args.methods or mujoco_runs.MUJOCO_METHODS),
-                                    tasks=args.tasks, seeds=args.seeds, workers=args.workers)
+        try:
+            overrides = mujoco_runs.parse_overrides(args.overrides)
+        except ValueError as err:
+            parser.error(str(err))
+        try:
+            written = mujoco_runs.sweep(args.preset, methods=tuple(args.methods or mujoco_runs.MUJOCO_METHODS),
+                                        tasks=args.tasks, seeds=args.seeds, workers=args.workers, overrides=overrides)
+        except ValueError as err:  # a bad grid (method, task, value): one line, no traceback
+            parser.error(str(err))
         print(f"{len(written)} records written in {time.perf_counter() - t0:.0f} s")
         for path in written:
             print(f"  {path}")
+        return 0
+    if args.cmd == "variants":
+        rows = mujoco_runs.variant_rows(args.preset, args.task)
+        if not any(r["is_variant"] for r in rows):
+            print(f"no recorded variants of {args.task}: run e.g. python -m copycat_lite.experiments.mujoco_image "
+                  f"sweep --tasks {args.task} --methods BCSO --seeds 0 --set iterations=12000")
+            return 1
+        print(mujoco_runs.format_variant_rows(rows))
         return 0
     rows = mujoco_runs.reward_table(args.preset, tasks=args.tasks)
     if not any(r["seeds"] for r in rows):

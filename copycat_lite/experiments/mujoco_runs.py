@@ -8,6 +8,14 @@ episodes in :class:`~copycat_lite.worlds.mujoco_image.MujocoImageEnv`. Records g
 
     python -m copycat_lite.experiments.mujoco_image sweep --preset lite      # the whole grid, resumable
     python -m copycat_lite.experiments.mujoco_image table --preset lite      # Table 3 beside the paper
+    python -m copycat_lite.experiments.mujoco_image sweep --preset lite --tasks Hopper-v5 --set iterations=12000
+    python -m copycat_lite.experiments.mujoco_image variants --preset lite --task Hopper-v5   # what tuning measured
+
+A sweep with ``--set KEY=VALUE`` (any training or collection setting of
+:class:`~copycat_lite.presets.MujocoSettings`) is a *variant* of the preset: its
+records go to the world ``<task>+KEY=VALUE`` (``data/results/lite/Hopper-v5+iterations=12000/``),
+never into the preset's own grid, so Table 3 always shows the preset as it is and a
+tuning study stays on record beside it.
 
 Choices where the paper is silent or implausible (written here once, used everywhere):
 
@@ -35,13 +43,14 @@ Choices where the paper is silent or implausible (written here once, used everyw
 from __future__ import annotations
 
 import concurrent.futures
+import glob
 import multiprocessing
 import os
 import shlex
 import signal
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -55,7 +64,7 @@ from ..experts import load_expert
 from ..methods import METHODS, Method, make_method, train_dagger
 from ..mujoco_settings import MujocoSettings, mujoco_settings
 from ..paper import paper_table
-from ..paths import cache_dir
+from ..paths import RESULTS_DIR, cache_dir
 from ..presets import get_preset, preset_name
 from ..records import git_commit, load_records, now_iso, record_path, summary_table, write_record
 from ..seeding import seed_everything
@@ -67,6 +76,50 @@ EVAL_SEED = 100_000  # evaluation episodes use env seeds 100000, 100001, ...
 DAGGER_ENV_SEED = 50_000  # DAgger's own rollouts (neither the demonstrations' nor the evaluation's seeds)
 MUJOCO_METHODS = tuple(METHODS)  # all seven: BCSO, BCOH, OURS, HD, FCA, Keyframe, DAgger
 PAPER_TASK_NAMES = {"Hopper-v5": "Hopper", "Walker2d-v5": "Walker2D", "HalfCheetah-v5": "HalfCheetah"}
+# settings a variant may not change: they name the grid (preset, tasks, seeds), size the machine, or only feed notebook 03
+FIXED_SETTINGS = ("name", "tasks", "seeds", "workers", "demo_transitions", "expert_eval_episodes", "rollout_steps")
+
+
+def tunable_settings() -> dict[str, object]:
+    """The settings a variant may change, with the ``lite`` value of each (its type is the value's type)."""
+    lite = get_preset("lite").mujoco
+    return {f.name: getattr(lite, f.name) for f in fields(MujocoSettings) if f.name not in FIXED_SETTINGS}
+
+
+def parse_overrides(pairs) -> dict[str, object]:
+    """``["iterations=12000", "shift_pad=4"]`` -> ``{"iterations": 12000, "shift_pad": 4}``; one clear error otherwise."""
+    tunable = tunable_settings()
+    overrides: dict[str, object] = {}
+    for pair in pairs or ():
+        key, sep, text = str(pair).partition("=")
+        key, text = key.strip(), text.strip()
+        if not sep or key not in tunable:
+            raise ValueError(f"a setting is KEY=VALUE with KEY one of {', '.join(tunable)}; got {pair!r}")
+        default = tunable[key]
+        try:
+            if text.lower() == "none" and key in ("demo_episode_steps", "eval_max_steps"):
+                value = None
+            elif isinstance(default, bool):
+                if text.lower() not in ("true", "false"):
+                    raise ValueError
+                value = text.lower() == "true"
+            elif isinstance(default, int) or default is None:
+                value = int(text)
+            else:
+                value = float(text)
+        except ValueError:
+            kind = ("true or false" if isinstance(default, bool)
+                    else "a whole number" if isinstance(default, int) or default is None else "a number")
+            raise ValueError(f"{key} must be {kind}, got {text!r} (in {pair!r})") from None
+        overrides[key] = value
+    return overrides
+
+
+def variant_world(task: str, overrides: dict | None = None) -> str:
+    """The record world of a variant: ``task`` itself without overrides, else ``task+k1=v1,k2=v2`` (sorted)."""
+    if not overrides:
+        return task
+    return task + "+" + ",".join(f"{key}={overrides[key]}" for key in sorted(overrides))
 
 
 def mujoco_splits(task: str, settings: MujocoSettings) -> tuple[Demonstrations, Demonstrations]:
@@ -101,11 +154,12 @@ def model_path(preset: str, task: str, method: str, seed: int) -> Path:
     return cache_dir() / "models" / preset / task / method / f"seed{seed}.pt"
 
 
-def save_trained(model: Method, preset: str, task: str, seed: int, settings: MujocoSettings) -> Path:
-    path = model_path(preset, task, model.name, seed)
+def save_trained(model: Method, preset: str, world: str, seed: int, settings: MujocoSettings) -> Path:
+    """Keep a trained model for the analyses; ``world`` is the task, or a variant of it (:func:`variant_world`)."""
+    path = model_path(preset, world, model.name, seed)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
-    torch.save({"method": model.name, "task": task, "seed": seed, "action_dim": model.action_dim,
+    torch.save({"method": model.name, "world": world, "seed": seed, "action_dim": model.action_dim,
                 "settings": asdict(settings),
                 "state_dict": model.state_dict()}, tmp)
     tmp.replace(path)
@@ -233,23 +287,40 @@ def interrupt_on_sigterm() -> None:
     signal.signal(signal.SIGTERM, handler)
 
 
-def _run_job(job: tuple[str, str, int, str, MujocoSettings, str, str, Path | None, bool]) -> Path | None:
+@dataclass(frozen=True)
+class _Job:
+    """One run of a sweep, as a worker process receives it."""
+
+    method: str
+    task: str
+    world: str  # where its record, checkpoint and weights go: the task, or a variant of it
+    seed: int
+    preset: str
+    settings: MujocoSettings
+    overrides: dict
+    command: str
+    commit: str
+    results_root: Path | None
+    write: bool
+
+
+def _run_job(job: _Job) -> Path | None:
     """One run in a worker process (one torch thread): train, evaluate, write its record, drop its checkpoint."""
-    name, task, seed, preset, settings, command, commit, results_root, write = job
     torch.set_num_threads(1)
     interrupt_on_sigterm()
     started, t0 = now_iso(), time.perf_counter()
-    checkpoint = checkpoint_path(preset, task, name, seed) if write else None
+    checkpoint = checkpoint_path(job.preset, job.world, job.method, job.seed) if job.write else None
     try:
-        run = run_one(name, task, seed, settings, checkpoint=checkpoint, progress=False)
+        run = run_one(job.method, job.task, job.seed, job.settings, checkpoint=checkpoint, progress=False)
     except KeyboardInterrupt:  # stopped: train() has saved the checkpoint; leave now, take no further job
         os._exit(130)
-    if not write:
+    if not job.write:
         return None
-    save_trained(run.model, preset, task, seed, settings)
-    path = write_record(world=task, method=name, preset=preset, seed=seed, metrics=run.metrics,
-                        config={"mujoco": asdict(settings), "eval_seed": EVAL_SEED}, command=command,
-                        started=started, wall_s=time.perf_counter() - t0, root=results_root, commit=commit)
+    save_trained(run.model, job.preset, job.world, job.seed, job.settings)
+    config = {"mujoco": asdict(job.settings), "eval_seed": EVAL_SEED, "task": job.task, "overrides": job.overrides}
+    path = write_record(world=job.world, method=job.method, preset=job.preset, seed=job.seed, metrics=run.metrics,
+                        config=config, command=job.command, started=started, wall_s=time.perf_counter() - t0,
+                        root=job.results_root, commit=job.commit)
     for stale in checkpoint.parent.glob(f"{checkpoint.stem}*.ckpt"):  # the record is safe: drop the state
         stale.unlink()
     return path
@@ -257,15 +328,21 @@ def _run_job(job: tuple[str, str, int, str, MujocoSettings, str, str, Path | Non
 
 def sweep(preset: str | None = None, methods=MUJOCO_METHODS, tasks=None, seeds=None, workers: int | None = None,
           results_root: Path | None = None, write_records: bool = True, progress: bool = True,
-          command: str | None = None) -> list[Path]:
+          command: str | None = None, overrides: dict | None = None) -> list[Path]:
     """Every (task, method, seed) of a grid whose record does not exist yet; returns the records written.
 
     Runs go to ``workers`` processes (one core each); each record is written as soon
     as its run ends and a run interrupted part-way resumes from its checkpoint, so an
     interrupted sweep loses at most the iterations since the runs' last validation.
+    ``overrides`` (``{"iterations": 12000}``, see :func:`parse_overrides`) makes it a
+    variant of the preset, recorded under :func:`variant_world`.
     """
     name = preset_name(preset)
-    settings = get_preset(name).mujoco
+    overrides = parse_overrides(f"{k}={v}" for k, v in (overrides or {}).items())
+    unchanged = [f"{k}={v}" for k, v in overrides.items() if getattr(get_preset(name).mujoco, k) == v]
+    if unchanged:
+        raise ValueError(f"{', '.join(unchanged)}: already the {name} preset's value; a variant must change a setting")
+    settings = replace(get_preset(name).mujoco, **overrides)
     tasks = tuple(settings.tasks if tasks is None else tasks)
     seeds = tuple(settings.seeds if seeds is None else seeds)
     workers = settings.workers if workers is None else workers
@@ -282,10 +359,12 @@ def sweep(preset: str | None = None, methods=MUJOCO_METHODS, tasks=None, seeds=N
     jobs = []
     for seed in seeds:
         for task in tasks:
+            world = variant_world(task, overrides)
             for method in methods:
-                if write_records and record_path(name, task, method, seed, results_root).exists():
+                if write_records and record_path(name, world, method, seed, results_root).exists():
                     continue
-                jobs.append((method, task, seed, name, settings, command, commit, results_root, write_records))
+                jobs.append(_Job(method, task, world, seed, name, settings, overrides, command, commit, results_root,
+                                 write_records))
     skipped = len(seeds) * len(tasks) * len(methods) - len(jobs)
     if skipped and progress:
         print(f"{skipped} runs already have records and are skipped")
@@ -358,4 +437,60 @@ def format_reward_table(rows: list[dict]) -> str:
             parts += [show(r["mean"], r["std"], r["seeds"] or None), show(r["paper_mean"], r["paper_std"])]
         label = f"{method} (oracle)" if method == "DAgger" else method
         lines.append(f"| {label} | " + " | ".join(parts) + " |")
+    return "\n".join(lines)
+
+
+def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Path | None = None) -> list[dict]:
+    """The preset's grid on ``task`` and every recorded variant of it (a tuning study), from the records.
+
+    One row per (variant, method) with records: the returns and validation action MSE
+    per seed, and, for a variant, the preset's own runs *on the same seeds* beside it
+    (seeds differ in data order and initialisation: only a paired comparison says
+    what the setting changed).
+    """
+    name = preset_name(preset)
+    base = (RESULTS_DIR if root is None else Path(root)) / name
+    worlds = [task] + sorted(p.name for p in base.glob(glob.escape(task) + "+*") if p.is_dir())
+    by_world = {world: {(r["method"], r["seed"]): r["metrics"] for r in load_records(name, world, root=root)}
+                for world in worlds}
+    rows = []
+    for world in worlds:
+        for method in methods:
+            runs = {seed: m for (meth, seed), m in by_world[world].items() if meth == method}
+            if not runs:
+                continue
+            seeds = sorted(runs)
+            preset_runs = [by_world[task].get((method, seed)) for seed in seeds]
+            rows.append({
+                "variant": world[len(task) + 1:] if world != task else "(the preset)",
+                "world": world, "is_variant": world != task, "method": method, "seeds": seeds,
+                "returns": [runs[seed]["mean_return"] for seed in seeds],
+                "val_action_mse": [runs[seed]["val_action_mse"] for seed in seeds],
+                "best_iteration": [runs[seed]["best_iteration"] for seed in seeds],
+                "preset_returns": None if world == task or None in preset_runs
+                else [m["mean_return"] for m in preset_runs],
+                "preset_val_action_mse": None if world == task or None in preset_runs
+                else [m["val_action_mse"] for m in preset_runs],
+            })
+    return rows
+
+
+def format_variant_rows(rows: list[dict]) -> str:
+    """Markdown: each variant's return and validation MSE beside the preset's on the same seeds."""
+    def show(values, digits=0):
+        if values is None:
+            return "n/a"
+        values = np.asarray(values, dtype=float)
+        std = values.std(ddof=1) if len(values) > 1 else 0.0
+        return f"{values.mean():.{digits}f} ± {std:.{digits}f}"
+
+    lines = ["| variant | method | seeds | return | the preset, same seeds | val. action MSE | the preset, same seeds "
+             "| best iteration |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['variant']} | {r['method']} | {','.join(map(str, r['seeds']))} | {show(r['returns'])} | "
+                     f"{show(r['preset_returns']) if r['is_variant'] else ''} | "
+                     f"{show(r['val_action_mse'], 4)} | "
+                     f"{show(r['preset_val_action_mse'], 4) if r['is_variant'] else ''} | "
+                     f"{', '.join(map(str, r['best_iteration']))} |")
     return "\n".join(lines)
