@@ -62,6 +62,7 @@ class MujocoSettings:
     tasks: tuple[str, ...] = MAIN_TASKS  # the tasks a preset's notebooks and commands use
     deterministic_expert: bool = True  # the expert's mean action (no sampling) labels the demonstrations
     stochastic_driver: bool = False  # the expert drives with sampled actions (labels stay its mean): DART-style noise
+    driver_noise: float = 0.0  # std of Gaussian noise added to the action the expert drives with (labels stay clean)
     demo_episode_steps: int | None = None  # cut each demonstration episode after this many steps (None: the task's end)
     demo_seed: int = 0  # demonstration episodes use env seeds demo_seed, demo_seed + 1, ...
     expert_eval_episodes: int = 30  # episodes the expert evaluation in notebook 03 re-runs (a recorded one has >= 20)

@@ -283,3 +283,20 @@ def test_a_stochastic_driver_labels_every_row_with_the_mean_action(tmp_path):
     env.close()
     plain = experiment.demo_config("Hopper-v5", small_settings(60), expert)
     assert experiment.config_hash(experiment.demo_config("Hopper-v5", settings, expert)) != experiment.config_hash(plain)
+
+
+def test_driver_noise_perturbs_the_driving_not_the_labels(tmp_path):
+    settings = replace(small_settings(60), driver_noise=0.2)
+    expert = LinearExpert("Hopper-v5")
+    demos = experiment.collect_mujoco_demonstrations("Hopper-v5", settings, expert, tmp_path / "dart.demos",
+                                                     progress=False)
+    labels = np.stack([expert.act(s) for s in demos.state["state"]])
+    assert np.allclose(demos.actions, labels)  # clean labels in the states the noisy driver visited
+    executed = demos.state["executed_action"]
+    assert np.all(np.abs(executed) <= 1) and 0.1 < np.std(executed - demos.actions) < 0.3
+    plain = experiment.demo_config("Hopper-v5", small_settings(60), expert)
+    assert "driver_noise" not in plain  # sets made without noise keep the cache key they always had
+    assert experiment.config_hash(experiment.demo_config("Hopper-v5", settings, expert)) != experiment.config_hash(plain)
+    with pytest.raises(ValueError, match="driver_noise"):
+        experiment.collect_mujoco_demonstrations("Hopper-v5", replace(settings, driver_noise=-1), expert,
+                                                 tmp_path / "bad.demos", progress=False)

@@ -52,6 +52,8 @@ def demo_config(task: str, settings: MujocoSettings, expert: Expert) -> dict:
         "deterministic_expert": settings.deterministic_expert,
         "stochastic_driver": settings.stochastic_driver,
         "episode_steps": settings.demo_episode_steps,
+        # only when used, so the cache keys (and demonstrations) of sets made before the setting existed stay valid
+        **({"driver_noise": settings.driver_noise} if settings.driver_noise else {}),
         "expert_sha256": expert.info["files"]["model"]["sha256"],
         "renderer_version": RENDERER_VERSION,
         "format_version": FORMAT_VERSION,
@@ -78,7 +80,15 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
     little off the expert's ideal path, each labelled with the expert's correction:
     DART-style noise injection (Laskey et al. 2017), as the CARLA100 data the paper
     uses injects noise, with the expert's own exploration noise as the level.
+
+    With ``settings.driver_noise = sigma`` the driven action is the expert's (mean or
+    sampled) plus Gaussian noise of standard deviation ``sigma`` on every dimension,
+    clipped to the action bounds, from a generator seeded by ``demo_seed``: DART with a
+    chosen level (the expert's own std, 0.3-0.8 on Hopper, was measured too large).
+    Labels are always the expert's action in the visited state.
     """
+    if settings.driver_noise < 0:
+        raise ValueError(f"driver_noise is a standard deviation, >= 0; got {settings.driver_noise}")
     n = settings.transitions(task)
     config = demo_config(task, settings, expert)
     env = MujocoImageEnv(task, image_size=settings.image_size)
@@ -98,6 +108,8 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
         import torch  # sb3 samples the expert's actions from torch's global generator
 
         torch.manual_seed(settings.demo_seed)
+    noise = np.random.default_rng(settings.demo_seed)
+    low, high = env.action_space.low, env.action_space.high
     with DemonstrationWriter(path, n, env.observation_space.shape, env.action_space.shape[0], state_specs, meta) as writer:
         episode, bar = 0, tqdm(total=n, desc=f"collecting {task} demonstrations", disable=not progress)
         while writer.rows < n:
@@ -106,6 +118,9 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
             while not done and writer.rows < n and t < cap:
                 action = expert.act(info["state"], deterministic=settings.deterministic_expert)
                 executed = expert.act(info["state"], deterministic=False) if settings.stochastic_driver else action
+                if settings.driver_noise:
+                    executed = np.clip(executed + noise.normal(0.0, settings.driver_noise, executed.shape), low, high
+                                       ).astype(np.float32)
                 next_frame, reward, terminated, truncated, next_info = env.step(executed)
                 writer.append(frame, action, t, episode, {**{k: info[k] for k in ("state", "qpos", "qvel")},
                                                           "reward": reward, "executed_action": executed})
