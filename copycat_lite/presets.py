@@ -77,6 +77,7 @@ class MujocoSettings:
     eval_every: int = 250  # iterations between validations (LR plateau decay and early stopping read them)
     lr_patience: int = 2  # validations without improvement before the LR is multiplied by 0.1
     early_stop_patience: int = 4  # validations without improvement before training stops
+    select_on: str = "loss"  # the validation term schedule, early stopping and kept weights follow ("action_mse")
     shift_pad: int = 0  # random-shift augmentation of training frames, pixels (0: none; 4 measured harmful at 64 px)
     val_fraction: float = 0.1  # the last 10% of each task's transitions validate
     eval_episodes: int = 10  # closed-loop episodes per trained policy

@@ -29,7 +29,7 @@ CHECKPOINT_VERSION = 1
 class TrainResult:
     iterations: int
     wall_s: float
-    best_val_loss: float
+    best_val_loss: float  # the best value of the validation term training selected on (train(select_on=...))
     best_iteration: int
     train_log: list[dict] = field(default_factory=list)  # one row per logged iteration
     val_log: list[dict] = field(default_factory=list)  # one row per validation
@@ -86,13 +86,18 @@ def train(
     checkpoint_path: Path | None = None,
     progress: bool = True,
     desc: str | None = None,
+    select_on: str = "loss",
 ) -> TrainResult:
     """Train ``method`` and leave it holding its best-validation weights.
 
     Every ``eval_every`` iterations the validation loss is computed; the learning
     rate is multiplied by ``lr_factor`` after ``lr_patience`` validations without
     improvement (torch's ``ReduceLROnPlateau``), and training stops early after
-    ``early_stop_patience`` validations without improvement. ``augment(history,
+    ``early_stop_patience`` validations without improvement. ``select_on`` names the
+    validation term that the schedule, early stopping and the kept weights follow:
+    ``"loss"`` (the method's training objective) or any term its ``loss`` logs, such as
+    ``"action_mse"`` (for OURS the objective adds the residual loss; for the others the
+    two are the same). ``augment(history,
     generator)`` transforms training histories (never validation ones).
 
     ``checkpoint_path``: where the training state is kept. If a checkpoint is there,
@@ -110,6 +115,8 @@ def train(
                 "learning_rate": learning_rate, "eval_every": eval_every, "lr_patience": lr_patience,
                 "lr_factor": lr_factor, "early_stop_patience": early_stop_patience, "weight_decay": weight_decay,
                 "augment": augment is not None, "train_rows": len(train_batches), "val_rows": len(val_batches)}
+    if select_on != "loss":  # named only when used: checkpoints saved before the option existed stay resumable
+        settings["select_on"] = select_on
     best = (float("inf"), 0, copy.deepcopy(method.state_dict()))
     stale, finished, wall_before = 0, False, 0.0
     result = TrainResult(0, 0.0, float("inf"), 0)
@@ -157,10 +164,13 @@ def train(
                 result.train_log.append({"iteration": iteration, **logs})
             if iteration % eval_every == 0 or iteration == iterations:
                 val = validation_losses(method, val_batches)
+                if select_on not in val:
+                    raise ValueError(f"select_on={select_on!r} is not a validation term of {method.name}; "
+                                     f"its terms are {', '.join(val)}")
                 result.val_log.append({"iteration": iteration, "lr": optimizer.param_groups[0]["lr"], **val})
-                scheduler.step(val["loss"])
-                if val["loss"] < best[0]:
-                    best, stale = (val["loss"], iteration, copy.deepcopy(method.state_dict())), 0
+                scheduler.step(val[select_on])
+                if val[select_on] < best[0]:
+                    best, stale = (val[select_on], iteration, copy.deepcopy(method.state_dict())), 0
                 else:
                     stale += 1
                 bar.set_postfix(val_loss=f"{val['loss']:.4f}", lr=f"{optimizer.param_groups[0]['lr']:.0e}")

@@ -101,8 +101,10 @@ def test_a_variant_is_recorded_beside_the_grid_never_in_it(smoke, tmp_path):
 
 
 def test_bad_variant_settings_give_one_clear_error(smoke, tmp_path):
-    assert mujoco_runs.parse_overrides(["shift_pad=4", "stochastic_driver=true", "demo_episode_steps=none"]) == {
-        "shift_pad": 4, "stochastic_driver": True, "demo_episode_steps": None}
+    assert mujoco_runs.parse_overrides(["shift_pad=4", "stochastic_driver=true", "demo_episode_steps=none",
+                                        "select_on=action_mse", "driver_noise=0.1"]) == {
+        "shift_pad": 4, "stochastic_driver": True, "demo_episode_steps": None, "select_on": "action_mse",
+        "driver_noise": 0.1}
     with pytest.raises(ValueError, match="KEY one of .*iterations"):
         mujoco_runs.parse_overrides(["seeds=5"])  # the grid's own axes are not settings of a variant
     with pytest.raises(ValueError, match="KEY=VALUE"):

@@ -127,3 +127,21 @@ def test_random_shift_is_reproducible_and_refuses_bad_input():
     with pytest.raises(ValueError, match="non-negative"):
         random_shift(history, -1, torch.Generator())
     assert np.isfinite(a.numpy()).all()
+
+
+def test_select_on_picks_the_validation_term_that_keeps_the_weights():
+    demos = synthetic_demos((30, 20))
+    val_b = HistoryBatches(demos, 2)
+    for term in ("loss", "action_mse"):
+        method, generator = fresh("OURS")
+        result = train(method, HistoryBatches(demos, 2), val_b, generator=generator, progress=False,
+                       select_on=term, **{**SETTINGS, "iterations": 80})
+        log = result.val_log
+        best = min(log, key=lambda r: r[term])
+        assert (result.best_iteration, result.best_val_loss) == (best["iteration"], best[term])
+    # OURS's objective adds the residual loss to the action loss: the two criteria are different numbers
+    assert all(r["loss"] > r["action_mse"] for r in log)
+    method, generator = fresh("BCOH")
+    with pytest.raises(ValueError, match="residual_mse.*not a validation term of BCOH"):
+        train(method, HistoryBatches(demos, 2), val_b, generator=generator, progress=False, select_on="residual_mse",
+              **SETTINGS)

@@ -99,6 +99,8 @@ def parse_overrides(pairs) -> dict[str, object]:
         try:
             if text.lower() == "none" and key in ("demo_episode_steps", "eval_max_steps"):
                 value = None
+            elif isinstance(default, str):
+                value = text
             elif isinstance(default, bool):
                 if text.lower() not in ("true", "false"):
                     raise ValueError
@@ -192,7 +194,7 @@ def _fit(method: Method, train_demos: Demonstrations, val_batches: HistoryBatche
         learning_rate=settings.learning_rate, weight_decay=settings.weight_decay, generator=generator,
         eval_every=settings.eval_every, lr_patience=settings.lr_patience,
         early_stop_patience=settings.early_stop_patience, augment=shift_augmentation(settings.shift_pad),
-        checkpoint_path=checkpoint, progress=progress, desc=desc,
+        checkpoint_path=checkpoint, progress=progress, desc=desc, select_on=settings.select_on,
     )
 
 
