@@ -97,6 +97,7 @@ def test_a_variant_is_recorded_beside_the_grid_never_in_it(smoke, tmp_path):
     preset_run = json.loads(grid_bytes)["metrics"]
     assert variant["preset_returns"] == [preset_run["mean_return"]]  # paired with the preset's run of the same seed
     assert variant["returns"] == [record["metrics"]["mean_return"]]
+    assert variant["same_validation_rows"]  # iterations and learning rate leave the demonstrations alone
     assert "iterations=10,learning_rate=0.0003" in mujoco_runs.format_variant_rows(rows)
 
 

@@ -77,6 +77,9 @@ DAGGER_ENV_SEED = 50_000  # DAgger's own rollouts (neither the demonstrations' n
 MUJOCO_METHODS = tuple(METHODS)  # all seven: BCSO, BCOH, OURS, HD, FCA, Keyframe, DAgger
 PAPER_TASK_NAMES = {"Hopper-v5": "Hopper", "Walker2d-v5": "Walker2D", "HalfCheetah-v5": "HalfCheetah"}
 # settings a variant may not change: they name the grid (preset, tasks, seeds), size the machine, or only feed notebook 03
+# settings that change the demonstrations or their split: a variant of these is validated on other rows
+DEMONSTRATION_SETTINGS = ("image_size", "deterministic_expert", "stochastic_driver", "driver_noise", "demo_episode_steps",
+                          "demo_seed", "val_fraction")
 FIXED_SETTINGS = ("name", "tasks", "seeds", "workers", "demo_transitions", "expert_eval_episodes", "rollout_steps")
 
 
@@ -448,13 +451,17 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
     One row per (variant, method) with records: the returns and validation action MSE
     per seed, and, for a variant, the preset's own runs *on the same seeds* beside it
     (seeds differ in data order and initialisation: only a paired comparison says
-    what the setting changed).
+    what the setting changed). ``same_validation_rows`` is false for a variant of the
+    demonstrations (:data:`DEMONSTRATION_SETTINGS`): its validation MSE is measured on
+    other rows and is not comparable with the preset's.
     """
     name = preset_name(preset)
     base = (RESULTS_DIR if root is None else Path(root)) / name
     worlds = [task] + sorted(p.name for p in base.glob(glob.escape(task) + "+*") if p.is_dir())
-    by_world = {world: {(r["method"], r["seed"]): r["metrics"] for r in load_records(name, world, root=root)}
-                for world in worlds}
+    records = {world: load_records(name, world, root=root) for world in worlds}
+    by_world = {world: {(r["method"], r["seed"]): r["metrics"] for r in recs} for world, recs in records.items()}
+    # every record of a variant holds the same overrides (they name its world)
+    changed = {world: set(recs[0]["config"].get("overrides") or {}) if recs else set() for world, recs in records.items()}
     rows = []
     for world in worlds:
         for method in methods:
@@ -466,6 +473,7 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
             rows.append({
                 "variant": world[len(task) + 1:] if world != task else "(the preset)",
                 "world": world, "is_variant": world != task, "method": method, "seeds": seeds,
+                "same_validation_rows": not changed[world] & set(DEMONSTRATION_SETTINGS),
                 "returns": [runs[seed]["mean_return"] for seed in seeds],
                 "val_action_mse": [runs[seed]["val_action_mse"] for seed in seeds],
                 "best_iteration": [runs[seed]["best_iteration"] for seed in seeds],
@@ -492,7 +500,7 @@ def format_variant_rows(rows: list[dict]) -> str:
     for r in rows:
         lines.append(f"| {r['variant']} | {r['method']} | {','.join(map(str, r['seeds']))} | {show(r['returns'])} | "
                      f"{show(r['preset_returns']) if r['is_variant'] else ''} | "
-                     f"{show(r['val_action_mse'], 4)} | "
+                     f"{show(r['val_action_mse'], 4)}{'' if r['same_validation_rows'] else ' (other rows)'} | "
                      f"{show(r['preset_val_action_mse'], 4) if r['is_variant'] else ''} | "
                      f"{', '.join(map(str, r['best_iteration']))} |")
     return "\n".join(lines)
