@@ -77,10 +77,10 @@ DAGGER_ENV_SEED = 50_000  # DAgger's own rollouts (neither the demonstrations' n
 MUJOCO_METHODS = tuple(METHODS)  # all seven: BCSO, BCOH, OURS, HD, FCA, Keyframe, DAgger
 PAPER_TASK_NAMES = {"Hopper-v5": "Hopper", "Walker2d-v5": "Walker2D", "HalfCheetah-v5": "HalfCheetah"}
 # settings a variant may not change: they name the grid (preset, tasks, seeds), size the machine, or only feed notebook 03
+FIXED_SETTINGS = ("name", "tasks", "seeds", "workers", "demo_transitions", "expert_eval_episodes", "rollout_steps")
 # settings that change the demonstrations or their split: a variant of these is validated on other rows
 DEMONSTRATION_SETTINGS = ("image_size", "deterministic_expert", "stochastic_driver", "driver_noise", "demo_episode_steps",
                           "demo_seed", "val_fraction")
-FIXED_SETTINGS = ("name", "tasks", "seeds", "workers", "demo_transitions", "expert_eval_episodes", "rollout_steps")
 
 
 def tunable_settings() -> dict[str, object]:
