@@ -66,7 +66,7 @@ from ..mujoco_settings import MujocoSettings, mujoco_settings
 from ..paper import paper_table
 from ..paths import RESULTS_DIR, cache_dir
 from ..presets import get_preset, preset_name
-from ..records import git_commit, load_records, now_iso, record_path, summary_table, write_record
+from ..records import git_commit, load_records, now_iso, record_path, summarise, summary_table, write_record
 from ..seeding import seed_everything
 from ..train import TrainResult, train
 from ..worlds.mujoco_image import MujocoImageEnv
@@ -92,6 +92,7 @@ def tunable_settings() -> dict[str, object]:
 def parse_overrides(pairs) -> dict[str, object]:
     """``["iterations=12000", "shift_pad=4"]`` -> ``{"iterations": 12000, "shift_pad": 4}``; one clear error otherwise."""
     tunable = tunable_settings()
+    optional = {f.name for f in fields(MujocoSettings) if "None" in str(f.type)}  # ``int | None``: "none" allowed
     overrides: dict[str, object] = {}
     for pair in pairs or ():
         key, sep, text = str(pair).partition("=")
@@ -100,7 +101,7 @@ def parse_overrides(pairs) -> dict[str, object]:
             raise ValueError(f"a setting is KEY=VALUE with KEY one of {', '.join(tunable)}; got {pair!r}")
         default = tunable[key]
         try:
-            if text.lower() == "none" and key in ("demo_episode_steps", "eval_max_steps"):
+            if text.lower() == "none" and key in optional:
                 value = None
             elif isinstance(default, str):
                 value = text
@@ -298,7 +299,6 @@ class _Job:
 
     method: str
     task: str
-    world: str  # where its record, checkpoint and weights go: the task, or a variant of it
     seed: int
     preset: str
     settings: MujocoSettings
@@ -307,6 +307,11 @@ class _Job:
     commit: str
     results_root: Path | None
     write: bool
+
+    @property
+    def world(self) -> str:
+        """Where its record, checkpoint and weights go: the task, or a variant of it."""
+        return variant_world(self.task, self.overrides)
 
 
 def _run_job(job: _Job) -> Path | None:
@@ -343,11 +348,12 @@ def sweep(preset: str | None = None, methods=MUJOCO_METHODS, tasks=None, seeds=N
     variant of the preset, recorded under :func:`variant_world`.
     """
     name = preset_name(preset)
+    base = get_preset(name).mujoco
     overrides = parse_overrides(f"{k}={v}" for k, v in (overrides or {}).items())
-    unchanged = [f"{k}={v}" for k, v in overrides.items() if getattr(get_preset(name).mujoco, k) == v]
+    unchanged = [f"{k}={v}" for k, v in overrides.items() if getattr(base, k) == v]
     if unchanged:
         raise ValueError(f"{', '.join(unchanged)}: already the {name} preset's value; a variant must change a setting")
-    settings = replace(get_preset(name).mujoco, **overrides)
+    settings = replace(base, **overrides)
     tasks = tuple(settings.tasks if tasks is None else tasks)
     seeds = tuple(settings.seeds if seeds is None else seeds)
     workers = settings.workers if workers is None else workers
@@ -368,7 +374,7 @@ def sweep(preset: str | None = None, methods=MUJOCO_METHODS, tasks=None, seeds=N
             for method in methods:
                 if write_records and record_path(name, world, method, seed, results_root).exists():
                     continue
-                jobs.append(_Job(method, task, world, seed, name, settings, overrides, command, commit, results_root,
+                jobs.append(_Job(method, task, seed, name, settings, overrides, command, commit, results_root,
                                  write_records))
     skipped = len(seeds) * len(tasks) * len(methods) - len(jobs)
     if skipped and progress:
@@ -490,9 +496,8 @@ def format_variant_rows(rows: list[dict]) -> str:
     def show(values, digits=0):
         if values is None:
             return "n/a"
-        values = np.asarray(values, dtype=float)
-        std = values.std(ddof=1) if len(values) > 1 else 0.0
-        return f"{values.mean():.{digits}f} ± {std:.{digits}f}"
+        s = summarise(values)
+        return f"{s.mean:.{digits}f} ± {s.std:.{digits}f}"
 
     lines = ["| variant | method | seeds | return | the preset, same seeds | val. action MSE | the preset, same seeds "
              "| best iteration |",
