@@ -22,26 +22,26 @@ import time
 import numpy as np
 import torch
 
-from copycat_lite.experiments.mujoco_runs import build_mujoco_method
+from copycat_lite.data import Batch
+from copycat_lite.experiments.worlds import make_world
 from copycat_lite.methods import METHODS
 from copycat_lite.presets import get_preset
 
 ACTION_DIM = 3  # Hopper's
 
 
-def synthetic_batch(settings, generator: torch.Generator) -> dict[str, torch.Tensor]:
+def synthetic_batch(settings, generator: torch.Generator) -> Batch:
     b, k, s = settings.batch_size, settings.history_frames, settings.image_size
-    return {
-        "history": torch.rand(b, k, 3, s, s, generator=generator),
-        "action": torch.rand(b, ACTION_DIM, generator=generator) * 2 - 1,
-        "prev_action": torch.rand(b, ACTION_DIM, generator=generator) * 2 - 1,
-        "rows": torch.arange(b),
-    }
+    return Batch(history=torch.rand(b, k, 3, s, s, generator=generator),
+                 action=torch.rand(b, ACTION_DIM, generator=generator) * 2 - 1,
+                 prev_action=torch.rand(b, ACTION_DIM, generator=generator) * 2 - 1,
+                 rows=torch.arange(b))
 
 
-def time_method(name: str, settings, steps: int, warmup: int) -> np.ndarray:
+def time_method(name: str, world, steps: int, warmup: int) -> np.ndarray:
+    settings = world.settings
     generator = torch.Generator().manual_seed(0)
-    method = build_mujoco_method(name, settings, ACTION_DIM)
+    method = world.build_method(name, ACTION_DIM)
     if name == "Keyframe":  # its loss looks up per-row weights: give every row weight 1
         method.row_weights = torch.ones(settings.batch_size)
     optimizer = method.configure_optimizer(settings.learning_rate, settings.weight_decay)
@@ -65,12 +65,13 @@ def main() -> None:
     args = parser.parse_args()
     torch.set_num_threads(1)
     settings = get_preset(args.preset).mujoco
+    world = make_world("Hopper-v5", args.preset)
     print(f"{args.preset}: {settings.image_size} px, history {settings.history_frames}, batch {settings.batch_size}, "
           f"feature {settings.feature_dim}; torch {torch.__version__}, 1 thread, {platform.processor() or platform.machine()}")
     medians = {}
     print(f"{'method':9s} {'median ms':>10s} {'IQR':>14s} {'x BCSO':>7s}")
     for name in args.methods:
-        ms = time_method(name, settings, args.steps, args.warmup)
+        ms = time_method(name, world, args.steps, args.warmup)
         medians[name] = float(np.median(ms))
         q1, q3 = np.percentile(ms, [25, 75])
         ratio = medians[name] / medians["BCSO"] if "BCSO" in medians else float("nan")

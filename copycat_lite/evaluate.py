@@ -1,4 +1,10 @@
-"""Closed-loop evaluation: run a policy in the real environment and count outcomes."""
+"""Closed-loop evaluation: run a policy in the real environment and count how its episodes end.
+
+Generic over worlds: an episode's outcome is ``info["outcome"]`` where the world names
+one (the toy world's ``success`` / ``collision`` / ``timeout``), else ``terminated`` or
+``timeout``; any hidden state a world wants traced (the toy car's speed) is named in
+``record_info``.
+"""
 
 from __future__ import annotations
 
@@ -10,22 +16,21 @@ import numpy as np
 import torch
 from tqdm.auto import tqdm
 
-OUTCOMES = ("success", "collision", "timeout")
+from .data import frames_to_history
 
 
 @dataclass
 class Rollout:
     """One episode: its outcome and per-step traces (hidden state included, for plots).
 
-    ``speeds`` and every ``info_traces`` entry have ``steps + 1`` values (the reset
-    included); ``actions`` and ``expert_actions`` have ``steps`` rows.
+    Every ``info_traces`` entry has ``steps + 1`` values (the reset included);
+    ``actions`` and ``expert_actions`` have ``steps`` rows.
     """
 
     seed: int
     outcome: str
     steps: int
     total_reward: float
-    speeds: np.ndarray
     actions: np.ndarray
     expert_actions: np.ndarray
     info_traces: dict[str, np.ndarray] = field(default_factory=dict)
@@ -35,11 +40,14 @@ class Rollout:
 @dataclass
 class Evaluation:
     rollouts: list[Rollout] = field(default_factory=list)
+    outcomes: tuple[str, ...] = ()  # the outcomes the world can end an episode with (a rate even when 0)
 
     def rates(self) -> dict[str, float]:
+        """The share of episodes per outcome: the world's outcomes in order, then any others seen."""
         counts = Counter(r.outcome for r in self.rollouts)
         n = max(len(self.rollouts), 1)
-        return {name: counts.get(name, 0) / n for name in OUTCOMES}
+        names = list(self.outcomes) + sorted(set(counts) - set(self.outcomes))
+        return {name: counts.get(name, 0) / n for name in names}
 
     def mean_return(self) -> float:
         return float(np.mean([r.total_reward for r in self.rollouts]))
@@ -55,6 +63,7 @@ def rollout_policy(
     desc: str = "evaluating",
     takeover_step: int = 0,
     record_info: Sequence[str] = (),
+    outcomes: Sequence[str] = (),
 ) -> Evaluation:
     """Roll out ``policy`` on one env per seed, all in lockstep, batching the policy calls.
 
@@ -64,7 +73,8 @@ def rollout_policy(
     ``takeover_step`` steps the world's own expert drives (its action comes from
     ``info["expert_action"]``), then the policy takes over with the true history;
     ``policy=None`` lets the expert drive throughout. ``record_info`` names
-    ``info`` entries to keep per step (e.g. hidden state for plots and metrics).
+    ``info`` entries to keep per step (e.g. hidden state for plots and metrics);
+    ``outcomes`` the world's episode outcomes (:meth:`Evaluation.rates` reports each).
     """
     if policy is None:
         takeover_step = np.iinfo(np.int64).max
@@ -73,7 +83,7 @@ def rollout_policy(
     for env, seed in zip(envs, seeds):
         obs, info = env.reset(seed=seed)
         histories.append([obs] * history_frames)
-        traces.append({"speeds": [info.get("speed", np.nan)], "actions": [], "expert": [], "reward": 0.0,
+        traces.append({"actions": [], "expert": [], "reward": 0.0,
                        "frames": [obs] if keep_frames else None, "outcome": None, "info": info,
                        "recorded": {k: [info.get(k, np.nan)] for k in record_info}})
     bar = tqdm(desc=desc, total=len(envs), disable=not progress, leave=False)
@@ -82,8 +92,7 @@ def rollout_policy(
         learner_live = [i for i in live if len(traces[i]["actions"]) >= takeover_step]
         actions = {}
         if learner_live:
-            stacked = np.stack([np.stack(histories[i]) for i in learner_live])  # (B, K, H, W, C)
-            history = torch.from_numpy(stacked).permute(0, 1, 4, 2, 3).float().div_(255.0)
+            history = frames_to_history(np.stack([np.stack(histories[i]) for i in learner_live]))
             predicted = np.asarray(policy(history), np.float32).reshape(len(learner_live), -1)
             actions = dict(zip(learner_live, predicted))
         for i in live:
@@ -100,7 +109,6 @@ def rollout_policy(
             obs, reward, terminated, truncated, info = env.step(action)
             trace["info"] = info
             trace["actions"].append(np.array(action, np.float32))
-            trace["speeds"].append(info.get("speed", np.nan))
             for key in record_info:
                 trace["recorded"][key].append(info.get(key, np.nan))
             trace["reward"] += float(reward)
@@ -112,7 +120,7 @@ def rollout_policy(
                 trace["outcome"] = info.get("outcome") or ("terminated" if terminated else "timeout")
                 bar.update()
     bar.close()
-    evaluation = Evaluation()
+    evaluation = Evaluation(outcomes=tuple(outcomes))
     for seed, trace in zip(seeds, traces):
         evaluation.rollouts.append(
             Rollout(
@@ -120,7 +128,6 @@ def rollout_policy(
                 outcome=trace["outcome"],
                 steps=len(trace["actions"]),
                 total_reward=trace["reward"],
-                speeds=np.asarray(trace["speeds"], np.float32),
                 actions=np.asarray(trace["actions"], np.float32),
                 expert_actions=np.asarray(trace["expert"], np.float32),
                 info_traces={k: np.asarray(v, np.float32) for k, v in trace["recorded"].items()},

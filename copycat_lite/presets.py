@@ -30,10 +30,20 @@ class ToySettings:
     batch_size: int = 64
     learning_rate: float = 1e-3
     feature_dim: int = 128
+    weight_decay: float = 0.0
     eval_every: int = 200
+    lr_patience: int = 2  # validations without improvement before the LR is multiplied by 0.1
+    early_stop_patience: int = 4  # validations without improvement before training stops
+    select_on: str = "loss"  # the validation term schedule, early stopping and kept weights follow
+    shift_pad: int = 0  # random-shift augmentation of training frames, pixels (0: none)
     eval_episodes: int = 30
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
     workers: int = 2  # (method, seed) runs trained at once, one process and one CPU core each
+    dagger_rounds: int = 4
+    dagger_queries: int = 1000  # the paper's MuJoCo budget, not rescaled for the toy world
+    # training iterations after each DAgger round (continuing from the weights; round 0 trains `iterations`):
+    # a third of the budget, as MuJoCo-Image lite's 1000 of 3000
+    dagger_round_iterations: int = 400
 
 
 # The three tasks of the paper's Table 3, then the appendix's Table 10.
@@ -72,7 +82,7 @@ class MujocoSettings:
     feature_dim: int = 300  # each stream's CNN feature (the paper's appendix)
     iterations: int = 3000
     batch_size: int = 64
-    learning_rate: float = 1e-3  # Adam; the paper's table says 0.1, see copycat_lite/experiments/mujoco_image.py
+    learning_rate: float = 1e-3  # Adam; the paper's table says 0.1, see copycat_lite/experiments/worlds.py
     weight_decay: float = 0.0
     eval_every: int = 250  # iterations between validations (LR plateau decay and early stopping read them)
     lr_patience: int = 2  # validations without improvement before the LR is multiplied by 0.1
@@ -119,6 +129,7 @@ PRESETS: dict[str, Preset] = {
             eval_every=30,
             eval_episodes=4,
             seeds=(0, 1),
+            dagger_round_iterations=20,
         ),
         mujoco=MujocoSettings(
             name="smoke",
@@ -157,6 +168,7 @@ PRESETS: dict[str, Preset] = {
             eval_every=1000,
             eval_episodes=100,
             seeds=(0, 1, 2, 3, 4),
+            dagger_round_iterations=5000,
         ),
         # the main three tasks; Ant, Reacher and Humanoid join once their experts are trained
         # the paper's Table 9: 120k iterations, batch 128, Adam with weight decay 0.03, LR decay after 40k
@@ -189,3 +201,8 @@ def preset_name(name: str | None = None) -> str:
 def get_preset(name: str | None = None) -> Preset:
     """Return the :class:`Preset` for ``name`` or for ``$COPYCAT_PRESET`` (default ``lite``)."""
     return PRESETS[preset_name(name)]
+
+
+def mujoco_settings(name: str | None = None) -> MujocoSettings:
+    """The :class:`MujocoSettings` of preset ``name`` (or ``$COPYCAT_PRESET``, default ``lite``)."""
+    return get_preset(name).mujoco

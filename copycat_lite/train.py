@@ -19,7 +19,7 @@ import torch
 from tqdm.auto import tqdm
 
 from .augment import Augmentation
-from .demos import HistoryBatches
+from .data import HistoryBatches
 from .methods.base import Method
 
 CHECKPOINT_VERSION = 1
@@ -48,7 +48,7 @@ def validation_losses(method: Method, batches: HistoryBatches, batch_size: int =
     count = 0
     for batch in batches.iterate(batch_size):
         loss, logs = method.loss(batch)
-        n = len(batch["action"])
+        n = len(batch.action)
         for key, value in {"loss": loss.item(), **logs}.items():
             totals[key] = totals.get(key, 0.0) + value * n
         count += n
@@ -157,7 +157,7 @@ def train(
         for iteration in ([] if finished else bar):
             batch = train_batches.sample(batch_size, generator)
             if augment is not None:
-                batch = {**batch, "history": augment(batch["history"], generator)}
+                batch = batch._replace(history=augment(batch.history, generator))
             logs = method.train_step(batch, optimizer)
             result.iterations = iteration
             if iteration % min(25, eval_every) == 0:  # a training-loss point at least every validation

@@ -25,26 +25,13 @@ from copycat_lite.analysis.intervention import (
     reads_history,
 )
 from copycat_lite.analysis.probe import frozen_outputs, probe_model, probe_scores
-from copycat_lite.demos import Demonstrations, HistoryBatches
+from copycat_lite.data import HistoryBatches
 from copycat_lite.methods import BCOH, BCSO, ResidualActionPrediction
 from copycat_lite.methods.base import Method
 
 IMAGE = 16
 
 
-def synthetic_demos(n_episodes=3, steps=20, action_dim=2, seed=0) -> Demonstrations:
-    rng = np.random.default_rng(seed)
-    n = n_episodes * steps
-    actions = rng.uniform(-1, 1, (n, action_dim)).astype(np.float32)
-    timesteps = np.tile(np.arange(steps, dtype=np.int32), n_episodes)
-    starts = timesteps == 0
-    prev = np.zeros_like(actions)
-    prev[1:] = actions[:-1]
-    prev[starts] = 0.0
-    return Demonstrations(
-        frames=rng.integers(0, 256, (n, IMAGE, IMAGE, 3), dtype=np.uint8), actions=actions, prev_actions=prev,
-        episode_starts=starts, timesteps=timesteps, episode_index=np.repeat(np.arange(n_episodes, dtype=np.int32), steps),
-    )
 
 
 # -- intervention -----------------------------------------------------------------
@@ -77,22 +64,22 @@ class FrameReader(Method):
         return history[:, self.frame].mean(dim=(1, 2, 3))[:, None] * 2 - 1
 
 
-def test_continuous_intervention_feeds_the_true_and_the_intervened_history():
-    demos = synthetic_demos()
+def test_continuous_intervention_feeds_the_true_and_the_intervened_history(synthetic_demos):
+    demos = synthetic_demos((20, 20, 20))
     batches = HistoryBatches(demos, 2)
     reader = FrameReader(frame=1)
     out = continuous_intervention_change(reader, batches, threshold=1e-6, batch_size=len(demos))
     original, intervened = reader.seen
-    assert torch.equal(original, next(batches.iterate(len(demos)))["history"])
+    assert torch.equal(original, next(batches.iterate(len(demos))).history)
     assert torch.equal(intervened, intervene_history(original))
     assert out["states"] == len(demos)
     # rows where o_{t-1} differs from o_t change their action; episode starts (o_{-1} = o_0) cannot
     assert out["change_rate"] == pytest.approx(1 - demos.episode_starts.mean())
 
 
-def test_a_policy_of_the_current_frame_is_unchanged_by_the_intervention():
+def test_a_policy_of_the_current_frame_is_unchanged_by_the_intervention(synthetic_demos):
     torch.manual_seed(0)
-    demos = synthetic_demos()
+    demos = synthetic_demos((20, 20, 20))
     bcso = BCSO(history_frames=2, action_dim=2, image_size=IMAGE, feature_dim=8)
     out = continuous_intervention_change(bcso, HistoryBatches(demos, 2), threshold=1e-9)
     assert not reads_history(bcso) and reads_history(BCOH(2, 2, IMAGE, 8))
@@ -100,8 +87,8 @@ def test_a_policy_of_the_current_frame_is_unchanged_by_the_intervention():
     assert continuous_intervention_change(FrameReader(frame=1), HistoryBatches(demos, 2), 1e-6)["change_rate"] > 0.5
 
 
-def test_expert_residual_scale_is_the_median_change_inside_episodes():
-    demos = synthetic_demos()
+def test_expert_residual_scale_is_the_median_change_inside_episodes(synthetic_demos):
+    demos = synthetic_demos((20, 20, 20))
     inside = ~demos.episode_starts
     expected = np.median(np.linalg.norm(demos.actions[inside] - demos.prev_actions[inside], axis=1))
     assert expert_residual_scale(demos) == pytest.approx(expected)
@@ -136,9 +123,9 @@ def test_the_probe_never_sees_the_validation_split_while_fitting(monkeypatch):
     assert score.train_rows == 300 and score.val_rows == 80
 
 
-def test_probe_model_fits_on_the_training_rows_only(monkeypatch):
+def test_probe_model_fits_on_the_training_rows_only(synthetic_demos, monkeypatch):
     torch.manual_seed(0)
-    train, val = synthetic_demos(seed=1), synthetic_demos(n_episodes=2, seed=2)
+    train, val = synthetic_demos((20, 20, 20), seed=1), synthetic_demos((20, 20), seed=2)
     model = BCOH(history_frames=2, action_dim=2, image_size=IMAGE, feature_dim=8)
     train_b, val_b = HistoryBatches(train, 2), HistoryBatches(val, 2, first_timestep=3)
     train_features = frozen_outputs(model, train_b)[0]
@@ -150,7 +137,7 @@ def test_probe_model_fits_on_the_training_rows_only(monkeypatch):
     scores = probe_model(model, train_b, val_b)
     assert sizes == [len(train), len(train)]  # one probe per target, both on the training rows
     assert set(scores) == {"prev_action", "action"}
-    assert scores["prev_action"].val_rows == len(val_b) < len(val)
+    assert scores.prev_action.val_rows == len(val_b) < len(val)
 
 
 def test_a_probe_reads_a_previous_action_that_is_in_the_features():
@@ -262,11 +249,12 @@ def test_mass_inside_dilate_and_pointing_on_known_maps():
 
 def test_pedestrian_frames_replay_the_validation_demonstrations(tmp_cache):
     from copycat_lite import get_preset
-    from copycat_lite.experiments import analysis, toy
+    from copycat_lite.analysis.pedestrians import pedestrian_frames
+    from copycat_lite.data.collect import toy_demonstrations
 
     settings = replace(get_preset("smoke").toy, train_episodes=2, val_episodes=1)
-    _, val = toy.toy_demonstrations(settings, progress=False, verbose=False)
-    frames = analysis.pedestrian_frames(settings, first_timestep=0)
+    _, val = toy_demonstrations(settings, progress=False, verbose=False)
+    frames = pedestrian_frames(settings, first_timestep=0)
     assert len(frames.masks) > 0 and frames.masks.any(axis=(1, 2)).all()
     current = (frames.history[:, 0].permute(0, 2, 3, 1).numpy() * 255).round().astype(np.uint8)
     np.testing.assert_array_equal(current, val.frames[frames.timesteps])
@@ -277,14 +265,16 @@ def test_pedestrian_frames_replay_the_validation_demonstrations(tmp_cache):
 # -- the command's bookkeeping ----------------------------------------------------
 
 def test_mujoco_analysis_without_weights_names_the_sweep(tmp_cache):
-    from copycat_lite.experiments import analysis
+    from copycat_lite.experiments.analyses import analyse
+    from copycat_lite.experiments.runner import MissingModelError
+    from copycat_lite.experiments.worlds import make_world
 
-    with pytest.raises(FileNotFoundError, match="mujoco_image sweep --preset smoke --tasks Hopper-v5"):
-        analysis.analyse_mujoco("Hopper-v5", preset="smoke", methods=("BCOH",), seeds=(0,), write=False, progress=False)
+    with pytest.raises(MissingModelError, match="copycat_lite sweep --preset smoke --worlds Hopper-v5"):
+        analyse(make_world("Hopper-v5", "smoke"), methods=("BCOH",), seeds=(0,), write=False, progress=False)
 
 
 def test_ordering_verdicts_and_table4_follow_the_records():
-    from copycat_lite.experiments import analysis
+    from copycat_lite.experiments import reports
 
     def record(method, seed, change, probe_mse):
         return {"method": method, "seed": seed, "metrics": {
@@ -294,19 +284,19 @@ def test_ordering_verdicts_and_table4_follow_the_records():
     records = [record("BCOH", s, 0.9 + 0.01 * s, 0.02) for s in range(3)]
     records += [record("Keyframe", s, 0.5 + 0.01 * s, 0.02 + 0.001 * (s - 1)) for s in range(3)]
     records += [record("OURS", s, 0.95, 0.5) for s in range(3)]
-    verdicts = analysis.ordering_verdicts(records)
+    verdicts = reports.ordering_verdicts(records)
     assert "holds" in verdicts[0]  # change: Keyframe below BCOH
     assert "REVERSED" in verdicts[1]  # change: OURS above Keyframe
     assert "too close to call" in verdicts[2]  # probe: Keyframe vs BCOH within the seeds' spread
     assert "holds" in verdicts[3]  # probe: OURS above Keyframe
-    table = analysis.table4_markdown(records, "test")
-    paper = analysis.paper_table4()
+    table = reports.table4_markdown(records, "test")
+    paper = reports.paper_table4()
     assert f"| {paper['BCOH']['change_percent']} | {paper['BCOH']['probe_mse_x1e-2']} |" in table
     assert "| OURS | 95.0 ± 0.0 | 50.00 ± 0.00 |" in table
 
 
 def test_a_retrained_model_is_compared_with_its_record_without_timings():
-    from copycat_lite.experiments.analysis import compare_with_record
+    from copycat_lite.experiments.analyses import compare_with_record
 
     record = {"metrics": {"success_rate": 0.5, "train_s": 10.0, "val_action_mse": 0.1}}
     assert compare_with_record({"success_rate": 0.5, "train_s": 3.0, "val_action_mse": 0.1}, record) == []

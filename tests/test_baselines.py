@@ -6,11 +6,13 @@ import numpy as np
 import pytest
 import torch
 
-from copycat_lite.demos import Demonstrations, HistoryBatches, collect_demonstrations
-from copycat_lite.experiments import toy
+from copycat_lite.data import HistoryBatches, frames_to_history
+from copycat_lite.data.collect import collect_demonstrations
+from copycat_lite.experiments.runner import run_one
+from copycat_lite.experiments.worlds import ToyWorld
 from copycat_lite.methods import make_method, train_dagger
 from copycat_lite.methods.base import mse
-from copycat_lite.methods.dagger import QueryBudget, history_tensor
+from copycat_lite.methods.dagger import QueryBudget
 from copycat_lite.methods.fca import FightingCopycatAgents
 from copycat_lite.methods.hd import HistoricalDropout
 from copycat_lite.methods.keyframe import KeyframeFocused, keyframe_weights, previous_actions
@@ -23,23 +25,8 @@ SIZES = dict(history_frames=3, action_dim=2, image_size=16, feature_dim=8)
 BASELINES = ("HD", "FCA", "Keyframe", "DAgger")
 
 
-def synthetic_demos(episode_lengths=(7, 5), action_dim=2, image_size=16, seed=0) -> Demonstrations:
-    rng = np.random.default_rng(seed)
-    timesteps = np.concatenate([np.arange(n) for n in episode_lengths]).astype(np.int32)
-    episodes = np.concatenate([[i] * n for i, n in enumerate(episode_lengths)]).astype(np.int32)
-    actions = rng.uniform(-1, 1, (len(timesteps), action_dim)).astype(np.float32)
-    prev = np.zeros_like(actions)
-    prev[1:] = actions[:-1]
-    prev[timesteps == 0] = 0.0
-    frames = rng.integers(0, 256, (len(timesteps), image_size, image_size, 3), dtype=np.uint8)
-    return Demonstrations(frames, actions, prev, timesteps == 0, timesteps, episodes)
 
 
-def batch(b=6, seed=0, rows=None):
-    g = torch.Generator().manual_seed(seed)
-    return {"history": torch.rand(b, 3, 3, 16, 16, generator=g), "action": torch.rand(b, 2, generator=g) * 2 - 1,
-            "prev_action": torch.rand(b, 2, generator=g) * 2 - 1,
-            "rows": torch.arange(b) if rows is None else rows}
 
 
 def snapshot(parameters):
@@ -53,15 +40,15 @@ def same(a, b):
 # -- every baseline ----------------------------------------------------------
 
 @pytest.mark.parametrize("name", BASELINES)
-def test_loss_action_and_one_training_step(name):
+def test_loss_action_and_one_training_step(synthetic_demos, name):
     method = make_method(name, **SIZES)
     demos = synthetic_demos()
     method.prepare(demos)
     b = HistoryBatches(demos, 3).sample(6, torch.Generator().manual_seed(0))
-    assert method(b["history"]).shape == (6, 2)
-    action = method.act(b["history"])
+    assert method(b.history).shape == (6, 2)
+    action = method.act(b.history)
     assert action.shape == (6, 2) and np.all(np.abs(action) <= 1)
-    assert method.features(b["history"]).shape == (6, 8)
+    assert method.features(b.history).shape == (6, 8)
     method.train()
     loss, logs = method.loss(b)
     assert loss.ndim == 0 and torch.isfinite(loss) and np.isfinite(logs["action_mse"])
@@ -88,16 +75,16 @@ def test_hd_drops_the_past_of_about_half_the_samples_and_nothing_else():
     assert torch.count_nonzero(blank[dropped, 1:]) == 0 and torch.equal(blank[:, 0], history[:, 0])
 
 
-def test_hd_drops_only_in_training_mode():
-    b = batch()
+def test_hd_drops_only_in_training_mode(make_batch):
+    b = make_batch()
     always = HistoricalDropout(**SIZES, drop_probability=1.0)
     always.train()
     loss, logs = always.loss(b)
-    still = b["history"][:, :1].expand_as(b["history"])
-    assert logs["dropped_fraction"] == 1.0 and torch.allclose(loss, mse(always(still), b["action"]))
+    still = b.history[:, :1].expand_as(b.history)
+    assert logs["dropped_fraction"] == 1.0 and torch.allclose(loss, mse(always(still), b.action))
     always.eval()
     loss, logs = always.loss(b)
-    assert logs["dropped_fraction"] == 0.0 and torch.allclose(loss, mse(always(b["history"]), b["action"]))
+    assert logs["dropped_fraction"] == 0.0 and torch.allclose(loss, mse(always(b.history), b.action))
 
 
 # -- FCA ---------------------------------------------------------------------
@@ -110,7 +97,7 @@ def test_fca_one_optimizer_over_every_parameter_once():
     assert sorted(in_groups) == sorted(id(p) for p in fca.parameters())
 
 
-def test_fca_half_steps_move_the_right_parameters():
+def test_fca_half_steps_move_the_right_parameters(make_batch):
     """Step 1 moves only the adversary D; step 2 only the encoder E and the head F."""
     fca = FightingCopycatAgents(**SIZES)
     optimizer = fca.configure_optimizer(1e-2)
@@ -125,34 +112,34 @@ def test_fca_half_steps_move_the_right_parameters():
     optimizer.step = step_and_snapshot
     for _ in range(2):  # the second call also checks that Adam's moments do not move a skipped part
         start = len(snapshots) - 1
-        fca.train_step(batch(), optimizer)
+        fca.train_step(make_batch(), optimizer)
         (d0, g0), (d1, g1), (d2, g2) = snapshots[start:start + 3]
         assert not same(d0, d1) and same(g0, g1)  # (1) D only
         assert same(d1, d2) and not same(g1, g2)  # (2) E and F only
     assert len(snapshots) == 5
 
 
-def test_fca_gains_nothing_from_an_adversary_already_worse_than_guessing():
+def test_fca_gains_nothing_from_an_adversary_already_worse_than_guessing(make_batch):
     """Past the uninformed adversary's error the encoder's gradient is the imitation gradient alone."""
     fca = FightingCopycatAgents(**SIZES)
     with torch.no_grad():
         fca.adversary[-1].bias.fill_(100.0)  # D's error is far above that of predicting the mean a_{t-1}
-    b = batch()
+    b = make_batch()
     optimizer = fca.configure_optimizer(0.0)  # lr 0: the step leaves the weights, and the gradients, in place
     fca.train_step(b, optimizer)
     with_adversary = [p.grad.clone() for p in fca.policy_parameters()]
     fca.zero_grad(set_to_none=True)
-    mse(fca(b["history"]), b["action"]).backward()
+    mse(fca(b.history), b.action).backward()
     assert all(torch.allclose(g, p.grad) for g, p in zip(with_adversary, fca.policy_parameters()))
-    uninformed = FightingCopycatAgents.uninformed_mse(b["prev_action"])
-    assert torch.isclose(uninformed, ((b["prev_action"] - b["prev_action"].mean(0)) ** 2).mean())
+    uninformed = FightingCopycatAgents.uninformed_mse(b.prev_action)
+    assert torch.isclose(uninformed, ((b.prev_action - b.prev_action.mean(0)) ** 2).mean())
 
 
-def test_fca_validation_loss_is_the_action_mse():
+def test_fca_validation_loss_is_the_action_mse(make_batch):
     fca = FightingCopycatAgents(**SIZES)
-    b = batch()
+    b = make_batch()
     loss, logs = fca.loss(b)
-    assert torch.allclose(loss, mse(fca(b["history"]), b["action"]))
+    assert torch.allclose(loss, mse(fca(b.history), b.action))
     assert np.isfinite(logs["adversary_mse"]) and logs["action_mse"] == pytest.approx(loss.item())
 
 
@@ -169,7 +156,7 @@ def test_keyframe_weights_top_ten_percent_and_ties():
     assert np.all(keyframe_weights(np.ones(30))[0] == 1)  # all equal: nothing stands out
 
 
-def test_keyframe_previous_actions_are_zero_padded_before_an_episode_start():
+def test_keyframe_previous_actions_are_zero_padded_before_an_episode_start(synthetic_demos):
     demos = synthetic_demos(episode_lengths=(4, 3), action_dim=1)
     window = previous_actions(demos, 3)
     a = demos.actions[:, 0]
@@ -180,20 +167,20 @@ def test_keyframe_previous_actions_are_zero_padded_before_an_episode_start():
     assert np.allclose(window[6], [a[5], a[4], 0])
 
 
-def test_keyframe_prepare_and_weighted_mean():
+def test_keyframe_prepare_and_weighted_mean(make_batch, synthetic_demos):
     demos = synthetic_demos(episode_lengths=(40, 40), action_dim=2)
     keyframe = KeyframeFocused(**SIZES, ape_epochs=2)
     with pytest.raises(RuntimeError, match="prepare"):
-        keyframe.train().loss(batch())
+        keyframe.train().loss(make_batch())
     ranked = np.arange(10, 80)
     keyframe.prepare(demos, ranked)
     weights = keyframe.row_weights.numpy()
     assert weights.shape == (80,) and np.all(weights[:10] == 1)  # rows not ranked keep weight 1
     assert 0 < np.sum(weights[ranked] == 5) <= 7 and set(np.unique(weights)) <= {1.0, 5.0}
     assert "row_weights" not in keyframe.state_dict()
-    b = batch(rows=torch.tensor([0, 1, 2, 3, 4, 5]))
+    b = make_batch(rows=torch.tensor([0, 1, 2, 3, 4, 5]))
     keyframe.row_weights = torch.tensor([5.0, 1, 1, 1, 1, 1])
-    per_sample = torch.mean((keyframe(b["history"]) - b["action"]) ** 2, dim=1)
+    per_sample = torch.mean((keyframe(b.history) - b.action) ** 2, dim=1)
     loss, logs = keyframe.train().loss(b)
     assert torch.allclose(loss, (5 * per_sample[0] + per_sample[1:].sum()) / 10)
     assert logs["key_fraction"] == pytest.approx(1 / 6)
@@ -213,10 +200,13 @@ def tiny_toy_settings():
     )
 
 
+def tiny_toy_world() -> ToyWorld:
+    return ToyWorld(name="toy", preset="smoke", settings=tiny_toy_settings())
+
+
 @pytest.fixture(scope="module")
 def toy_data():
-    settings = tiny_toy_settings()
-    demos = collect_demonstrations(lambda: toy.make_toy_env(settings), ToyExpert, n_episodes=3, seed=0,
+    demos = collect_demonstrations(tiny_toy_world().make_env, ToyExpert, n_episodes=3, seed=0,
                                    state_keys=("speed",), progress=False)
     return demos.split_episodes(1)
 
@@ -224,7 +214,7 @@ def toy_data():
 def test_dagger_queries_only_learner_states_within_budget(toy_data):
     settings = tiny_toy_settings()
     train_demos, _ = toy_data
-    method = toy.build_toy_method("DAgger", settings)
+    method = tiny_toy_world().build_method("DAgger")
     queried, fitted = [], []
 
     def expert(env, info):
@@ -234,7 +224,7 @@ def test_dagger_queries_only_learner_states_within_budget(toy_data):
     def fit(m, demos):  # no training: the policy stays fixed, so its every action can be checked below
         fitted.append(len(demos))
 
-    result = train_dagger(method, train_demos, fit, lambda: toy.make_toy_env(settings), expert_action=expert,
+    result = train_dagger(method, train_demos, fit, tiny_toy_world().make_env, expert_action=expert,
                           takeover_step=TAKEOVER, env_seed=50_000, rounds=3, query_budget=40, progress=False)
     assert result.expert_queries == len(queried) == 40
     assert [r["queries"] for r in result.rounds] == [14, 13, 13]
@@ -249,7 +239,7 @@ def test_dagger_queries_only_learner_states_within_budget(toy_data):
     assert np.allclose(added.state["speed"][learner_rows], [q["speed"] for q in queried])
     # the learner drove: its action on each history (built like the demonstrations') is what was executed
     batches = HistoryBatches(added, settings.history_frames, first_timestep=TAKEOVER)
-    history = batches.batch(torch.from_numpy(learner_rows))["history"]
+    history = batches.batch(torch.from_numpy(learner_rows)).history
     assert np.allclose(method.act(history), added.state["executed_action"][learner_rows], atol=1e-6)
     assert np.allclose(data.state["executed_action"][: len(train_demos)], train_demos.actions)
 
@@ -262,9 +252,9 @@ def test_dagger_budget_is_hard():
     assert budget.used == 2
 
 
-def test_history_tensor_layout():
+def test_frames_to_history_layout():
     frames = [np.full((4, 4, 3), k, np.uint8) for k in range(3)]
-    history = history_tensor(frames)
+    history = frames_to_history(frames)
     assert history.shape == (1, 3, 3, 4, 4) and history[0, 2].max() == pytest.approx(2 / 255)
 
 
@@ -272,7 +262,7 @@ def test_history_tensor_layout():
 
 @pytest.mark.parametrize("name", BASELINES)
 def test_toy_pipeline_runs_each_baseline(name, toy_data):
-    run = toy.run_one(name, 0, tiny_toy_settings(), toy_data, progress=False)
+    run = run_one(tiny_toy_world(), name, 0, toy_data, progress=False)
     assert run.method == name and len(run.evaluation.rollouts) == 1
     assert np.isfinite(run.metrics["val_action_mse"]) and np.isfinite(run.metrics["best_val_loss"])
     if name == "DAgger":

@@ -9,7 +9,8 @@ import dataclasses
 import pytest
 import torch
 
-from copycat_lite.experiments import toy as experiment
+from copycat_lite.experiments.runner import run_one
+from copycat_lite.experiments.worlds import ToyWorld
 from copycat_lite.presets import get_preset
 
 SETTINGS = dataclasses.replace(get_preset("lite").toy, train_episodes=20, val_episodes=4, iterations=600,
@@ -22,8 +23,9 @@ def runs(tmp_path_factory):
     cache = tmp_path_factory.mktemp("cache")
     mp = pytest.MonkeyPatch()
     mp.setenv("COPYCAT_CACHE", str(cache))
-    data = experiment.toy_demonstrations(SETTINGS, progress=False, verbose=False)
-    result = {name: experiment.run_one(name, 0, SETTINGS, data, progress=False) for name in ("BCOH", "OURS")}
+    world = ToyWorld(name="toy", preset="lite", settings=SETTINGS)
+    data = world.demonstrations(progress=False, verbose=False)
+    result = {name: run_one(world, name, 0, data, progress=False) for name in ("BCOH", "OURS")}
     mp.undo()
     return result
 

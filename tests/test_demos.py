@@ -2,15 +2,15 @@ import numpy as np
 import pytest
 import torch
 
-from copycat_lite.demos import (
+from copycat_lite.analysis.action_change import action_change_fractions
+from copycat_lite.data import (
     DemonstrationFileError,
     DemonstrationWriter,
     HistoryBatches,
-    action_change_fractions,
-    collect_demonstrations,
     load_demonstrations,
     save_demonstrations,
 )
+from copycat_lite.data.collect import collect_demonstrations
 from copycat_lite.worlds import CopycatDrivingEnv, ToyExpert
 
 
@@ -77,11 +77,11 @@ def test_batches_shapes_and_split(demos):
     assert train.num_episodes == 2 and val.num_episodes == 1 and len(train) + len(val) == len(demos)
     batches = HistoryBatches(train, history_frames=3)
     batch = batches.sample(8, torch.Generator().manual_seed(0))
-    assert batch["history"].shape == (8, 3, 3, 32, 32)
-    assert 0.0 <= batch["history"].min() and batch["history"].max() <= 1.0
-    rows = batch["rows"]
+    assert batch.history.shape == (8, 3, 3, 32, 32)
+    assert 0.0 <= batch.history.min() and batch.history.max() <= 1.0
+    rows = batch.rows
     expected = torch.from_numpy(train.frames[rows.numpy()]).permute(0, 3, 1, 2).float() / 255
-    assert torch.equal(batch["history"][:, 0], expected)
+    assert torch.equal(batch.history[:, 0], expected)
 
 
 def test_split_by_transitions_cuts_an_episode_into_a_validation_episode_of_its_own(demos):
@@ -138,7 +138,7 @@ def test_a_second_writer_of_the_same_folder_is_refused_while_the_first_lives(tmp
     import subprocess
     import sys
 
-    from copycat_lite.demos import DemonstrationWriter
+    from copycat_lite.data import DemonstrationWriter
 
     path = tmp_path / "set.demos"
     sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])

@@ -7,7 +7,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from copycat_lite.experts import (
+from copycat_lite.worlds.experts import (
     EXPERTS_DIR,
     MIN_EVAL_EPISODES,
     ExpertFileError,
@@ -17,7 +17,7 @@ from copycat_lite.experts import (
     read_expert_info,
     train_expert,
 )
-from copycat_lite.mujoco_settings import MAIN_TASKS
+from copycat_lite.presets import MAIN_TASKS
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +54,7 @@ def test_loaded_expert_acts_within_bounds(tiny_expert_dir):
 
 
 def test_missing_expert_names_the_command(tmp_path):
-    with pytest.raises(ExpertFileError, match="python -m copycat_lite.experts train Walker2d-v5"):
+    with pytest.raises(ExpertFileError, match="python -m copycat_lite experts train Walker2d-v5"):
         load_expert("Walker2d-v5", tmp_path)
 
 

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 
-from copycat_lite.demos import (
+from copycat_lite.analysis.action_change import action_change_fractions
+from copycat_lite.data import (
     DemonstrationFileError,
     Demonstrations,
-    action_change_fractions,
+    config_hash,
     load_demonstrations,
     save_demonstrations,
 )
-from copycat_lite.experiments import mujoco_image as experiment
-from copycat_lite.mujoco_settings import MAIN_TASKS, MUJOCO_SETTINGS, mujoco_settings
-from copycat_lite.presets import UnknownPresetError
+from copycat_lite.data import collect as experiment
+from copycat_lite.presets import ALL_TASKS, MAIN_TASKS, PRESETS, UnknownPresetError, mujoco_settings
 from copycat_lite.worlds import MUJOCO_IMAGE_ENV_IDS, MujocoImageEnv, RenderBackendError
 from copycat_lite.worlds import mujoco_image as world
 
@@ -47,11 +47,12 @@ def hopper():
 
 
 def small_settings(n=60):
-    return replace(MUJOCO_SETTINGS["smoke"], image_size=SIZE, demo_transitions={t: n for t in MAIN_TASKS})
+    return replace(PRESETS["smoke"].mujoco, image_size=SIZE, demo_transitions={t: n for t in MAIN_TASKS})
 
 
 def test_env_checker_passes_for_every_registered_task():
-    for env_id in MUJOCO_IMAGE_ENV_IDS[:3]:
+    assert len(MUJOCO_IMAGE_ENV_IDS) == len(ALL_TASKS) == 6
+    for env_id in MUJOCO_IMAGE_ENV_IDS:
         env = gym.make(env_id, image_size=SIZE)
         check_env(env.unwrapped, skip_render_check=True)
         assert env.observation_space == gym.spaces.Box(0, 255, (SIZE, SIZE, 3), np.uint8)
@@ -111,7 +112,11 @@ def test_unknown_backend_gives_the_same_help():
     import sys
 
     env = {**os.environ, "MUJOCO_GL": "no-such-backend"}
-    run = subprocess.run([sys.executable, "-c", "import copycat_lite.worlds"], env=env, capture_output=True, text=True,
+    # the toy world needs no GL; MuJoCo-Image fails at its import with the help
+    toy = subprocess.run([sys.executable, "-c", "import copycat_lite.worlds.toy, sys; assert 'mujoco' not in sys.modules"],
+                         env=env, capture_output=True, text=True, timeout=120)
+    assert toy.returncode == 0, toy.stderr
+    run = subprocess.run([sys.executable, "-c", "import copycat_lite.worlds.mujoco_image"], env=env, capture_output=True, text=True,
                          timeout=120)
     assert run.returncode != 0
     assert "RenderBackendError" in run.stderr and "MUJOCO_GL=osmesa" in run.stderr and "libegl1" in run.stderr
@@ -235,7 +240,7 @@ def test_interrupted_collection_leaves_nothing_that_looks_complete(tmp_path):
 
 
 def test_second_run_reuses_the_cache_and_says_so(tmp_cache, monkeypatch, capsys):
-    monkeypatch.setattr(experiment, "load_expert", LinearExpert)
+    monkeypatch.setattr("copycat_lite.worlds.experts.load_expert", LinearExpert)
     settings = small_settings(40)
     first = experiment.mujoco_demonstrations("Hopper-v5", settings, progress=False)
     assert "collected 40 Hopper-v5 demonstrations" in capsys.readouterr().out
@@ -252,7 +257,14 @@ def test_second_run_reuses_the_cache_and_says_so(tmp_cache, monkeypatch, capsys)
 
 def test_demonstrations_validate_memmaps_like_arrays(collected):
     _, demos = collected
-    assert isinstance(demos.subset(slice(0, 10)), Demonstrations)
+    part = demos.subset(slice(10, 30))  # rows of the memory-mapped set, validated like in-memory ones
+    assert len(part) == 20 and np.array_equal(part.frames, demos.frames[10:30])
+    assert np.array_equal(part.state["qpos"], demos.state["qpos"][10:30]) and part.episode_index[0] == 0
+    broken = np.array(demos.prev_actions)
+    broken[5] += 1.0  # a previous action that is not the previous row's action
+    with pytest.raises(DemonstrationFileError, match="prev_actions is not the previous row's action"):
+        Demonstrations(demos.frames, demos.actions, broken, demos.episode_starts, demos.timesteps,
+                       demos.episode_index)
 
 
 class NoisyExpert(LinearExpert):
@@ -282,7 +294,7 @@ def test_a_stochastic_driver_labels_every_row_with_the_mean_action(tmp_path):
         assert np.array_equal(frame, demos.frames[t + 1])
     env.close()
     plain = experiment.demo_config("Hopper-v5", small_settings(60), expert)
-    assert experiment.config_hash(experiment.demo_config("Hopper-v5", settings, expert)) != experiment.config_hash(plain)
+    assert config_hash(experiment.demo_config("Hopper-v5", settings, expert)) != config_hash(plain)
 
 
 def test_driver_noise_perturbs_the_driving_not_the_labels(tmp_path):
@@ -296,7 +308,7 @@ def test_driver_noise_perturbs_the_driving_not_the_labels(tmp_path):
     assert np.all(np.abs(executed) <= 1) and 0.1 < np.std(executed - demos.actions) < 0.3
     plain = experiment.demo_config("Hopper-v5", small_settings(60), expert)
     assert "driver_noise" not in plain  # sets made without noise keep the cache key they always had
-    assert experiment.config_hash(experiment.demo_config("Hopper-v5", settings, expert)) != experiment.config_hash(plain)
+    assert config_hash(experiment.demo_config("Hopper-v5", settings, expert)) != config_hash(plain)
     with pytest.raises(ValueError, match="driver_noise"):
         experiment.collect_mujoco_demonstrations("Hopper-v5", replace(settings, driver_noise=-1), expert,
                                                  tmp_path / "bad.demos", progress=False)

@@ -6,12 +6,25 @@ import numpy as np
 import pytest
 import torch
 
-from copycat_lite.demos import HistoryBatches
-from copycat_lite.experiments import mujoco_image, mujoco_runs
+from copycat_lite.data import HistoryBatches
+from copycat_lite.data.collect import mujoco_demonstrations
+from copycat_lite.experiments import reports, runner
+from copycat_lite.experiments.runner import MissingModelError, UnknownMethodError, checkpoint_path, model_path, sweep
+from copycat_lite.experiments.worlds import make_world, parse_overrides
+from copycat_lite.methods import METHODS
+from copycat_lite.paths import cache_dir
 from copycat_lite.presets import UnknownPresetError, get_preset
 from copycat_lite.records import record_path
 
 TASK = "Hopper-v5"
+
+
+def hopper(overrides=None):
+    return make_world(TASK, "smoke", overrides)
+
+
+def run(tmp_path, methods, overrides=None, **kw):
+    return sweep([hopper(overrides)], methods, seeds=[0], workers=1, results_root=tmp_path, progress=False, **kw)
 
 
 @pytest.fixture
@@ -20,8 +33,8 @@ def smoke(tmp_cache):
 
 
 def test_evaluation_renders_exactly_the_demonstration_frames(smoke):
-    demos = mujoco_image.mujoco_demonstrations(TASK, smoke, progress=False, verbose=False)
-    env = mujoco_runs.make_image_env(TASK, smoke)
+    demos = mujoco_demonstrations(TASK, smoke, progress=False, verbose=False)
+    env = hopper().make_env()
     frame, _ = env.reset(seed=smoke.demo_seed)
     assert np.array_equal(frame, demos.frames[0])
     for t in range(10):  # the expert's recorded actions replayed give the recorded frames, byte for byte
@@ -31,18 +44,18 @@ def test_evaluation_renders_exactly_the_demonstration_frames(smoke):
 
 
 def test_the_first_history_in_evaluation_is_the_first_history_in_training(smoke):
-    demos = mujoco_image.mujoco_demonstrations(TASK, smoke, progress=False, verbose=False)
+    demos = mujoco_demonstrations(TASK, smoke, progress=False, verbose=False)
     seen = []
 
     def policy(history):
         seen.append(history.clone())
         return np.zeros((len(history), 3), np.float32)
 
-    env = mujoco_runs.make_image_env(TASK, smoke)
+    env = hopper().make_env()
     # evaluate on the demonstrations' first seed so the two first frames are the same state
     from copycat_lite.evaluate import rollout_policy
     rollout_policy(policy, lambda: env, seeds=[smoke.demo_seed], history_frames=smoke.history_frames, progress=False)
-    first = HistoryBatches(demos, smoke.history_frames).batch(torch.tensor([0]))["history"]
+    first = HistoryBatches(demos, smoke.history_frames).batch(torch.tensor([0])).history
     assert seen[0].shape == first.shape
     assert torch.equal(seen[0], first)  # o_{-1} = o_0, same frame order, same scaling to [0, 1]
 
@@ -50,10 +63,9 @@ def test_the_first_history_in_evaluation_is_the_first_history_in_training(smoke)
 def test_sweep_records_every_run_and_skips_recorded_ones(smoke, tmp_path, monkeypatch):
     methods = ("BCSO", "OURS", "DAgger")
     # the records name the commit the sweep started from, not whatever is checked out when each run ends
-    monkeypatch.setattr(mujoco_runs, "git_commit", lambda: "commit-at-start")
+    monkeypatch.setattr(runner, "git_commit", lambda: "commit-at-start")
     monkeypatch.setattr("copycat_lite.records.git_commit", lambda: "commit-later")
-    written = mujoco_runs.sweep("smoke", methods=methods, tasks=[TASK], seeds=[0], workers=1,
-                                results_root=tmp_path, progress=False, command="test")
+    written = run(tmp_path, methods, command="test")
     assert len(written) == 3
     for method in methods:
         record = json.loads(record_path("smoke", TASK, method, 0, tmp_path).read_text())
@@ -65,84 +77,80 @@ def test_sweep_records_every_run_and_skips_recorded_ones(smoke, tmp_path, monkey
     dagger = json.loads(record_path("smoke", TASK, "DAgger", 0, tmp_path).read_text())["metrics"]
     assert dagger["expert_queries"] == smoke.dagger_queries and dagger["dagger_rounds"] == smoke.dagger_rounds
     # checkpoints are dropped once the records are safe
-    assert not list((mujoco_runs.cache_dir() / "checkpoints").rglob("*.ckpt"))
+    assert not list((cache_dir() / "checkpoints").rglob("*.ckpt"))
     before = {m: record_path("smoke", TASK, m, 0, tmp_path).read_bytes() for m in methods}
-    assert mujoco_runs.sweep("smoke", methods=methods, tasks=[TASK], seeds=[0], workers=1, results_root=tmp_path,
-                             progress=False) == []
+    assert run(tmp_path, methods) == []
     assert before == {m: record_path("smoke", TASK, m, 0, tmp_path).read_bytes() for m in methods}
-    rows = mujoco_runs.reward_table("smoke", tasks=[TASK], root=tmp_path)
+    rows = reports.reward_table("smoke", tasks=[TASK], root=tmp_path)
     by_method = {r["method"]: r for r in rows}
     assert by_method["BCSO"]["seeds"] == 1 and by_method["HD"]["seeds"] == 0
     assert by_method["OURS"]["paper_mean"] == 894  # read from data/paper/tables.json
-    text = mujoco_runs.format_reward_table(rows)
+    text = reports.format_reward_table(rows)
     assert "DAgger (oracle)" in text and "n/a" in text
 
 
 def test_a_variant_is_recorded_beside_the_grid_never_in_it(smoke, tmp_path):
-    grid = mujoco_runs.sweep("smoke", methods=("BCSO",), tasks=[TASK], seeds=[0], workers=1, results_root=tmp_path,
-                             progress=False)
-    grid_bytes = grid[0].read_bytes()
-    written = mujoco_runs.sweep("smoke", methods=("BCSO",), tasks=[TASK], seeds=[0], workers=1, results_root=tmp_path,
-                                progress=False, overrides={"iterations": 10, "learning_rate": 3e-4})
+    grid = run(tmp_path, ("BCSO",))
+    grid_bytes = grid[0].record.read_bytes()
+    written = run(tmp_path, ("BCSO",), overrides={"iterations": 10, "learning_rate": 3e-4})
     world = f"{TASK}+iterations=10,learning_rate=0.0003"
-    assert written == [record_path("smoke", world, "BCSO", 0, tmp_path)]
-    record = json.loads(written[0].read_text())
+    assert [r.record for r in written] == [record_path("smoke", world, "BCSO", 0, tmp_path)]
+    record = json.loads(written[0].record.read_text())
     assert record["config"]["mujoco"]["iterations"] == 10 and record["config"]["overrides"] == {
         "iterations": 10, "learning_rate": 3e-4}
     assert record["metrics"]["iterations_run"] == 10
-    assert grid[0].read_bytes() == grid_bytes  # the preset's own record is untouched
-    assert mujoco_runs.model_path("smoke", world, "BCSO", 0).exists()
-    rows = mujoco_runs.variant_rows("smoke", TASK, root=tmp_path)
+    assert grid[0].record.read_bytes() == grid_bytes  # the preset's own record is untouched
+    assert model_path("smoke", world, "BCSO", 0).exists()
+    rows = reports.variant_rows("smoke", TASK, root=tmp_path)
     variant = next(r for r in rows if r["is_variant"])
     preset_run = json.loads(grid_bytes)["metrics"]
     assert variant["preset_returns"] == [preset_run["mean_return"]]  # paired with the preset's run of the same seed
     assert variant["returns"] == [record["metrics"]["mean_return"]]
     assert variant["same_validation_rows"]  # iterations and learning rate leave the demonstrations alone
-    assert "iterations=10,learning_rate=0.0003" in mujoco_runs.format_variant_rows(rows)
+    assert "iterations=10,learning_rate=0.0003" in reports.format_variant_rows(rows)
 
 
 def test_bad_variant_settings_give_one_clear_error(smoke, tmp_path):
-    assert mujoco_runs.parse_overrides(["shift_pad=4", "stochastic_driver=true", "demo_episode_steps=none",
+    assert parse_overrides(TASK, ["shift_pad=4", "stochastic_driver=true", "demo_episode_steps=none",
                                         "select_on=action_mse", "driver_noise=0.1"]) == {
         "shift_pad": 4, "stochastic_driver": True, "demo_episode_steps": None, "select_on": "action_mse",
         "driver_noise": 0.1}
     with pytest.raises(ValueError, match="KEY one of .*iterations"):
-        mujoco_runs.parse_overrides(["seeds=5"])  # the grid's own axes are not settings of a variant
+        parse_overrides(TASK, ["seeds=5"])  # the grid's own axes are not settings of a variant
     with pytest.raises(ValueError, match="KEY=VALUE"):
-        mujoco_runs.parse_overrides(["iterations"])
+        parse_overrides(TASK, ["iterations"])
     with pytest.raises(ValueError, match="whole number"):
-        mujoco_runs.parse_overrides(["iterations=1e4"])
+        parse_overrides(TASK, ["iterations=1e4"])
     with pytest.raises(ValueError, match="true or false"):
-        mujoco_runs.parse_overrides(["stochastic_driver=yes"])
+        parse_overrides(TASK, ["stochastic_driver=yes"])
     with pytest.raises(ValueError, match="already the smoke preset's value"):
-        mujoco_runs.sweep("smoke", methods=("BCSO",), tasks=[TASK], seeds=[0], results_root=tmp_path, progress=False,
-                          overrides={"iterations": smoke.iterations})
+        hopper({"iterations": smoke.iterations})
 
 
 def test_bad_grid_names_give_one_clear_error(smoke, tmp_path):
-    with pytest.raises(ValueError, match="Known methods"):
-        mujoco_runs.sweep("smoke", methods=("BCXX",), tasks=[TASK], results_root=tmp_path, progress=False)
+    with pytest.raises(UnknownMethodError, match="the methods are"):
+        run(tmp_path, ("BCXX",))
     with pytest.raises(UnknownPresetError, match="Valid presets"):
-        mujoco_runs.sweep("huge", tasks=[TASK], results_root=tmp_path, progress=False)
+        make_world(TASK, "huge")
 
 
 def test_the_sweep_keeps_trained_weights_for_the_analyses(smoke, tmp_path):
-    mujoco_runs.sweep("smoke", methods=("OURS",), tasks=[TASK], seeds=[0], workers=1, results_root=tmp_path,
-                      progress=False)
-    model = mujoco_runs.load_trained("smoke", TASK, "OURS", 0)
-    assert model.name == "OURS" and not model.training
+    run(tmp_path, ("OURS",))
+    kept = runner.trained_model(hopper(), "OURS", 0)
+    model = kept.model
+    assert kept.current and model.name == "OURS" and not model.training
     history = torch.rand(2, smoke.history_frames, 3, smoke.image_size, smoke.image_size)
     assert model(history).shape == (2, 3)
-    with pytest.raises(FileNotFoundError, match="sweep"):
-        mujoco_runs.load_trained("smoke", TASK, "BCOH", 0)
+    with pytest.raises(MissingModelError, match="sweep"):
+        runner.trained_model(hopper(), "BCOH", 0)
 
 
 def test_every_method_trains_and_evaluates_on_every_task_in_parallel_workers(smoke, tmp_path):
-    written = mujoco_runs.sweep("smoke", tasks=smoke.tasks, seeds=[0], workers=2, results_root=tmp_path,
-                                progress=False)
-    assert len(written) == len(mujoco_runs.MUJOCO_METHODS) * len(smoke.tasks)
+    written = sweep([make_world(task, "smoke") for task in smoke.tasks], tuple(METHODS), seeds=[0], workers=2,
+                    results_root=tmp_path, progress=False)
+    assert len(written) == len(METHODS) * len(smoke.tasks)
     for task in smoke.tasks:
-        for method in mujoco_runs.MUJOCO_METHODS:
+        for method in METHODS:
             m = json.loads(record_path("smoke", task, method, 0, tmp_path).read_text())["metrics"]
             assert 1 <= max(m["episode_lengths"]) <= smoke.eval_max_steps
             assert m["iterations_run"] >= 1 and m["ms_per_iteration"] > 0
@@ -152,13 +160,15 @@ SWEEP_SCRIPT = """
 import sys
 from dataclasses import replace
 from copycat_lite import presets
-from copycat_lite.experiments import mujoco_runs
+from copycat_lite.experiments.executors import interrupt_on_sigterm
+from copycat_lite.experiments.runner import sweep
+from copycat_lite.experiments.worlds import make_world
 smoke = presets.PRESETS["smoke"]
 presets.PRESETS["smoke"] = replace(smoke, mujoco=replace(smoke.mujoco, iterations=100000, eval_every=5,
                                                          early_stop_patience=10**6))
-mujoco_runs.interrupt_on_sigterm()
-mujoco_runs.sweep("smoke", methods=("BCSO", "BCOH", "HD", "OURS"), tasks=["Hopper-v5"], seeds=[0], workers=2,
-                  results_root=sys.argv[1], progress=False)
+interrupt_on_sigterm()
+sweep([make_world("Hopper-v5", "smoke")], ("BCSO", "BCOH", "HD", "OURS"), seeds=[0], workers=2,
+      results_root=sys.argv[1], progress=False)
 """
 
 
@@ -169,9 +179,9 @@ def test_a_stopped_sweep_stops_its_workers_and_they_keep_their_checkpoints(smoke
     import sys
     import time
 
-    mujoco_image.mujoco_demonstrations(TASK, smoke, progress=False, verbose=False)  # collected before the clock
+    mujoco_demonstrations(TASK, smoke, progress=False, verbose=False)  # collected before the clock
     sweep = subprocess.Popen([sys.executable, "-c", SWEEP_SCRIPT, str(tmp_path)], env=os.environ.copy())
-    checkpoints = [mujoco_runs.checkpoint_path("smoke", TASK, m, 0) for m in ("BCSO", "BCOH")]
+    checkpoints = [checkpoint_path("smoke", TASK, m, 0) for m in ("BCSO", "BCOH")]
     deadline = time.time() + 120
     while not all(p.exists() for p in checkpoints) and time.time() < deadline:
         time.sleep(0.5)
@@ -184,7 +194,7 @@ def test_a_stopped_sweep_stops_its_workers_and_they_keep_their_checkpoints(smoke
     alive = [pid for pid in workers if _cmdline(pid)]  # a finished process has no command line left
     assert not alive, f"workers {alive} outlived the sweep"
     assert not record_path("smoke", TASK, "BCSO", 0, tmp_path).exists()
-    assert not mujoco_runs.checkpoint_path("smoke", TASK, "HD", 0).exists()  # the queued runs never started
+    assert not checkpoint_path("smoke", TASK, "HD", 0).exists()  # the queued runs never started
     saved = torch.load(checkpoints[0], weights_only=False)
     assert saved["result"]["iterations"] > 0 and not saved["finished"]
 

@@ -5,12 +5,11 @@ import pytest
 import torch
 
 from copycat_lite.augment import random_shift, shift_augmentation
-from copycat_lite.demos import HistoryBatches
+from copycat_lite.data import HistoryBatches
 from copycat_lite.methods import make_method
 from copycat_lite.seeding import seed_everything
 from copycat_lite.train import CheckpointError, train
 
-from test_baselines import synthetic_demos
 
 SIZES = dict(history_frames=2, action_dim=2, image_size=16, feature_dim=8)
 SETTINGS = dict(iterations=40, batch_size=8, learning_rate=1e-2, eval_every=10, early_stop_patience=100)
@@ -40,7 +39,7 @@ def fresh(name="HD", seed=0):
 
 
 @pytest.mark.parametrize("name", ["HD", "OURS"])  # HD also draws from torch's global generator
-def test_an_interrupted_run_resumes_where_it_stopped_and_ends_as_an_uninterrupted_one(tmp_path, name):
+def test_an_interrupted_run_resumes_where_it_stopped_and_ends_as_an_uninterrupted_one(synthetic_demos, tmp_path, name):
     demos = synthetic_demos((30, 20))
     train_b, val_b = HistoryBatches(demos, 2), HistoryBatches(demos, 2)
     augment = shift_augmentation(2)
@@ -70,7 +69,7 @@ def test_an_interrupted_run_resumes_where_it_stopped_and_ends_as_an_uninterrupte
     del train_b
 
 
-def test_a_finished_checkpoint_restores_the_result_without_training(tmp_path):
+def test_a_finished_checkpoint_restores_the_result_without_training(synthetic_demos, tmp_path):
     demos = synthetic_demos((30, 20))
     path = tmp_path / "run.ckpt"
     method, generator = fresh("BCOH")
@@ -86,7 +85,7 @@ def test_a_finished_checkpoint_restores_the_result_without_training(tmp_path):
     assert all(torch.equal(weights[k], v) for k, v in method.state_dict().items())
 
 
-def test_a_checkpoint_of_another_run_is_refused_and_kept(tmp_path):
+def test_a_checkpoint_of_another_run_is_refused_and_kept(synthetic_demos, tmp_path):
     demos = synthetic_demos((30, 20))
     path = tmp_path / "run.ckpt"
     method, generator = fresh("BCOH")
@@ -129,7 +128,7 @@ def test_random_shift_is_reproducible_and_refuses_bad_input():
     assert np.isfinite(a.numpy()).all()
 
 
-def test_select_on_picks_the_validation_term_that_keeps_the_weights():
+def test_select_on_picks_the_validation_term_that_keeps_the_weights(synthetic_demos):
     demos = synthetic_demos((30, 20))
     val_b = HistoryBatches(demos, 2)
     for term in ("loss", "action_mse"):

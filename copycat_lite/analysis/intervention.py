@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from ..demos import HistoryBatches
+from ..data import HistoryBatches
 from ..methods.base import Method
 
 
@@ -36,9 +36,9 @@ def toy_intervention_change(
         raise ValueError(f"speed has {len(speed)} rows, the demonstrations {len(batches.demos)}")
     moving_driving, changed = 0, 0
     for batch in batches.iterate(batch_size):
-        rows = batch["rows"].cpu().numpy()
-        original = method.act(batch["history"])[:, 0]
-        intervened = method.act(intervene_history(batch["history"]))[:, 0]
+        rows = batch.rows.cpu().numpy()
+        original = method.act(batch.history)[:, 0]
+        intervened = method.act(intervene_history(batch.history))[:, 0]
         eligible = (speed[rows] > min_speed) & (original > 0)
         moving_driving += int(eligible.sum())
         changed += int((eligible & (intervened <= 0)).sum())
@@ -96,8 +96,8 @@ def continuous_intervention_change(
         raise ValueError(f"threshold must be positive, got {threshold}")
     changes, sizes = [], []
     for batch in batches.iterate(batch_size):
-        original = method.act(batch["history"])
-        intervened = method.act(intervene_history(batch["history"]))
+        original = method.act(batch.history)
+        intervened = method.act(intervene_history(batch.history))
         changes.append(np.linalg.norm(intervened - original, axis=1))
         sizes.append(np.linalg.norm(original, axis=1))
     change, size = np.concatenate(changes), np.concatenate(sizes)

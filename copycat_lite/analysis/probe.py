@@ -44,7 +44,7 @@ from sklearn.pipeline import make_pipeline
 from sklearn.preprocessing import StandardScaler
 from threadpoolctl import threadpool_limits
 
-from ..demos import HistoryBatches
+from ..data import HistoryBatches
 from ..methods.base import Method
 
 PROBE_HIDDEN = 64  # units in the probe's one hidden layer
@@ -62,9 +62,9 @@ def frozen_outputs(model: Method, batches: HistoryBatches, batch_size: int = 512
     model.eval()
     features, residuals = [], []
     for batch in batches.iterate(batch_size):
-        features.append(model.features(batch["history"]).cpu().numpy())
+        features.append(model.features(batch.history).cpu().numpy())
         if hasattr(model, "streams"):
-            residuals.append(model.streams(batch["history"])[1].cpu().numpy())
+            residuals.append(model.streams(batch.history)[1].cpu().numpy())
     return np.concatenate(features), (np.concatenate(residuals) if residuals else None)
 
 

@@ -3,7 +3,7 @@
 A method is an ``nn.Module`` with
 
 * ``history_frames`` - how many frames ``[o_t, ..., o_{t-K+1}]`` it reads;
-* ``loss(batch)`` - its training loss on a batch from :class:`~copycat_lite.demos.HistoryBatches`,
+* ``loss(batch)`` - its training loss on a :class:`~copycat_lite.data.Batch`,
   with a dict of floats to log;
 * ``forward(history)`` - the predicted action ``a_t`` for ``(B, K, C, H, W)`` histories;
 * ``features(history)`` - the representation a probe reads (named by ``feature_name``);
@@ -14,14 +14,20 @@ A method is an ``nn.Module`` with
   caller calls it, not :func:`~copycat_lite.train.train`.
 
 Histories always carry ``history_frames`` frames, frame 0 the current one; a method
-that reads only ``o_t`` simply ignores the rest.
+that reads only ``o_t`` simply ignores the rest. ``act`` clips to the world's action
+bounds (:meth:`Method.set_action_bounds`; [-1, 1] until a world sets them).
 """
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 import torch
 from torch import nn
+
+if TYPE_CHECKING:
+    from ..data import Batch
 
 
 class Method(nn.Module):
@@ -34,6 +40,19 @@ class Method(nn.Module):
             raise ValueError(f"history_frames must be at least 1, got {history_frames}")
         self.history_frames = history_frames
         self.action_dim = action_dim
+        # where act() clips: the world's bounds (not part of the weights: the world sets them on every build)
+        self.register_buffer("action_low", torch.full((action_dim,), -1.0), persistent=False)
+        self.register_buffer("action_high", torch.full((action_dim,), 1.0), persistent=False)
+
+    def set_action_bounds(self, low, high) -> "Method":
+        """Clip ``act`` to ``[low, high]`` (per action dimension, e.g. a gymnasium ``Box``'s bounds)."""
+        low = torch.as_tensor(np.broadcast_to(np.asarray(low, np.float32), (self.action_dim,)).copy())
+        high = torch.as_tensor(np.broadcast_to(np.asarray(high, np.float32), (self.action_dim,)).copy())
+        if torch.any(low > high):
+            raise ValueError(f"action bounds need low <= high, got {low.tolist()} and {high.tolist()}")
+        self.action_low.copy_(low)
+        self.action_high.copy_(high)
+        return self
 
     def check_history(self, history: torch.Tensor) -> None:
         if history.ndim != 5 or history.shape[1] != self.history_frames:
@@ -44,7 +63,7 @@ class Method(nn.Module):
     def prepare(self, demos, rows: np.ndarray | None = None) -> None:
         """Called once with the training demonstrations before training; ``rows`` are those served."""
 
-    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+    def loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
         raise NotImplementedError
 
     def features(self, history: torch.Tensor) -> torch.Tensor:
@@ -54,7 +73,7 @@ class Method(nn.Module):
         """Adam over every parameter (``weight_decay``: Adam's L2 penalty, as the paper's table lists it)."""
         return torch.optim.Adam(self.parameters(), lr=learning_rate, weight_decay=weight_decay)
 
-    def train_step(self, batch: dict[str, torch.Tensor], optimizer: torch.optim.Optimizer) -> dict[str, float]:
+    def train_step(self, batch: Batch, optimizer: torch.optim.Optimizer) -> dict[str, float]:
         optimizer.zero_grad(set_to_none=True)
         loss, logs = self.loss(batch)
         loss.backward()
@@ -63,10 +82,10 @@ class Method(nn.Module):
 
     @torch.no_grad()
     def act(self, history: torch.Tensor) -> np.ndarray:
-        """Actions for a batch of histories, clipped to [-1, 1], as a numpy array."""
+        """Actions for a batch of histories, clipped to the action bounds, as a numpy array."""
         was_training = self.training
         self.eval()
-        action = self(history).clamp(-1.0, 1.0).cpu().numpy()
+        action = torch.clamp(self(history), min=self.action_low, max=self.action_high).cpu().numpy()
         self.train(was_training)
         return action
 

@@ -37,7 +37,7 @@ class BehaviouralCloning(Method):
         return self.head(self.features(history))
 
     def loss(self, batch):
-        loss = mse(self(batch["history"]), batch["action"])
+        loss = mse(self(batch.history), batch.action)
         return loss, {"action_mse": loss.item()}
 
 

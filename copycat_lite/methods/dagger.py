@@ -32,7 +32,7 @@ Choices the paper leaves open, and ours:
   that later histories can reach back into them (a trainer serving rows from
   ``first_timestep=takeover_step`` never trains on them).
 * **Histories of visited states** are built like the demonstrations': the
-  aggregated set is a :class:`~copycat_lite.demos.Demonstrations`, so
+  aggregated set is a :class:`~copycat_lite.data.Demonstrations`, so
   ``history_indices`` gives ``o_{-k} = o_0`` at an episode start; the policy
   acted on exactly those histories during the rollout.
 * **What a_{t-1} means on visited states.** The action that moved the car from
@@ -58,10 +58,9 @@ from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
 import numpy as np
-import torch
 from tqdm.auto import tqdm
 
-from ..demos import Demonstrations
+from ..data import Demonstrations, concatenate_demonstrations, frames_to_history, with_previous_actions
 from .bc import BCOH
 
 
@@ -111,11 +110,6 @@ class DAggerResult:
     rounds: list[dict] = field(default_factory=list)  # per round: queries, episodes, rows, outcomes
 
 
-def history_tensor(frames: Sequence[np.ndarray]) -> torch.Tensor:
-    """``[o_t, ..., o_{t-K+1}]`` as uint8 ``(H, W, C)`` frames -> a ``(1, K, C, H, W)`` float history in [0, 1]."""
-    return torch.from_numpy(np.stack(frames)[None]).permute(0, 1, 4, 2, 3).float().div_(255.0)
-
-
 def learner_episode(method, env, seed: int, expert: QueryBudget, queries: int, takeover_step: int,
                     state_keys: Sequence[str]) -> tuple[dict, str]:
     """One episode driven by ``method`` after ``takeover_step``; every state it acts in is labelled.
@@ -132,7 +126,7 @@ def learner_episode(method, env, seed: int, expert: QueryBudget, queries: int, t
             if asked == queries:
                 return rows, "budget"
             label = expert(env, info)  # what the expert would do in the state the learner reached
-            action = method.act(history_tensor(history))[0]
+            action = method.act(frames_to_history(history))[0]
             asked += 1
         else:  # the world's own driver brings the car up to speed, as in evaluation
             label = action = expert_from_info(env, info)
@@ -153,33 +147,13 @@ def learner_episode(method, env, seed: int, expert: QueryBudget, queries: int, t
 def episode_demonstrations(rows: dict) -> Demonstrations:
     actions = np.stack(rows["actions"]).astype(np.float32)
     n = len(actions)
-    prev = np.zeros_like(actions)
-    prev[1:] = actions[:-1]
+    prev = with_previous_actions(actions, np.arange(n) == 0)
     state = {k: np.asarray(v) for k, v in rows["state"].items()}
     state["executed_action"] = np.stack(rows["executed"]).astype(np.float32)
     return Demonstrations(
         frames=np.stack(rows["frames"]).astype(np.uint8), actions=actions, prev_actions=prev,
         episode_starts=np.arange(n) == 0, timesteps=np.arange(n, dtype=np.int32),
         episode_index=np.zeros(n, np.int32), state=state,
-    )
-
-
-def concatenate_demonstrations(parts: Sequence[Demonstrations], meta: dict | None = None) -> Demonstrations:
-    """One set from several, episodes renumbered in order; hidden-state keys that all parts share."""
-    keys = set.intersection(*(set(p.state) for p in parts))
-    offsets = np.cumsum([0] + [int(p.episode_index.max()) + 1 for p in parts[:-1]])
-    actions = np.concatenate([p.actions for p in parts])
-    starts = np.concatenate([p.episode_starts for p in parts]).astype(bool)
-    prev = np.zeros_like(actions)
-    prev[1:] = actions[:-1]
-    prev[starts] = 0.0
-    return Demonstrations(
-        frames=np.concatenate([np.asarray(p.frames) for p in parts]),
-        actions=actions, prev_actions=prev, episode_starts=starts,
-        timesteps=np.concatenate([p.timesteps for p in parts]).astype(np.int32),
-        episode_index=np.concatenate([p.episode_index + o for p, o in zip(parts, offsets)]).astype(np.int32),
-        state={k: np.concatenate([np.asarray(p.state[k]) for p in parts]) for k in sorted(keys)},
-        meta=dict(meta or {}),
     )
 
 

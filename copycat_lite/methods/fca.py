@@ -100,14 +100,14 @@ class FightingCopycatAgents(Method):
         ], lr=learning_rate, weight_decay=weight_decay)
 
     def loss(self, batch):
-        embedding = self.features(batch["history"])
-        action_loss = mse(self.head(embedding), batch["action"])
-        adversary_loss = self.adversary_mse(embedding, batch["action"], batch["prev_action"])
+        embedding = self.features(batch.history)
+        action_loss = mse(self.head(embedding), batch.action)
+        adversary_loss = self.adversary_mse(embedding, batch.action, batch.prev_action)
         return action_loss, {"action_mse": action_loss.item(), "adversary_mse": adversary_loss.item()}
 
     def train_step(self, batch, optimizer):
-        action, prev_action = batch["action"], batch["prev_action"]
-        embedding = self.features(batch["history"])
+        action, prev_action = batch.action, batch.prev_action
+        embedding = self.features(batch.history)
 
         # (1) the adversary learns to read a_{t-1} from a frozen embedding
         optimizer.zero_grad(set_to_none=True)

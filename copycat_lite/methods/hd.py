@@ -68,10 +68,10 @@ class HistoricalDropout(BCOH):
         return out, dropped
 
     def loss(self, batch):
-        history = batch["history"]
+        history = batch.history
         dropped_fraction = 0.0
         if self.training:  # eval mode (validation, rollouts) reads the true history
             history, dropped = self.drop_history(history)
             dropped_fraction = dropped.float().mean().item()
-        loss = mse(self(history), batch["action"])
+        loss = mse(self(history), batch.action)
         return loss, {"action_mse": loss.item(), "dropped_fraction": dropped_fraction}

@@ -14,7 +14,7 @@ and up-weights them in an otherwise ordinary BCOH loss:
 4. the policy is a BCOH trained with the **weighted mean** of per-sample squared errors.
 
 ``prepare(demos, rows)`` runs steps 1-3 before training and keeps one weight per
-demonstration row in a buffer; ``loss(batch)`` looks them up through ``batch["rows"]``.
+demonstration row in a buffer; ``loss(batch)`` looks them up through ``batch.rows``.
 
 Choices, and where they differ from the authors' (CARLA) code:
 
@@ -131,13 +131,13 @@ class KeyframeFocused(BCOH):
         self.row_weights = torch.from_numpy(row_weights).to(self.row_weights.device)
 
     def loss(self, batch):
-        per_sample = torch.mean((self(batch["history"]) - batch["action"]) ** 2, dim=1)
+        per_sample = torch.mean((self(batch.history) - batch.action) ** 2, dim=1)
         action_mse = per_sample.mean()
         if not self.training:
             return action_mse, {"action_mse": action_mse.item()}
         if len(self.row_weights) == 0:
             raise RuntimeError("Keyframe needs its sample weights: call method.prepare(train_demos) before training")
-        weights = self.row_weights[batch["rows"]]
+        weights = self.row_weights[batch.rows]
         loss = torch.sum(weights * per_sample) / torch.sum(weights)
         return loss, {"action_mse": action_mse.item(), "weighted_mse": loss.item(),
                       "key_fraction": (weights > 1).float().mean().item()}

@@ -60,7 +60,7 @@ class ResidualActionPrediction(Method):
         return self.streams(history)[0]
 
     def loss(self, batch):
-        action, residual = self.streams(batch["history"])
-        residual_loss = mse(residual, residual_target(batch["action"], batch["prev_action"]))
-        action_loss = mse(action, batch["action"])
+        action, residual = self.streams(batch.history)
+        residual_loss = mse(residual, residual_target(batch.action, batch.prev_action))
+        action_loss = mse(action, batch.action)
         return residual_loss + action_loss, {"action_mse": action_loss.item(), "residual_mse": residual_loss.item()}

@@ -204,19 +204,3 @@ class MujocoImageEnv(gym.Env):
         self.renderer.close()
         self.state_env.close()
         super().close()
-
-
-def image_env_id(task: str) -> str:
-    """The gymnasium id of a task's image version, e.g. ``copycat_lite/HopperImage-v0``."""
-    return f"copycat_lite/{task.split('-')[0]}Image-v0"
-
-
-def register_image_envs(tasks=tuple(TASK_CAMERAS)) -> list[str]:
-    """Register ``copycat_lite/<Task>Image-v0`` for every task (idempotent)."""
-    ids = []
-    for task in tasks:
-        env_id = image_env_id(task)
-        if env_id not in gym.registry:
-            gym.register(id=env_id, entry_point="copycat_lite.worlds.mujoco_image:MujocoImageEnv", kwargs={"task": task})
-        ids.append(env_id)
-    return ids

@@ -13,7 +13,7 @@ fresh episodes and writes, under ``data/experts/``:
 * ``<task>.json`` - how it was made (command, seed, steps, wall time, package
   versions, machine) and its measured return over at least 20 episodes.
 
-Make one with ``python -m copycat_lite.experts train Hopper-v5`` (about 10 minutes
+Make one with ``python -m copycat_lite experts train Hopper-v5`` (about 10 minutes
 per million steps on one CPU core). ``load_expert(task)`` refuses a missing or
 mismatched expert with one :class:`ExpertFileError` that names that command.
 Taught in ``notebooks/03_mujoco_image.ipynb``.
@@ -21,13 +21,10 @@ Taught in ``notebooks/03_mujoco_image.ipynb``.
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import json
-import math
 import os
 import shutil
-import sys
 import time
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -36,12 +33,12 @@ from typing import Any
 
 import numpy as np
 
-from .mujoco_settings import ALL_TASKS
-from .paths import DATA_DIR, cache_dir
+from ..paths import DATA_DIR, cache_dir
+from ..presets import ALL_TASKS
+from ..seeding import EXPERT_EVAL_SEED
 
 EXPERTS_DIR = DATA_DIR / "experts"
 EXPERT_FORMAT_VERSION = 1
-EVAL_SEED = 10_000  # final expert evaluation uses env seeds 10000, 10001, ... (demonstrations use 0, 1, ...)
 MIN_EVAL_EPISODES = 20
 
 # rl-baselines3-zoo's MuJoCo TRPO settings (normalised observations and rewards,
@@ -77,7 +74,7 @@ class ExpertFileError(FileNotFoundError):
 
 
 def train_command(task: str) -> str:
-    return f"python -m copycat_lite.experts train {task}"
+    return f"python -m copycat_lite experts train {task}"
 
 
 def expert_paths(task: str, root: Path | None = None) -> dict[str, Path]:
@@ -190,7 +187,7 @@ def load_expert(task: str, root: Path | None = None) -> Expert:
     return Expert(task=task, model=model, normalizer=normalizer, info=info)
 
 
-def evaluate_expert(expert: Expert, episodes: int, seed: int = EVAL_SEED, deterministic: bool = True,
+def evaluate_expert(expert: Expert, episodes: int, seed: int = EXPERT_EVAL_SEED, deterministic: bool = True,
                     progress: bool = True) -> dict[str, list]:
     """Run ``expert`` on the state env for ``episodes`` episodes (env seeds ``seed, seed+1, ...``)."""
     import gymnasium as gym
@@ -313,7 +310,7 @@ def publish_expert(task: str, work_dir: Path, out_dir: Path | None, *, seed: int
                    selection_rule: str, final_eval_episodes: int = 30, verbose: int = 1) -> dict:
     """Evaluate the best checkpoint in ``work_dir`` on fresh episodes and write the expert's three files.
 
-    Used at the end of :func:`train_expert`, and by ``python -m copycat_lite.experts finalize``
+    Used at the end of :func:`train_expert`, and by ``python -m copycat_lite experts finalize``
     for a training run that was stopped before it could do this itself.
     """
     from .records import git_commit, machine_description
@@ -369,7 +366,7 @@ def publish_expert(task: str, work_dir: Path, out_dir: Path | None, *, seed: int
         "mean_length": round(float(np.mean(result["lengths"])), 1),
         "returns": [round(r, 2) for r in result["returns"]],
         "lengths": result["lengths"],
-        "seeds": f"{EVAL_SEED}..{EVAL_SEED + final_eval_episodes - 1}",
+        "seeds": f"{EXPERT_EVAL_SEED}..{EXPERT_EVAL_SEED + final_eval_episodes - 1}",
         "wall_s": round(time.perf_counter() - t_eval, 1),
     }
     info["provenance"] = {
@@ -422,77 +419,3 @@ def expert_table(tasks=ALL_TASKS, root: Path | None = None) -> list[dict]:
             "train_wall_s": prov["train_wall_s"],
         })
     return rows
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m copycat_lite.experts", description=__doc__.split("\n\n")[0])
-    sub = parser.add_subparsers(dest="cmd", required=True)
-    train = sub.add_parser("train", help="train TRPO experts on state and write them to data/experts/")
-    train.add_argument("tasks", nargs="+", choices=ALL_TASKS)
-    train.add_argument("--steps", type=int, default=None, help="training budget (default: per task, e.g. 1M for Hopper)")
-    train.add_argument("--seed", type=int, default=0)
-    train.add_argument("--eval-every", type=int, default=50_000)
-    train.add_argument("--patience", type=int, default=8, help="evaluations without improvement before stopping")
-    train.add_argument("--final-episodes", type=int, default=30)
-    train.add_argument("--out", type=Path, default=None, help="folder for the expert files (default data/experts)")
-    finalize = sub.add_parser("finalize", help="evaluate and publish the best checkpoint of a training run that was "
-                                               "stopped before it could (its work folder is in the cache)")
-    finalize.add_argument("task", choices=ALL_TASKS)
-    finalize.add_argument("--seed", type=int, default=0)
-    finalize.add_argument("--steps", type=int, default=None, help="the budget the run was started with")
-    finalize.add_argument("--started", default=None, help="ISO time the run started (default: from its started.json)")
-    finalize.add_argument("--train-wall-s", type=float, default=None,
-                          help="training wall time (default: last evaluation file's time minus the start)")
-    finalize.add_argument("--eval-every", type=int, default=50_000)
-    finalize.add_argument("--patience", type=int, default=8)
-    finalize.add_argument("--final-episodes", type=int, default=30)
-    finalize.add_argument("--out", type=Path, default=None)
-    finalize.add_argument("--command", default=None, help="the command that trained it (for the provenance)")
-    show = sub.add_parser("show", help="print the committed experts' measured returns")
-    show.add_argument("tasks", nargs="*", default=list(ALL_TASKS))
-    args = parser.parse_args(argv)
-    if args.cmd == "train":
-        for task in args.tasks:
-            command = "python -m copycat_lite.experts " + " ".join(sys.argv[1:] if argv is None else argv)
-            info = train_expert(task, args.steps, seed=args.seed, eval_every=args.eval_every, patience_evals=args.patience,
-                                final_eval_episodes=args.final_episodes, out_dir=args.out, command=command.strip())
-            ev = info["evaluation"]
-            print(f"{task}: return {ev['mean_return']:.0f} ± {ev['std_return']:.0f} over {ev['episodes']} episodes "
-                  f"(best at {info['selection']['best_step']} of {info['selection']['steps_trained']} steps, "
-                  f"{info['provenance']['train_wall_s']:.0f} s)", flush=True)
-    elif args.cmd == "finalize":
-        from datetime import datetime
-
-        work_dir = cache_dir() / "experts" / f"{args.task}-seed{args.seed}"
-        started_file = work_dir / "started.json"
-        started = args.started or (json.loads(started_file.read_text())["started"] if started_file.exists() else None)
-        if started is None:
-            parser.error("no started.json in the work folder: pass --started")
-        evaluations = work_dir / "evaluations.npz"
-        wall = args.train_wall_s
-        if wall is None:
-            wall = evaluations.stat().st_mtime - datetime.fromisoformat(started).timestamp()
-        budget = args.steps or DEFAULT_STEPS[args.task]
-        info = publish_expert(
-            args.task, work_dir, args.out, seed=args.seed, total_timesteps=budget, steps_trained=None,
-            train_wall_s=wall, started=started, command=args.command,
-            stopped="stopped by hand (process ended) before the budget; finalized from the best checkpoint by "
-                    "python -m copycat_lite.experts " + " ".join(sys.argv[1:] if argv is None else argv),
-            selection_rule=_selection_rule(5, args.eval_every, args.patience), final_eval_episodes=args.final_episodes,
-        )
-        ev = info["evaluation"]
-        print(f"{args.task}: return {ev['mean_return']:.0f} ± {ev['std_return']:.0f} over {ev['episodes']} episodes "
-              f"(best at {info['selection']['best_step']} of {info['selection']['steps_trained']} steps)", flush=True)
-    else:
-        rows = expert_table(args.tasks)
-        for row in rows:
-            print(f"{row['task']:16s} {row['return_mean']:8.1f} ± {row['return_std']:6.1f} ({row['episodes']} episodes, "
-                  f"best at {row['best_step']} steps, {row['train_wall_s']:.0f} s)")
-        missing = sorted(set(args.tasks) - {r["task"] for r in rows})
-        for task in missing:
-            print(f"{task:16s} no expert: {train_command(task)}")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

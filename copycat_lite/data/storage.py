@@ -1,11 +1,6 @@
-"""Demonstrations: collecting, saving, loading, validating, and slicing them into histories.
+"""Demonstrations on disk: two formats, a writer that fills one row by row, and a lock.
 
-One :class:`Demonstrations` holds a flat sequence of expert transitions from many
-episodes: frames (uint8), actions, previous actions (zero at an episode start),
-episode starts, time steps, and the hidden state (e.g. the car's speed) that the
-analyses may read and the image policies never see.
-
-On disk a demonstration set takes one of two forms, chosen by the path's suffix:
+A demonstration set takes one of two forms, chosen by the path's suffix:
 
 * ``<name>.npz`` - one ``numpy.savez`` file (uncompressed, so it loads at disk
   speed) with a JSON ``meta`` entry holding the format version, the world and
@@ -31,13 +26,12 @@ import json
 import os
 import shutil
 import zipfile
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
-import torch
-from tqdm.auto import tqdm
+
+from .demonstrations import DemonstrationFileError, Demonstrations
 
 FORMAT_VERSION = 1
 ARRAY_KEYS = ("frames", "actions", "prev_actions", "episode_starts", "timesteps", "episode_index")
@@ -45,185 +39,7 @@ FOLDER_SUFFIX = ".demos"  # the memory-mapped folder form; anything else is the 
 FOLDER_FORMAT = "copycat-lite demonstrations, npy folder"
 ARRAY_DTYPES = {"frames": "uint8", "actions": "float32", "prev_actions": "float32", "episode_starts": "bool",
                 "timesteps": "int32", "episode_index": "int32"}
-# The paper's Table 1 bins of ||a_t - a_{t-1}||^2 (how often an action barely changes).
-ACTION_CHANGE_EDGES = (0.0, 1e-3, 1e-2, 1e-1, float("inf"))
-ACTION_CHANGE_LABELS = ("[0, 1e-3)", "[1e-3, 1e-2)", "[1e-2, 1e-1)", ">= 1e-1")
 
-
-class DemonstrationFileError(ValueError):
-    """A demonstration file that is corrupt, truncated, or made for another config."""
-
-
-@dataclass
-class Demonstrations:
-    frames: np.ndarray  # (N, H, W, C) uint8
-    actions: np.ndarray  # (N, A) float32
-    prev_actions: np.ndarray  # (N, A) float32, zeros where an episode starts
-    episode_starts: np.ndarray  # (N,) bool
-    timesteps: np.ndarray  # (N,) int32, t within its episode
-    episode_index: np.ndarray  # (N,) int32
-    state: dict[str, np.ndarray] = field(default_factory=dict)  # hidden, (N, ...) each
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        self.validate()
-
-    def __len__(self) -> int:
-        return len(self.actions)
-
-    @property
-    def num_episodes(self) -> int:
-        return int(self.episode_starts.sum())
-
-    @property
-    def rewards(self) -> np.ndarray | None:
-        """The environment's reward per row, where the world records one (``state["reward"]``)."""
-        return self.state.get("reward")
-
-    def validate(self) -> None:
-        """Check shapes, dtypes and the episode bookkeeping; raise one clear error if anything is off."""
-        n = len(self.actions)
-        problems = []
-        if self.frames.dtype != np.uint8 or self.frames.ndim != 4:
-            problems.append(f"frames must be (N, H, W, C) uint8, got {self.frames.shape} {self.frames.dtype}")
-        if self.actions.ndim != 2 or self.actions.dtype != np.float32:
-            problems.append(f"actions must be (N, A) float32, got {self.actions.shape} {self.actions.dtype}")
-        if self.prev_actions.shape != self.actions.shape:
-            problems.append(f"prev_actions shape {self.prev_actions.shape} != actions shape {self.actions.shape}")
-        for name in ("frames", "episode_starts", "timesteps", "episode_index"):
-            if len(getattr(self, name)) != n:
-                problems.append(f"{name} has {len(getattr(self, name))} rows, actions has {n}")
-        for name, values in self.state.items():
-            if len(values) != n:
-                problems.append(f"state[{name!r}] has {len(values)} rows, actions has {n}")
-        if not problems and n:
-            starts = self.timesteps == 0
-            if not np.array_equal(starts, self.episode_starts.astype(bool)) or not starts[0]:
-                problems.append("episode_starts does not match timesteps == 0")
-            elif np.any(self.prev_actions[starts] != 0):
-                problems.append("prev_actions must be zero at episode starts")
-            elif np.any(self.prev_actions[1:][~starts[1:]] != self.actions[:-1][~starts[1:]]):
-                problems.append("prev_actions is not the previous row's action inside an episode")
-        if problems:
-            raise DemonstrationFileError("invalid demonstrations: " + "; ".join(problems))
-
-    def history_indices(self, history_frames: int, rows: np.ndarray | None = None) -> np.ndarray:
-        """Row indices of ``[o_t, o_{t-1}, ..., o_{t-K+1}]`` for each row: shape ``(len(rows), K)``.
-
-        Before an episode's first frame the history repeats that first frame
-        (``o_{-k} = o_0``): the car starts at rest, so a still history is truthful.
-        """
-        if history_frames < 1:
-            raise ValueError(f"history_frames must be at least 1, got {history_frames}")
-        rows = np.arange(len(self)) if rows is None else np.asarray(rows)
-        lags = np.arange(history_frames)[None, :]
-        return rows[:, None] - np.minimum(lags, self.timesteps[rows][:, None])
-
-    def split_episodes(self, val_episodes: int) -> tuple["Demonstrations", "Demonstrations"]:
-        """Split into (train, validation) by whole episodes: the last ``val_episodes`` validate."""
-        if not 0 < val_episodes < self.num_episodes:
-            raise ValueError(f"val_episodes must be between 1 and {self.num_episodes - 1}, got {val_episodes}")
-        first_val = int(np.flatnonzero(self.episode_starts)[self.num_episodes - val_episodes])
-        return self.subset(slice(0, first_val)), self.subset(slice(first_val, len(self)))
-
-    def split_transitions(self, val_fraction: float) -> tuple["Demonstrations", "Demonstrations"]:
-        """Split into (train, validation) at a row: the last ``val_fraction`` of the transitions validate.
-
-        For sets with few episodes (HalfCheetah's 1k transitions are one episode). An
-        episode cut by the split continues in the validation part as an episode of its
-        own that starts at the cut (timesteps from 0, ``a_{-1} = 0``, its first frame
-        repeated as history), so no validation history reaches into training frames.
-        """
-        if not 0.0 < val_fraction < 1.0:
-            raise ValueError(f"val_fraction must be between 0 and 1, got {val_fraction}")
-        cut = len(self) - int(round(val_fraction * len(self)))
-        if not 0 < cut < len(self):
-            raise ValueError(f"{len(self)} transitions cannot give both parts a row at val_fraction={val_fraction}")
-        train_part = self.subset(slice(0, cut))
-        rows = slice(cut, len(self))
-        timesteps = self.timesteps[rows].copy()
-        episode = self.episode_index[rows]
-        first = episode == episode[0]
-        timesteps[first] -= timesteps[0]
-        prev = self.prev_actions[rows].copy()
-        prev[0] = 0.0
-        val_part = Demonstrations(
-            frames=self.frames[rows], actions=self.actions[rows], prev_actions=prev, episode_starts=timesteps == 0,
-            timesteps=timesteps, episode_index=episode - episode[0], state={k: v[rows] for k, v in self.state.items()},
-            meta=dict(self.meta),
-        )
-        return train_part, val_part
-
-    def subset(self, rows: slice) -> "Demonstrations":
-        return Demonstrations(
-            frames=self.frames[rows],
-            actions=self.actions[rows],
-            prev_actions=self.prev_actions[rows],
-            episode_starts=self.episode_starts[rows],
-            timesteps=self.timesteps[rows],
-            episode_index=self.episode_index[rows] - self.episode_index[rows][0],
-            state={k: v[rows] for k, v in self.state.items()},
-            meta=dict(self.meta),
-        )
-
-
-# -- collection --------------------------------------------------------------
-
-def collect_demonstrations(
-    make_env: Callable[[], Any],
-    make_expert: Callable[[Any], Callable[[], np.ndarray]],
-    n_episodes: int,
-    seed: int,
-    state_keys: tuple[str, ...] = (),
-    meta: Mapping[str, Any] | None = None,
-    progress: bool = True,
-) -> Demonstrations:
-    """Run the expert for ``n_episodes`` (env seeds ``seed, seed+1, ...``) and record every step.
-
-    ``make_expert(env)`` returns a callable giving the expert's action for the env's
-    current state. ``state_keys`` names ``info`` entries to keep as hidden state.
-    """
-    if n_episodes < 1:
-        raise ValueError(f"n_episodes must be at least 1, got {n_episodes}")
-    env = make_env()
-    expert = make_expert(env)
-    frames, actions, timesteps, episodes = [], [], [], []
-    state: dict[str, list] = {k: [] for k in state_keys}
-    outcomes: dict[str, int] = {}
-    for episode in tqdm(range(n_episodes), desc="collecting demonstrations", disable=not progress):
-        obs, info = env.reset(seed=seed + episode)
-        t, done = 0, False
-        while not done:
-            action = np.asarray(expert(), np.float32).reshape(-1)
-            frames.append(obs)
-            actions.append(action)
-            timesteps.append(t)
-            episodes.append(episode)
-            for k in state_keys:
-                state[k].append(info[k])
-            obs, _, terminated, truncated, info = env.step(action)
-            done, t = terminated or truncated, t + 1
-        outcome = info.get("outcome") or ("terminated" if terminated else "truncated")
-        outcomes[outcome] = outcomes.get(outcome, 0) + 1
-    actions_arr = np.stack(actions).astype(np.float32)
-    timesteps_arr = np.asarray(timesteps, np.int32)
-    starts = timesteps_arr == 0
-    prev = np.zeros_like(actions_arr)
-    prev[1:] = actions_arr[:-1]
-    prev[starts] = 0.0
-    return Demonstrations(
-        frames=np.stack(frames).astype(np.uint8),
-        actions=actions_arr,
-        prev_actions=prev,
-        episode_starts=starts,
-        timesteps=timesteps_arr,
-        episode_index=np.asarray(episodes, np.int32),
-        state={k: np.asarray(v) for k, v in state.items()},
-        meta={**(meta or {}), "seed": seed, "n_episodes": n_episodes, "expert_outcomes": outcomes},
-    )
-
-
-# -- files -------------------------------------------------------------------
 
 def config_hash(config: Mapping[str, Any]) -> str:
     """A short stable hash of a JSON-able config: the cache key of what it makes."""
@@ -491,62 +307,3 @@ def _load_folder(path: Path, expect: Mapping[str, Any] | None, verify: bool) -> 
     except DemonstrationFileError as err:
         raise DemonstrationFileError(f"{path}: {err}. {remedy}") from None
 
-
-def action_change_fractions(demos: Demonstrations, edges=ACTION_CHANGE_EDGES) -> dict[str, float]:
-    """The share of steps whose ||a_t - a_{t-1}||^2 falls in each of the paper's Table 1 bins.
-
-    Episode starts are left out: their ``a_{-1} = 0`` is a convention, not an action.
-    """
-    inside = ~np.asarray(demos.episode_starts, bool)
-    change = np.sum((demos.actions[inside] - demos.prev_actions[inside]) ** 2, axis=1)
-    inner_edges = np.asarray(edges[1:-1], dtype=np.float64)  # bins are [lo, hi); the last is open above
-    counts = np.bincount(np.searchsorted(inner_edges, change, side="right"), minlength=len(edges) - 1)
-    total = max(int(counts.sum()), 1)
-    labels = ACTION_CHANGE_LABELS if tuple(edges) == ACTION_CHANGE_EDGES else [
-        f"[{lo:g}, {hi:g})" for lo, hi in zip(edges[:-1], edges[1:])]
-    return {label: float(count) / total for label, count in zip(labels, counts)}
-
-
-# -- batches -----------------------------------------------------------------
-
-class HistoryBatches:
-    """Serves batches of ``{"history", "action", "prev_action", "rows"}`` tensors from demonstrations.
-
-    ``history`` is ``(B, K, C, H, W)`` float in [0, 1], frame 0 the current one.
-    The frames stay where the demonstrations keep them (in memory, or memory-mapped
-    on disk for the folder form) as uint8, and only a batch's frames are read and
-    converted. Only rows
-    with ``timestep >= first_timestep`` are served (their histories may still
-    reach back to earlier frames): worlds where the learner takes over a moving
-    car train on what the learner will meet.
-    """
-
-    def __init__(self, demos: Demonstrations, history_frames: int, device: str | torch.device = "cpu",
-                 first_timestep: int = 0):
-        self.demos = demos
-        self.history_frames = history_frames
-        self.device = torch.device(device)
-        self.actions = torch.from_numpy(demos.actions).to(self.device)
-        self.prev_actions = torch.from_numpy(demos.prev_actions).to(self.device)
-        self.indices = torch.from_numpy(demos.history_indices(history_frames)).long().to(self.device)
-        self.rows = torch.from_numpy(np.flatnonzero(demos.timesteps >= first_timestep)).long().to(self.device)
-        if len(self.rows) == 0:
-            raise ValueError(f"no demonstration rows with timestep >= {first_timestep}")
-
-    def __len__(self) -> int:
-        return len(self.rows)
-
-    def batch(self, rows: torch.Tensor) -> dict[str, torch.Tensor]:
-        """The batch of the given demonstration rows (indices into the demonstrations)."""
-        frames = self.demos.frames[self.indices[rows].cpu().numpy()]  # (B, K, H, W, C) uint8: reads only these
-        history = torch.from_numpy(frames).to(self.device).permute(0, 1, 4, 2, 3).contiguous().float().div_(255.0)
-        return {"history": history, "action": self.actions[rows], "prev_action": self.prev_actions[rows], "rows": rows}
-
-    def sample(self, batch_size: int, generator: torch.Generator) -> dict[str, torch.Tensor]:
-        picks = torch.randint(len(self.rows), (batch_size,), generator=generator).to(self.device)
-        return self.batch(self.rows[picks])
-
-    def iterate(self, batch_size: int = 512):
-        """Every served row in order, in batches (for validation and analyses)."""
-        for start in range(0, len(self.rows), batch_size):
-            yield self.batch(self.rows[start : start + batch_size])

@@ -1,50 +1,136 @@
-"""MuJoCo-Image demonstrations: the TRPO expert drives on state, the recorder keeps the frames.
+"""Collecting demonstrations: an expert drives, every step is recorded; each set cached once.
 
-``mujoco_demonstrations(task)`` returns the preset's demonstrations of one task,
-collected once into the git-ignored cache (a ``.demos`` folder keyed by a hash of
-everything that shapes it: task, image size, transitions, seed, expert files,
-renderer) and reused afterwards. Taught in ``notebooks/03_mujoco_image.ipynb``.
+* :func:`collect_demonstrations` - any world whose expert is a callable of the env's state
+  (the toy world), episode by episode, in memory;
+* :func:`toy_demonstrations` - the toy world's set of a preset, cached as one ``.npz``;
+* :func:`mujoco_demonstrations` - a MuJoCo-Image task's set of a preset: the TRPO expert
+  drives on state, the recorder keeps the frames, row by row into a memory-mapped
+  ``.demos`` folder (taught in ``notebooks/03_mujoco_image.ipynb``).
 
-Command line::
-
-    COPYCAT_PRESET=lite python -m copycat_lite.experiments.mujoco_image collect   # demonstrations (notebook 03)
-    python -m copycat_lite.experiments.mujoco_image sweep --preset lite            # every method (notebook 04)
-    python -m copycat_lite.experiments.mujoco_image table --preset lite            # Table 3 beside the paper
-    python -m copycat_lite.experiments.mujoco_image variants --task Hopper-v5      # tuning runs (sweep --set)
-
-Training and evaluation live in :mod:`copycat_lite.experiments.mujoco_runs`.
+Every cache file is keyed by a hash of everything that shapes it; a corrupt or
+mismatched one is refused (:class:`~copycat_lite.data.DemonstrationFileError`) and
+collected again.
 """
 
 from __future__ import annotations
 
-import argparse
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, Callable, Mapping
 
 import numpy as np
 from tqdm.auto import tqdm
 
-from ..demos import (
-    FORMAT_VERSION,
-    Demonstrations,
-    DemonstrationFileError,
-    DemonstrationWriter,
-    config_hash,
-    load_demonstrations,
-)
-from ..experts import Expert, load_expert
-from ..mujoco_settings import MujocoSettings, mujoco_settings
 from ..paths import cache_dir
-from ..worlds.mujoco_image import RENDERER_VERSION, MujocoImageEnv
+from ..presets import MujocoSettings, ToySettings, mujoco_settings
+from ..seeding import DEMO_SEED
+from .demonstrations import DemonstrationFileError, Demonstrations, with_previous_actions
+from .storage import FORMAT_VERSION, DemonstrationWriter, config_hash, load_demonstrations, save_demonstrations
 
-WORLD = "mujoco_image"
-STATE_KEYS = ("state", "qpos", "qvel", "reward", "executed_action")  # hidden per-row side information (never an image policy's input)
+if TYPE_CHECKING:  # MuJoCo loads only when a MuJoCo set is asked for
+    from ..worlds.experts import Expert
+
+TOY_WORLD = "toy"
+MUJOCO_WORLD = "mujoco_image"  # the "world" every MuJoCo-Image set's meta names (part of its cache key)
+
+
+def collect_demonstrations(
+    make_env: Callable[[], Any],
+    make_expert: Callable[[Any], Callable[[], np.ndarray]],
+    n_episodes: int,
+    seed: int,
+    state_keys: tuple[str, ...] = (),
+    meta: Mapping[str, Any] | None = None,
+    progress: bool = True,
+) -> Demonstrations:
+    """Run the expert for ``n_episodes`` (env seeds ``seed, seed+1, ...``) and record every step.
+
+    ``make_expert(env)`` returns a callable giving the expert's action for the env's
+    current state. ``state_keys`` names ``info`` entries to keep as hidden state.
+    """
+    if n_episodes < 1:
+        raise ValueError(f"n_episodes must be at least 1, got {n_episodes}")
+    env = make_env()
+    expert = make_expert(env)
+    frames, actions, timesteps, episodes = [], [], [], []
+    state: dict[str, list] = {k: [] for k in state_keys}
+    outcomes: dict[str, int] = {}
+    for episode in tqdm(range(n_episodes), desc="collecting demonstrations", disable=not progress):
+        obs, info = env.reset(seed=seed + episode)
+        t, done = 0, False
+        while not done:
+            action = np.asarray(expert(), np.float32).reshape(-1)
+            frames.append(obs)
+            actions.append(action)
+            timesteps.append(t)
+            episodes.append(episode)
+            for k in state_keys:
+                state[k].append(info[k])
+            obs, _, terminated, truncated, info = env.step(action)
+            done, t = terminated or truncated, t + 1
+        outcome = info.get("outcome") or ("terminated" if terminated else "truncated")
+        outcomes[outcome] = outcomes.get(outcome, 0) + 1
+    actions_arr = np.stack(actions).astype(np.float32)
+    timesteps_arr = np.asarray(timesteps, np.int32)
+    starts = timesteps_arr == 0
+    prev = with_previous_actions(actions_arr, starts)
+    return Demonstrations(
+        frames=np.stack(frames).astype(np.uint8),
+        actions=actions_arr,
+        prev_actions=prev,
+        episode_starts=starts,
+        timesteps=timesteps_arr,
+        episode_index=np.asarray(episodes, np.int32),
+        state={k: np.asarray(v) for k, v in state.items()},
+        meta={**(meta or {}), "seed": seed, "n_episodes": n_episodes, "expert_outcomes": outcomes},
+    )
+
+
+
+def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bool = True
+                       ) -> tuple[Demonstrations, Demonstrations]:
+    """The toy expert's (train, validation) demonstrations of a preset, cached under the config's hash.
+
+    The same demonstrations serve every method and seed of a preset: seeds vary the
+    networks' initialisation and the batches, as in the paper.
+    """
+    from ..worlds.toy import CopycatDrivingEnv, ToyExpert, world_constants
+
+    n_episodes = settings.train_episodes + settings.val_episodes
+    config = {"world": TOY_WORLD, "image_size": settings.image_size, "episodes": n_episodes, "seed": DEMO_SEED,
+              "world_constants": world_constants()}
+    path = cache_dir() / "demos" / f"toy-{config_hash(config)}.npz"
+    expect = {"world": TOY_WORLD, "config_hash": config_hash(config)}
+    demos = None
+    if path.exists():
+        try:
+            demos = load_demonstrations(path, expect=expect)
+            if verbose:
+                print(f"reusing {len(demos)} cached toy demonstrations from {path}")
+        except DemonstrationFileError as err:
+            print(f"cached demonstrations unusable ({err}); collecting them again")
+    if demos is None:
+        demos = collect_demonstrations(
+            lambda: CopycatDrivingEnv(image_size=settings.image_size),
+            ToyExpert,
+            n_episodes=n_episodes,
+            seed=DEMO_SEED,
+            state_keys=("speed",),
+            meta={**expect, "config": config},
+            progress=progress,
+        )
+        save_demonstrations(demos, path)
+        if verbose:
+            print(f"collected {len(demos)} toy demonstrations ({n_episodes} episodes) into {path}")
+    return demos.split_episodes(settings.val_episodes)
 
 
 def demo_config(task: str, settings: MujocoSettings, expert: Expert) -> dict:
-    """Everything that shapes a demonstration set: its hash is the cache key."""
+    """Everything that shapes a MuJoCo-Image demonstration set: its hash is the cache key."""
+    from ..worlds.mujoco_image import RENDERER_VERSION
+
     return {
-        "world": WORLD,
+        "world": MUJOCO_WORLD,
         "task": task,
         "image_size": settings.image_size,
         "transitions": settings.transitions(task),
@@ -62,7 +148,7 @@ def demo_config(task: str, settings: MujocoSettings, expert: Expert) -> dict:
 
 def demo_path(config: dict) -> Path:
     name = f"{config['task']}-{config['image_size']}px-{config['transitions']}-{config_hash(config)}.demos"
-    return cache_dir() / "demos" / WORLD / name
+    return cache_dir() / "demos" / MUJOCO_WORLD / name
 
 
 def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: Expert, path: Path,
@@ -89,6 +175,8 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
     """
     if settings.driver_noise < 0:
         raise ValueError(f"driver_noise is a standard deviation, >= 0; got {settings.driver_noise}")
+    from ..worlds.mujoco_image import MujocoImageEnv
+
     n = settings.transitions(task)
     config = demo_config(task, settings, expert)
     env = MujocoImageEnv(task, image_size=settings.image_size)
@@ -98,7 +186,7 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
         "qvel": ((env.mj_model.nv,), "<f4"),
         "reward": ((), "<f4"),
     }
-    meta = {"world": WORLD, "task": task, "config": config, "config_hash": config_hash(config)}
+    meta = {"world": MUJOCO_WORLD, "task": task, "config": config, "config_hash": config_hash(config)}
     started = time.perf_counter()
     episode_returns, episode_lengths = [], []
     outcomes = {"terminated": 0, "truncated": 0, "cut_by_budget": 0, "cut_by_episode_steps": 0}
@@ -142,17 +230,19 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
         }
         writer.finish()
     env.close()
-    return load_demonstrations(path, expect={"world": WORLD, "config_hash": meta["config_hash"]}, verify=False)
+    return load_demonstrations(path, expect={"world": MUJOCO_WORLD, "config_hash": meta["config_hash"]}, verify=False)
 
 
 def mujoco_demonstrations(task: str, settings: MujocoSettings | None = None, progress: bool = True,
                           verbose: bool = True) -> Demonstrations:
     """The preset's demonstrations of ``task``: from the cache if there, else collected (and cached)."""
+    from ..worlds.experts import load_expert
+
     settings = settings or mujoco_settings()
     expert = load_expert(task)
     config = demo_config(task, settings, expert)
     path = demo_path(config)
-    expect = {"world": WORLD, "task": task, "config_hash": config_hash(config)}
+    expect = {"world": MUJOCO_WORLD, "task": task, "config_hash": config_hash(config)}
     if path.exists():
         try:
             demos = load_demonstrations(path, expect=expect)
@@ -171,79 +261,3 @@ def mujoco_demonstrations(task: str, settings: MujocoSettings | None = None, pro
 
 def folder_megabytes(path: Path) -> float:
     return sum(f.stat().st_size for f in Path(path).iterdir()) / 1e6
-
-
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m copycat_lite.experiments.mujoco_image",
-                                     description="MuJoCo-Image: collect demonstrations, train every method, show Table 3.")
-    sub = parser.add_subparsers(dest="cmd", required=True)
-    collect = sub.add_parser("collect", help="collect the preset's demonstrations into the cache")
-    collect.add_argument("tasks", nargs="*", help="tasks (default: the preset's)")
-    collect.add_argument("--preset", default=None, help="smoke, lite or paper (default: $COPYCAT_PRESET, else lite)")
-    sweep = sub.add_parser("sweep", help="train and evaluate a grid of methods x tasks x seeds; one record per run, "
-                                         "runs with a record are skipped, an interrupted run resumes")
-    sweep.add_argument("--preset", default=None, help="smoke, lite or paper (default: $COPYCAT_PRESET, else lite)")
-    sweep.add_argument("--methods", nargs="+", default=None, help="methods (default: all seven)")
-    sweep.add_argument("--tasks", nargs="+", default=None, help="tasks (default: the preset's)")
-    sweep.add_argument("--seeds", nargs="+", type=int, default=None, help="seeds (default: the preset's)")
-    sweep.add_argument("--workers", type=int, default=None, help="runs at once, one core each (default: the preset's)")
-    sweep.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="overrides",
-                       help="a variant of the preset (e.g. iterations=12000 shift_pad=4): its records go to "
-                            "data/results/<preset>/<task>+KEY=VALUE/, never into the preset's grid")
-    table = sub.add_parser("table", help="print the recorded Table 3 (mean ± std over seeds) beside the paper's")
-    table.add_argument("--preset", default=None, help="smoke, lite or paper (default: $COPYCAT_PRESET, else lite)")
-    table.add_argument("--tasks", nargs="+", default=None, help="tasks (default: the preset's)")
-    variants = sub.add_parser("variants", help="print every recorded variant of a task (sweep --set) beside the "
-                                               "preset's runs on the same seeds")
-    variants.add_argument("--preset", default=None, help="smoke, lite or paper (default: $COPYCAT_PRESET, else lite)")
-    variants.add_argument("--task", default="Hopper-v5", help="the task (default: Hopper-v5)")
-    args = parser.parse_args(argv)
-    if args.cmd == "collect":
-        settings = mujoco_settings(args.preset)
-        for task in args.tasks or settings.tasks:
-            demos = mujoco_demonstrations(task, settings)
-            rewards = demos.rewards
-            print(f"  {task}: {len(demos)} transitions, {demos.num_episodes} episodes, frames {demos.frames.shape[1:]}, "
-                  f"mean reward per step {float(np.mean(rewards)):.2f}", flush=True)
-        return 0
-    from . import mujoco_runs  # training pulls in torch and every method: only when asked for
-
-    if args.cmd == "sweep":
-        import torch
-
-        torch.set_num_threads(1)
-        mujoco_runs.interrupt_on_sigterm()  # `kill <pid>` stops the workers too, each saving its checkpoint
-        t0 = time.perf_counter()
-        try:
-            overrides = mujoco_runs.parse_overrides(args.overrides)
-        except ValueError as err:
-            parser.error(str(err))
-        try:
-            written = mujoco_runs.sweep(args.preset, methods=tuple(args.methods or mujoco_runs.MUJOCO_METHODS),
-                                        tasks=args.tasks, seeds=args.seeds, workers=args.workers, overrides=overrides)
-        except ValueError as err:  # a bad grid (method, task, value): one line, no traceback
-            parser.error(str(err))
-        print(f"{len(written)} records written in {time.perf_counter() - t0:.0f} s")
-        for path in written:
-            print(f"  {path}")
-        return 0
-    if args.cmd == "variants":
-        rows = mujoco_runs.variant_rows(args.preset, args.task)
-        if not any(r["is_variant"] for r in rows):
-            print(f"no recorded variants of {args.task}: run e.g. python -m copycat_lite.experiments.mujoco_image "
-                  f"sweep --tasks {args.task} --methods BCSO --seeds 0 --set iterations=12000")
-            return 1
-        print(mujoco_runs.format_variant_rows(rows))
-        return 0
-    rows = mujoco_runs.reward_table(args.preset, tasks=args.tasks)
-    if not any(r["seeds"] for r in rows):
-        name = mujoco_settings(args.preset).name
-        print(f"no {name} MuJoCo-Image records under data/results/{name}/: run the sweep first")
-        return 1
-    print("Average return, mean ± std over seeds (ours: data/results; paper: Table 3, 5 seeds). DAgger is an oracle.")
-    print(mujoco_runs.format_reward_table(rows))
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

@@ -1,0 +1,306 @@
+"""Every command of copycat-lite: ``python -m copycat_lite <command>`` (or ``copycat <command>``).
+
+::
+
+    python -m copycat_lite sweep --worlds toy --preset lite                  # every method x seed, one record each
+    python -m copycat_lite sweep --worlds Hopper-v5 Walker2d-v5 --methods OURS --seeds 0 1
+    python -m copycat_lite sweep --worlds Hopper-v5 --set iterations=12000   # a variant, recorded beside the grid
+    python -m copycat_lite table --preset lite                               # the toy table and Table 3
+    python -m copycat_lite variants --world Hopper-v5                        # what tuning measured
+    python -m copycat_lite collect Hopper-v5                                 # demonstrations into the cache
+    python -m copycat_lite analyse --world toy [--table]                     # intervention, probes, attention
+    python -m copycat_lite experts show | train TASK | finalize TASK         # the TRPO experts
+
+Bad input (an unknown preset, world, method or setting, a bad seed, a missing expert
+or cache) is answered with one line and exit status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from .data import DemonstrationFileError
+from .presets import ALL_TASKS, UnknownPresetError, get_preset
+
+WORLD_HELP = f"toy or a MuJoCo-Image task ({', '.join(ALL_TASKS)})"
+PRESET_HELP = "smoke, lite or paper (default: $COPYCAT_PRESET, else lite)"
+
+
+def _seed(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"a seed is a whole number >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"a seed is a whole number >= 0, got {text!r}")
+    return value
+
+
+def _positive(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}")
+    return value
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="python -m copycat_lite", description=__doc__.splitlines()[0],
+                                     formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = parser.add_subparsers(dest="cmd", required=True)
+
+    sweep = sub.add_parser("sweep", help="train and evaluate a grid of worlds x methods x seeds; one record per run "
+                                         "(runs with a record are skipped, an interrupted run resumes)")
+    sweep.add_argument("--worlds", nargs="+", required=True, help=WORLD_HELP)
+    sweep.add_argument("--preset", default=None, help=PRESET_HELP)
+    sweep.add_argument("--methods", nargs="+", default=None, help="methods (default: all seven)")
+    sweep.add_argument("--seeds", nargs="+", type=_seed, default=None, help="seeds (default: the preset's)")
+    sweep.add_argument("--workers", type=_positive, default=None, help="runs at once, one core each (default: the "
+                                                                       "preset's)")
+    sweep.add_argument("--set", nargs="+", default=None, metavar="KEY=VALUE", dest="overrides",
+                       help="a variant of the preset (e.g. iterations=12000 shift_pad=4): its records go to "
+                            "data/results/<preset>/<world>+KEY=VALUE/, never into the preset's grid")
+    sweep.add_argument("--overwrite", action="store_true", help="replace existing records (and start those runs anew)")
+    sweep.add_argument("--no-records", action="store_true", help="train and evaluate, write nothing")
+
+    table = sub.add_parser("table", help="print the recorded tables (mean ± std over seeds) beside the paper's")
+    table.add_argument("--preset", default=None, help=PRESET_HELP)
+    table.add_argument("--worlds", nargs="+", default=None, help="worlds (default: toy and the preset's tasks)")
+
+    variants = sub.add_parser("variants", help="print every recorded variant of a world (sweep --set) beside the "
+                                               "preset's runs on the same seeds")
+    variants.add_argument("--preset", default=None, help=PRESET_HELP)
+    variants.add_argument("--world", default="Hopper-v5", help="the world (default: Hopper-v5)")
+
+    collect = sub.add_parser("collect", help="collect the preset's demonstrations into the cache")
+    collect.add_argument("worlds", nargs="*", help=f"{WORLD_HELP} (default: the preset's MuJoCo tasks)")
+    collect.add_argument("--preset", default=None, help=PRESET_HELP)
+
+    analyse = sub.add_parser("analyse", help="intervention, probes and attention of a preset's trained models; one "
+                                             "record per (method, seed) under <world>-analysis/")
+    analyse.add_argument("--world", required=True, help=WORLD_HELP)
+    analyse.add_argument("--preset", default=None, help=PRESET_HELP)
+    analyse.add_argument("--methods", nargs="+", default=None, help="methods (default: all seven)")
+    analyse.add_argument("--seeds", nargs="+", type=_seed, default=None, help="seeds (default: the preset's)")
+    analyse.add_argument("--overwrite", action="store_true", help="replace existing analysis records")
+    analyse.add_argument("--no-records", action="store_true", help="compute and print, write nothing")
+    analyse.add_argument("--table", action="store_true", help="print the recorded analysis table and exit")
+
+    experts = sub.add_parser("experts", help="the TRPO experts on state that drive MuJoCo-Image")
+    esub = experts.add_subparsers(dest="experts_cmd", required=True)
+    train = esub.add_parser("train", help="train TRPO experts on state and write them to data/experts/")
+    train.add_argument("tasks", nargs="+", choices=ALL_TASKS)
+    train.add_argument("--steps", type=_positive, default=None, help="training budget (default: per task, e.g. 1M "
+                                                                     "for Hopper)")
+    train.add_argument("--seed", type=_seed, default=0)
+    train.add_argument("--eval-every", type=_positive, default=50_000)
+    train.add_argument("--patience", type=_positive, default=8, help="evaluations without improvement before stopping")
+    train.add_argument("--final-episodes", type=_positive, default=30)
+    train.add_argument("--out", type=Path, default=None, help="folder for the expert files (default data/experts)")
+    finalize = esub.add_parser("finalize", help="evaluate and publish the best checkpoint of a training run that was "
+                                                "stopped before it could (its work folder is in the cache)")
+    finalize.add_argument("task", choices=ALL_TASKS)
+    finalize.add_argument("--seed", type=_seed, default=0)
+    finalize.add_argument("--steps", type=_positive, default=None, help="the budget the run was started with")
+    finalize.add_argument("--started", default=None, help="ISO time the run started (default: from its started.json)")
+    finalize.add_argument("--train-wall-s", type=float, default=None,
+                          help="training wall time (default: last evaluation file's time minus the start)")
+    finalize.add_argument("--eval-every", type=_positive, default=50_000)
+    finalize.add_argument("--patience", type=_positive, default=8)
+    finalize.add_argument("--final-episodes", type=_positive, default=30)
+    finalize.add_argument("--out", type=Path, default=None)
+    finalize.add_argument("--command", default=None, help="the command that trained it (for the provenance)")
+    show = esub.add_parser("show", help="print the committed experts' measured returns")
+    show.add_argument("tasks", nargs="*", default=list(ALL_TASKS))
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    from .experiments.runner import MissingModelError, UnknownMethodError
+    from .experiments.worlds import UnknownWorldError
+    from .worlds.experts import ExpertFileError
+
+    try:
+        get_preset(getattr(args, "preset", None))  # an unknown preset: one line before anything starts
+        return COMMANDS[args.cmd](args, parser)
+    except (UnknownPresetError, UnknownWorldError, UnknownMethodError, MissingModelError, ExpertFileError,
+            DemonstrationFileError) as err:
+        parser.error(str(err))
+    except ValueError as err:  # a bad grid or setting value, found by the runner
+        parser.error(str(err))
+
+
+def _sweep(args, parser) -> int:
+    import torch
+
+    from .experiments.executors import interrupt_on_sigterm
+    from .experiments.runner import check_methods, sweep
+    from .experiments.worlds import make_world, parse_overrides
+    from .methods import METHODS
+
+    torch.set_num_threads(1)
+    methods = check_methods(args.methods or tuple(METHODS))
+    worlds = [make_world(name, args.preset, parse_overrides(name, args.overrides, args.preset)) for name in args.worlds]
+    interrupt_on_sigterm()  # `kill <pid>` stops the workers too, each saving its checkpoint
+    t0 = time.perf_counter()
+    runs = sweep(worlds, methods, args.seeds, workers=args.workers, write_records=not args.no_records,
+                 overwrite=args.overwrite)
+    for run in runs:
+        m = run.metrics
+        outcome = (f"success {m['success_rate']:.2f} collision {m['collision_rate']:.2f} timeout {m['timeout_rate']:.2f}"
+                   if "success_rate" in m else f"return {m['mean_return']:.1f}")
+        print(f"{run.world:16s} {run.method:8s} seed {run.seed}: {outcome}, val mse {m['val_action_mse']:.4f} "
+              f"(best at {m['best_iteration']}, {m['ms_per_iteration']:.1f} ms/it)"
+              + (f" -> {run.record}" if run.record else ""))
+    print(f"{len(runs)} runs in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+def _table(args, parser) -> int:
+    from .experiments import reports
+    from .experiments.worlds import TOY, world_class
+
+    preset = get_preset(args.preset)
+    worlds = args.worlds or [TOY, *preset.mujoco.tasks]
+    for name in worlds:
+        world_class(name)  # an unknown world: one line
+    found = False
+    if TOY in worlds:
+        table = reports.toy_table(preset.name)
+        found = found or table != "_no records_"
+        print(f"{preset.name} toy world, mean ± std over seeds (percentages), from data/results/{preset.name}/toy/")
+        print(table, end="\n\n")
+    tasks = [w for w in worlds if w != TOY]
+    if tasks:
+        rows = reports.reward_table(preset.name, tasks=tasks)
+        found = found or any(r["seeds"] for r in rows)
+        print("MuJoCo-Image average return, mean ± std over seeds (ours: data/results; paper: Table 3, 5 seeds). "
+              "DAgger is an oracle.")
+        print(reports.format_reward_table(rows))
+    if not found:
+        print(f"no {preset.name} records under data/results/{preset.name}/: run the sweep first "
+              f"(python -m copycat_lite sweep --preset {preset.name} --worlds {' '.join(worlds)})")
+        return 1
+    return 0
+
+
+def _variants(args, parser) -> int:
+    from .experiments import reports
+    from .experiments.worlds import world_class
+
+    world_class(args.world)
+    rows = reports.variant_rows(args.preset, args.world)
+    if not any(r["is_variant"] for r in rows):
+        print(f"no recorded variants of {args.world}: run e.g. python -m copycat_lite sweep --worlds {args.world} "
+              f"--methods BCSO --seeds 0 --set iterations=12000")
+        return 1
+    print(reports.format_variant_rows(rows))
+    return 0
+
+
+def _collect(args, parser) -> int:
+    import numpy as np
+
+    from .experiments.worlds import make_world
+
+    preset = get_preset(args.preset)
+    for name in args.worlds or preset.mujoco.tasks:
+        world = make_world(name, preset.name)
+        world.prepare_data(progress=True)
+        train_demos, val_demos = world.demonstrations(progress=False, verbose=False)
+        rewards = train_demos.rewards
+        per_step = "" if rewards is None else f", mean reward per step {float(np.mean(rewards)):.2f}"
+        print(f"  {name}: {len(train_demos)} + {len(val_demos)} transitions (train + validation), frames "
+              f"{train_demos.frames.shape[1:]}{per_step}", flush=True)
+    return 0
+
+
+def _analyse(args, parser) -> int:
+    import torch
+
+    from .experiments import reports
+    from .experiments.analyses import analyse
+    from .experiments.worlds import TOY, make_world
+    from .methods import METHODS
+
+    torch.set_num_threads(1)
+    world = make_world(args.world, args.preset)
+    if args.table:
+        columns = reports.ANALYSIS_COLUMNS + (reports.ATTENTION_COLUMNS if args.world == TOY else ())
+        print(f"{world.preset} {args.world}, mean ± std over seeds, from "
+              f"data/results/{world.preset}/{reports.analysis_world(args.world)}/")
+        print(reports.analysis_table(world.preset, args.world, columns))
+        return 0
+    t0 = time.perf_counter()
+    results = analyse(world, tuple(args.methods or METHODS), args.seeds, write=not args.no_records,
+                      overwrite=args.overwrite)
+    if any(r["missing"] for r in results):
+        print(f"total {time.perf_counter() - t0:.1f} s; some runs had no weights yet (see above)")
+        return 3
+    print(f"total {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _experts(args, parser) -> int:
+    from .paths import cache_dir
+    from .worlds import experts
+
+    argv_text = " ".join(sys.argv[1:])
+    if args.experts_cmd == "train":
+        for task in args.tasks:
+            command = f"python -m copycat_lite {argv_text}".strip()
+            info = experts.train_expert(task, args.steps, seed=args.seed, eval_every=args.eval_every,
+                                        patience_evals=args.patience, final_eval_episodes=args.final_episodes,
+                                        out_dir=args.out, command=command)
+            ev = info["evaluation"]
+            print(f"{task}: return {ev['mean_return']:.0f} ± {ev['std_return']:.0f} over {ev['episodes']} episodes "
+                  f"(best at {info['selection']['best_step']} of {info['selection']['steps_trained']} steps, "
+                  f"{info['provenance']['train_wall_s']:.0f} s)", flush=True)
+    elif args.experts_cmd == "finalize":
+        from datetime import datetime
+
+        work_dir = cache_dir() / "experts" / f"{args.task}-seed{args.seed}"
+        started_file = work_dir / "started.json"
+        started = args.started or (json.loads(started_file.read_text())["started"] if started_file.exists() else None)
+        if started is None:
+            parser.error("no started.json in the work folder: pass --started")
+        evaluations = work_dir / "evaluations.npz"
+        wall = args.train_wall_s
+        if wall is None:
+            wall = evaluations.stat().st_mtime - datetime.fromisoformat(started).timestamp()
+        budget = args.steps or experts.DEFAULT_STEPS[args.task]
+        info = experts.publish_expert(
+            args.task, work_dir, args.out, seed=args.seed, total_timesteps=budget, steps_trained=None,
+            train_wall_s=wall, started=started, command=args.command,
+            stopped=f"stopped by hand (process ended) before the budget; finalized from the best checkpoint by "
+                    f"python -m copycat_lite {argv_text}",
+            selection_rule=experts._selection_rule(5, args.eval_every, args.patience),
+            final_eval_episodes=args.final_episodes,
+        )
+        ev = info["evaluation"]
+        print(f"{args.task}: return {ev['mean_return']:.0f} ± {ev['std_return']:.0f} over {ev['episodes']} episodes "
+              f"(best at {info['selection']['best_step']} of {info['selection']['steps_trained']} steps)", flush=True)
+    else:
+        rows = experts.expert_table(args.tasks)
+        for row in rows:
+            print(f"{row['task']:16s} {row['return_mean']:8.1f} ± {row['return_std']:6.1f} ({row['episodes']} "
+                  f"episodes, best at {row['best_step']} steps, {row['train_wall_s']:.0f} s)")
+        for task in sorted(set(args.tasks) - {r["task"] for r in rows}):
+            print(f"{task:16s} no expert: {experts.train_command(task)}")
+    return 0
+
+
+COMMANDS = {"sweep": _sweep, "table": _table, "variants": _variants, "collect": _collect, "analyse": _analyse,
+            "experts": _experts}
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,269 @@
+"""The analyses of the paper's Section 5.4 for a preset's trained models: intervention, probes, attention.
+
+One record per (method, seed) under ``data/results/<preset>/<world>-analysis/``, from a shell::
+
+    python -m copycat_lite analyse --preset lite --world toy          # toy models: kept, or retrained exactly
+    python -m copycat_lite analyse --preset lite --world Hopper-v5    # the sweep's kept MuJoCo models
+    python -m copycat_lite analyse --preset lite --world toy --table
+
+Where the models come from (:func:`copycat_lite.experiments.runner.trained_model`):
+
+* **toy**: the runs are deterministic (seeded, one thread), so a model that is not kept
+  in the cache (``.cache/models/<preset>/toy/``) is trained again exactly as the sweep
+  trained it; the record says whether that model reproduces the training record's
+  metrics (``reproduces_training_record``);
+* **MuJoCo-Image**: the weights the sweep kept. Runs whose weights are not there yet are
+  skipped and listed (the command exits with status 3; run it again after the sweep);
+  with no weights at all it stops with an error that names the sweep command.
+
+What each record holds (Table 4's two rows, and the attention analysis):
+
+* toy: the paper's intervention metric (:func:`~copycat_lite.analysis.intervention.toy_intervention_change`)
+  on the validation demonstrations; probes of ``a_{t-1}`` and ``a_t``; Grad-CAM of the
+  braking score and the share of it on the pedestrians, on validation frames where a
+  crossing pedestrian is what the expert brakes for;
+* MuJoCo-Image: the continuous intervention metric
+  (:func:`~copycat_lite.analysis.intervention.continuous_intervention_change`, threshold:
+  the expert's median ``||a_t - a_{t-1}||`` on the training split) on the validation
+  split; the same probes.
+
+Existing records are never overwritten (``overwrite=True`` / ``--overwrite`` replaces them).
+"""
+
+from __future__ import annotations
+
+import shlex
+import sys
+import time
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from tqdm.auto import tqdm
+
+from ..analysis.attention import gradcam_layers
+from ..analysis.intervention import (
+    continuous_intervention_change,
+    expert_residual_scale,
+    reads_history,
+    toy_intervention_change,
+)
+from ..analysis.pedestrians import PedestrianFrames, evenly, pedestrian_attribution, pedestrian_frames
+from ..analysis.probe import PROBE_HIDDEN, PROBE_MAX_ITER, probe_model
+from ..data import HistoryBatches
+from ..methods import METHODS, Method
+from ..paths import REPO_ROOT
+from ..records import git_commit, now_iso, read_record, record_path, write_record
+from .reports import PAPER_METHODS, analysis_world
+from .runner import TIMING_KEYS, MissingModelError, TrainedModel, check_methods, check_seeds, model_path, trained_model
+from .worlds import ToyWorld, World, make_world
+
+MAX_ATTENTION_FRAMES = 2000  # validation frames Grad-CAM reads per model (evenly spaced if there are more)
+
+
+def compare_with_record(metrics: dict, record: dict | None) -> list[str]:
+    """The metric names where a model's run differs from its training record (timings aside)."""
+    if record is None:
+        return ["<no training record>"]
+    recorded = record["metrics"]
+    return sorted(k for k in set(metrics) | set(recorded) if k not in TIMING_KEYS and metrics.get(k) != recorded.get(k))
+
+
+def toy_model(name: str, seed: int, preset: str | None = None, data=None, progress: bool = True) -> TrainedModel:
+    """A toy model exactly as the sweep trains it: kept in the cache, or trained now (and kept)."""
+    return trained_model(make_world("toy", preset), name, seed, train_if_missing=True, data=data, progress=progress)
+
+
+# -- analyses of one model --------------------------------------------------------
+
+def probe_metrics(model: Method, train_b: HistoryBatches, val_b: HistoryBatches, seed: int) -> dict:
+    """The probe columns every analysis record shares (both Table 4 worlds), and what the probes read."""
+    probes = probe_model(model, train_b, val_b, seed=seed)
+    return {
+        **{k: v for score in probes.values() for k, v in score.as_metrics(f"probe_{score.target}").items()},
+        "probe_train_rows": probes["prev_action"].train_rows,
+        "probe_val_rows": probes["prev_action"].val_rows,
+        "feature_name": model.feature_name,
+    }
+
+
+def toy_analysis(world: ToyWorld, trained: TrainedModel, data, frames: PedestrianFrames) -> dict:
+    """Table 4's rows and the pedestrian attribution for one toy model."""
+    train_demos, val_demos = data
+    train_b, val_b = world.batches(train_demos), world.batches(val_demos)
+    model = trained.model
+    intervention = toy_intervention_change(model, val_b, val_demos.state["speed"])
+    metrics = {
+        "reads_history": reads_history(model),
+        "intervention_change_rate": intervention["change_rate"],
+        "intervention_eligible_states": intervention["eligible_states"],
+        "intervention_changed_states": intervention["changed_states"],
+        **probe_metrics(model, train_b, val_b, trained.seed),
+    }
+    blocking = evenly(np.flatnonzero(frames.blocking), MAX_ATTENTION_FRAMES)
+    for stream in gradcam_layers(model):
+        suffix = "" if stream in ("encoder", "policy") else f"_{stream}"
+        found = pedestrian_attribution(model, frames, blocking, score="brake", stream=stream)
+        for key in ("attribution_share", "neighbourhood_share", "pointing_rate", "frames_without_attribution"):
+            metrics[f"pedestrian_{key}{suffix}"] = found[key]
+        metrics.update(pedestrian_pixel_share=found["pixel_share"],
+                       pedestrian_neighbourhood_pixel_share=found["neighbourhood_pixel_share"],
+                       pedestrian_frames=found["frames"], gradcam_cell_pixels=found["cell_pixels"])
+    return metrics
+
+
+def mujoco_analysis(model: Method, data, settings, seed: int, threshold: float | None = None) -> dict:
+    """Table 4's rows for one MuJoCo-Image model: the continuous intervention metric and the probes."""
+    train_demos, val_demos = data
+    train_b = HistoryBatches(train_demos, settings.history_frames)
+    val_b = HistoryBatches(val_demos, settings.history_frames)
+    threshold = expert_residual_scale(train_demos) if threshold is None else threshold
+    intervention = continuous_intervention_change(model, val_b, threshold)
+    return {
+        "reads_history": reads_history(model),
+        "intervention_change_rate": intervention["change_rate"],
+        "intervention_relative_change": intervention["relative_change"],
+        "intervention_mean_change": intervention["mean_change"],
+        "intervention_threshold": intervention["threshold"],
+        "intervention_states": intervention["states"],
+        **probe_metrics(model, train_b, val_b, seed),
+    }
+
+
+# -- the records ------------------------------------------------------------------
+
+def _training_record(world: World, method: str, seed: int) -> dict | None:
+    path = record_path(world.preset, world.record_world, method, seed)
+    return read_record(path) if path.exists() else None
+
+
+def _provenance_of(record: dict | None, world: World, method: str, seed: int) -> dict:
+    """Where the model's training record is, and the command and commit that made it."""
+    if record is None:
+        return {"training_record": None}
+    path = record_path(world.preset, world.record_world, method, seed)
+    return {"training_record": str(path.relative_to(REPO_ROOT)) if path.is_relative_to(REPO_ROOT) else str(path),
+            "training_command": record["provenance"]["command"],
+            "training_git_commit": record["provenance"]["git_commit"]}
+
+
+def priority_order(methods, seeds) -> list[tuple[str, int]]:
+    """(method, seed) jobs: the paper's Table 4 methods (and BCSO, the reference) for every seed, then the rest.
+
+    On a busy machine an interrupted run has then finished what Table 4 needs first.
+    """
+    first = [m for m in methods if m in ("BCSO",) + PAPER_METHODS]
+    return [(m, s) for s in seeds for m in first] + [(m, s) for s in seeds for m in methods if m not in first]
+
+
+def _show(value) -> str:
+    return "n/a" if value is None else f"{value:.3f}"
+
+
+def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True, overwrite: bool = False,
+            command: str | None = None, progress: bool = True) -> list[dict]:
+    """The analyses of every (method, seed) of one world; returns their metrics (and writes records).
+
+    A MuJoCo run whose weights are not kept yet is skipped and listed (``"missing": True``);
+    with none kept at all it raises :class:`~copycat_lite.experiments.runner.MissingModelError`.
+    """
+    methods = check_methods(methods)
+    seeds = world.settings.seeds if seeds is None else check_seeds(seeds)
+    toy = isinstance(world, ToyWorld)
+    target = analysis_world(world.record_world)
+    command = command or "python -m copycat_lite " + shlex.join(sys.argv[1:])
+    commit = git_commit()  # the code that runs, read before the first analysis
+    todo = [(m, s) for m, s in priority_order(methods, seeds)
+            if overwrite or not write or not record_path(world.preset, target, m, s).exists()]
+    if write and progress and len(todo) < len(methods) * len(seeds):
+        print(f"{len(methods) * len(seeds) - len(todo)} analyses already have records and are skipped")
+    missing = [] if toy else [(m, s) for m, s in todo
+                              if not model_path(world.preset, world.record_world, m, s).exists()]
+    hint = f"They come from the sweep: python -m copycat_lite sweep --preset {world.preset} --worlds {world.name}"
+    if todo and len(missing) == len(todo):
+        raise MissingModelError(f"no trained weights for {world.record_world} ({world.preset}) in the cache. {hint}")
+    if missing:
+        print(f"skipping {len(missing)} runs without trained weights yet "
+              f"({', '.join(f'{m} seed {s}' for m, s in missing)}). {hint}; then run this command again.")
+        todo = [job for job in todo if job not in missing]
+    data = world.demonstrations(progress=progress, verbose=progress)
+    frames = pedestrian_frames(world.settings) if toy else None
+    threshold = None if toy else expert_residual_scale(data[0])
+    results = [{"method": m, "seed": s, "missing": True} for m, s in missing]
+    for name, seed in tqdm(todo, desc=f"{world.record_world} analyses ({world.preset})", disable=not progress):
+        started, t0 = now_iso(), time.perf_counter()
+        trained = trained_model(world, name, seed, train_if_missing=toy, data=data, progress=False)
+        record = _training_record(world, name, seed)
+        if toy:
+            metrics = toy_analysis(world, trained, data, frames)
+            differs = compare_with_record(trained.metrics, record)
+            metrics.update(reproduces_training_record=not differs, differs_from_training_record=differs,
+                           mean_return=trained.metrics["mean_return"], success_rate=trained.metrics["success_rate"])
+            config = {"toy": asdict(world.settings),
+                      "attention": {"score": "brake", "frames": "validation, pedestrian blocking",
+                                    "max_frames": MAX_ATTENTION_FRAMES},
+                      "model": {"from_cache": trained.cached, **_provenance_of(record, world, name, seed)}}
+        else:
+            metrics = mujoco_analysis(trained.model, data, world.settings, seed, threshold)
+            if record is not None:
+                metrics["mean_return"] = record["metrics"]["mean_return"]
+            config = {"mujoco": asdict(world.settings), "task": world.name,
+                      "intervention": {"threshold": "median ||a_t - a_(t-1)|| of the expert, training split",
+                                       "value": threshold},
+                      "model": {"weights": model_path(world.preset, world.record_world, name, seed).name,
+                                "current_code": trained.current, **_provenance_of(record, world, name, seed)}}
+        config["probe"] = {"hidden": PROBE_HIDDEN, "max_iter": PROBE_MAX_ITER, "seed": seed}
+        results.append({"method": name, "seed": seed, "metrics": metrics, "missing": False})
+        if write:
+            write_record(world=target, method=name, preset=world.preset, seed=seed, metrics=metrics, config=config,
+                         command=command, started=started, wall_s=time.perf_counter() - t0, overwrite=overwrite,
+                         commit=commit)
+        if progress:
+            line = (f"{name:8s} seed {seed}: change {_show(metrics['intervention_change_rate'])}, probe a_(t-1) "
+                    f"{metrics['probe_prev_action_normalised_mse']:.3f} of Var, a_t "
+                    f"{metrics['probe_action_normalised_mse']:.3f}")
+            if toy:
+                line += (f", Grad-CAM on pedestrian {_show(metrics['pedestrian_attribution_share'])} (chance "
+                         f"{metrics['pedestrian_pixel_share']:.3f}); reproduces record: {metrics['reproduces_training_record']}")
+            print(line)
+    return results
+
+
+# -- for the notebooks: live MuJoCo models ------------------------------------------------
+
+@dataclass
+class LiveModels:
+    models: dict[str, Method]
+    world: World  # the world (and settings) the models were trained in
+    data: tuple  # (train, validation) demonstrations of those settings
+    source: str  # where the models came from, in words
+
+
+def mujoco_live_models(task: str, methods=PAPER_METHODS, seed: int = 0, preset: str | None = None,
+                       progress: bool = True) -> LiveModels:
+    """Models for a notebook's live MuJoCo-Image part, the cheapest honest way.
+
+    * the preset's sweep weights if all of them are in the cache (``lite`` after the sweep);
+    * else ``smoke``-sized models trained now: in ``smoke`` those *are* the preset's
+      models; in another preset they only show the mechanics (tiny data, tiny budgets),
+      and ``source`` says so.
+    """
+    from .runner import train_method
+
+    world = make_world(task, preset)
+    if all(model_path(world.preset, task, m, seed).exists() for m in methods):
+        models = {m: trained_model(world, m, seed).model for m in methods}
+        source = f"the {world.preset} sweep's trained weights (seed {seed}), from the cache"
+        return LiveModels(models, world, world.demonstrations(progress=False, verbose=False), source)
+    smoke = make_world(task, "smoke")
+    data = smoke.demonstrations(progress=False, verbose=False)
+    models = {}
+    for m in tqdm(methods, desc=f"training smoke-size models on {task}", disable=not progress):
+        models[m] = train_method(smoke, m, seed, data=data, progress=False)[0].eval()
+    if world.preset == "smoke":
+        source = f"smoke models trained now (seed {seed}; tiny data and budgets: numbers mean little)"
+    else:
+        source = (f"NOT the {world.preset} models: their weights are not in this machine's cache (the sweep "
+                  f"`python -m copycat_lite sweep --preset {world.preset} --worlds {task}` leaves them there). "
+                  f"Smoke-size models were trained now instead, to show the mechanics; their numbers mean little. "
+                  f"The recorded {world.preset} analyses below are the real ones.")
+    return LiveModels(models, smoke, data, source)

@@ -1,0 +1,261 @@
+"""Reports: tables and verdicts read from records, never from runs.
+
+* Table 3 (MuJoCo-Image returns) beside the paper's, and the variants (tuning) table;
+* the toy world's outcome table;
+* Table 4 (intervention and probes) beside the paper's, its ordering verdicts, and the
+  analysis tables (:mod:`copycat_lite.experiments.analyses` writes those records).
+"""
+
+from __future__ import annotations
+
+import glob
+from pathlib import Path
+
+import numpy as np
+
+from ..methods import METHODS
+from ..paper import paper_table
+from ..paths import RESULTS_DIR
+from ..presets import get_preset, preset_name
+from ..records import load_records, markdown_table, summarise, summary_table
+from .worlds import TOY, MujocoWorld, method_order
+
+MUJOCO_METHODS = tuple(METHODS)  # all seven: BCSO, BCOH, OURS, HD, FCA, Keyframe, DAgger
+PAPER_TASK_NAMES = {"Hopper-v5": "Hopper", "Walker2d-v5": "Walker2D", "HalfCheetah-v5": "HalfCheetah"}
+DEMONSTRATION_SETTINGS = MujocoWorld.demonstration_settings
+
+TOY_COLUMNS = ("success_rate", "collision_rate", "timeout_rate", "intervention_change_rate", "cruise_speed_error")
+TOY_LABELS = {"success_rate": "success %", "collision_rate": "collision %", "timeout_rate": "timeout %",
+              "intervention_change_rate": "intervention change %", "cruise_speed_error": "cruise speed error %"}
+
+ANALYSIS_COLUMNS = ("intervention_change_rate", "probe_prev_action_mse", "probe_prev_action_normalised_mse",
+                    "probe_action_normalised_mse")
+ATTENTION_COLUMNS = ("pedestrian_attribution_share", "pedestrian_pixel_share", "pedestrian_neighbourhood_share",
+                     "pedestrian_neighbourhood_pixel_share", "pedestrian_pointing_rate")
+ANALYSIS_LABELS = {"intervention_change_rate": "change %", "probe_prev_action_mse": "probe MSE a_{t-1} x1e-2",
+                   "probe_prev_action_normalised_mse": "probe MSE a_{t-1} / Var", "probe_action_normalised_mse":
+                   "probe MSE a_t / Var (control)", "pedestrian_attribution_share": "Grad-CAM on pedestrian %",
+                   "pedestrian_pixel_share": "pedestrian pixels % (chance)",
+                   "pedestrian_neighbourhood_share": "Grad-CAM near pedestrian %",
+                   "pedestrian_neighbourhood_pixel_share": "near-pedestrian pixels % (chance)",
+                   "pedestrian_pointing_rate": "map peaks near pedestrian %"}
+
+
+def analysis_world(world: str) -> str:
+    """The ``world`` of an analysis record: ``toy-analysis``, ``Hopper-v5-analysis``, ..."""
+    return f"{world}-analysis"
+
+
+def toy_table(preset: str | None = None, world: str = TOY) -> str:
+    """Markdown: the recorded toy runs of a preset, mean ± std over seeds (percentages)."""
+    records = sorted(load_records(preset_name(preset), world), key=lambda r: method_order(r["method"]))
+    return markdown_table(summary_table(records, TOY_COLUMNS), TOY_LABELS, scale=100) if records else "_no records_"
+
+
+# -- Table 3 ----------------------------------------------------------------------------
+
+def reward_table(preset: str | None = None, tasks=None, root: Path | None = None) -> list[dict]:
+    """Table 3 rows: per (task, method), our mean ± std over seeds beside the paper's, from the records."""
+    name = preset_name(preset)
+    tasks = tuple(get_preset(name).mujoco.tasks if tasks is None else tasks)
+    paper = paper_table("table3_mujoco_image_reward")
+    rows = []
+    for task in tasks:
+        table = summary_table(load_records(name, task, root=root), ["mean_return"])
+        paper_task = paper.get(PAPER_TASK_NAMES.get(task, task))
+        for method in MUJOCO_METHODS:
+            ours = table.get(method, {}).get("mean_return")
+            row = {"task": task, "method": method, "mean": None, "std": None, "seeds": 0,
+                   "paper_mean": None, "paper_std": None}
+            if ours is not None and ours.n:
+                row.update(mean=ours.mean, std=ours.std, seeds=ours.n)
+            if paper_task is not None and method in paper["methods"]:
+                k = paper["methods"].index(method)
+                row.update(paper_mean=paper_task["mean"][k], paper_std=paper_task["std"][k])
+            rows.append(row)
+    return rows
+
+
+def format_reward_table(rows: list[dict]) -> str:
+    """Markdown: one row per method, one column per task, ``ours | paper`` in each cell."""
+    tasks = list(dict.fromkeys(r["task"] for r in rows))
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    cell = {(r["task"], r["method"]): r for r in rows}
+
+    def show(mean, std, n=None):
+        if mean is None:
+            return "n/a"
+        return f"{mean:.0f} ± {std:.0f}" + (f" (n={n})" if n is not None else "")
+
+    head = "| method | " + " | ".join(f"{t} (ours) | {t} (paper)" for t in tasks) + " |"
+    rule = "|---|" + "---|---|" * len(tasks)
+    lines = [head, rule]
+    for method in methods:
+        parts = []
+        for task in tasks:
+            r = cell[(task, method)]
+            parts += [show(r["mean"], r["std"], r["seeds"] or None), show(r["paper_mean"], r["paper_std"])]
+        label = f"{method} (oracle)" if method == "DAgger" else method
+        lines.append(f"| {label} | " + " | ".join(parts) + " |")
+    return "\n".join(lines)
+
+
+def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Path | None = None) -> list[dict]:
+    """The preset's grid on ``task`` and every recorded variant of it (a tuning study), from the records.
+
+    One row per (variant, method) with records: the returns and validation action MSE
+    per seed, and, for a variant, the preset's own runs *on the same seeds* beside it
+    (seeds differ in data order and initialisation: only a paired comparison says
+    what the setting changed). ``same_validation_rows`` is false for a variant of the
+    demonstrations (:data:`DEMONSTRATION_SETTINGS`): its validation MSE is measured on
+    other rows and is not comparable with the preset's.
+    """
+    name = preset_name(preset)
+    base = (RESULTS_DIR if root is None else Path(root)) / name
+    worlds = [task] + sorted(p.name for p in base.glob(glob.escape(task) + "+*") if p.is_dir())
+    records = {world: load_records(name, world, root=root) for world in worlds}
+    by_world = {world: {(r["method"], r["seed"]): r["metrics"] for r in recs} for world, recs in records.items()}
+    # every record of a variant holds the same overrides (they name its world)
+    changed = {world: set(recs[0]["config"].get("overrides") or {}) if recs else set() for world, recs in records.items()}
+    rows = []
+    for world in worlds:
+        for method in methods:
+            runs = {seed: m for (meth, seed), m in by_world[world].items() if meth == method}
+            if not runs:
+                continue
+            seeds = sorted(runs)
+            preset_runs = [by_world[task].get((method, seed)) for seed in seeds]
+            rows.append({
+                "variant": world[len(task) + 1:] if world != task else "(the preset)",
+                "world": world, "is_variant": world != task, "method": method, "seeds": seeds,
+                "same_validation_rows": not changed[world] & set(DEMONSTRATION_SETTINGS),
+                "returns": [runs[seed]["mean_return"] for seed in seeds],
+                "val_action_mse": [runs[seed]["val_action_mse"] for seed in seeds],
+                "best_iteration": [runs[seed]["best_iteration"] for seed in seeds],
+                "preset_returns": None if world == task or None in preset_runs
+                else [m["mean_return"] for m in preset_runs],
+                "preset_val_action_mse": None if world == task or None in preset_runs
+                else [m["val_action_mse"] for m in preset_runs],
+            })
+    return rows
+
+
+def format_variant_rows(rows: list[dict]) -> str:
+    """Markdown: each variant's return and validation MSE beside the preset's on the same seeds."""
+    def show(values, digits=0):
+        if values is None:
+            return "n/a"
+        s = summarise(values)
+        return f"{s.mean:.{digits}f} ± {s.std:.{digits}f}"
+
+    lines = ["| variant | method | seeds | return | the preset, same seeds | val. action MSE | the preset, same seeds "
+             "| best iteration |",
+             "|---|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['variant']} | {r['method']} | {','.join(map(str, r['seeds']))} | {show(r['returns'])} | "
+                     f"{show(r['preset_returns']) if r['is_variant'] else ''} | "
+                     f"{show(r['val_action_mse'], 4)}{'' if r['same_validation_rows'] else ' (other rows)'} | "
+                     f"{show(r['preset_val_action_mse'], 4) if r['is_variant'] else ''} | "
+                     f"{', '.join(map(str, r['best_iteration']))} |")
+    return "\n".join(lines)
+
+
+# -- Table 4 and the analysis tables ---------------------------------------------------
+
+PAPER_METHODS = ("BCOH", "Keyframe", "OURS")  # the methods of the paper's Table 4
+
+
+def paper_table4() -> dict[str, dict[str, float]]:
+    """The paper's Table 4 (CARLA, validation set) by method: change % and probe MSE of a_{t-1} x 1e-2."""
+    table = paper_table("table4_analysis")
+    return {m: {"change_percent": c, "probe_mse_x1e-2": p}
+            for m, c, p in zip(table["methods"], table["intervention_change_percent"], table["probe_mse_prev_action_x1e-2"])}
+
+
+def _cell(values: list[float], scale: float = 1.0, digits: int = 2) -> str:
+    values = [v for v in values if v is not None]
+    if not values:
+        return "n/a"
+    mean = float(np.mean(values)) * scale
+    std = float(np.std(values, ddof=1)) * scale if len(values) > 1 else 0.0
+    return f"{mean:.{digits}f} ± {std:.{digits}f}"
+
+
+def table4_markdown(records: list[dict], label: str) -> str:
+    """Markdown: the analysis records of one world (mean ± std over seeds) with the paper's Table 4 beside them.
+
+    Columns: behaviour change under the intervention (%), probe MSE of ``a_{t-1}``
+    (x 1e-2, the paper's unit), the same divided by Var(a_{t-1}), and the ``a_t``
+    probe's normalised MSE (the control); then the paper's two numbers (CARLA).
+    """
+    paper = paper_table4()
+    grouped: dict[str, list[dict]] = {}
+    for r in records:
+        grouped.setdefault(r["method"], []).append(r["metrics"])
+    head = (f"| method ({label}) | change % ↓ | probe MSE a_{{t-1}} ×1e-2 ↑ | probe MSE a_{{t-1}} / Var ↑ | "
+            "probe MSE a_t / Var (control) | seeds | paper change % | paper probe MSE ×1e-2 |")
+    lines = [head, "|---|---|---|---|---|---|---|---|"]
+    for method in sorted(grouped, key=method_order):
+        rows = grouped[method]
+        change = _cell([m["intervention_change_rate"] for m in rows], 100, 1)
+        if not rows[0].get("reads_history", True):
+            change += " (reads o_t only: 0 by construction)"
+        p = paper.get(method)
+        lines.append(
+            f"| {method} | {change} | {_cell([m['probe_prev_action_mse'] for m in rows], 100)} | "
+            f"{_cell([m['probe_prev_action_normalised_mse'] for m in rows])} | "
+            f"{_cell([m['probe_action_normalised_mse'] for m in rows])} | {len(rows)} | "
+            f"{'' if p is None else p['change_percent']} | {'' if p is None else p['probe_mse_x1e-2']} |")
+    return "\n".join(lines)
+
+
+def ordering_verdicts(records: list[dict], methods=PAPER_METHODS) -> list[str]:
+    """Sentences: for each neighbouring pair of the paper's ordering, whether these records agree.
+
+    The paper: change BCOH > Keyframe > OURS (lower is better) and probe MSE of
+    ``a_{t-1}`` BCOH < Keyframe < OURS (higher is better). A pair whose means differ by
+    less than the larger of their two standard deviations over seeds is "too close
+    to call" rather than held or reversed.
+    """
+    grouped: dict[str, list[dict]] = {}
+    for r in records:
+        grouped.setdefault(r["method"], []).append(r["metrics"])
+    out = []
+    for key, label, better in (("intervention_change_rate", "behaviour change under the intervention", "lower"),
+                               ("probe_prev_action_mse", "probe MSE of a_(t-1)", "higher")):
+        for worse_m, better_m in zip(methods, methods[1:]):
+            if worse_m not in grouped or better_m not in grouped:
+                out.append(f"{label}: {worse_m} vs {better_m}: no records for one of them")
+                continue
+            a = np.array([m[key] for m in grouped[worse_m] if m.get(key) is not None], float)
+            b = np.array([m[key] for m in grouped[better_m] if m.get(key) is not None], float)
+            if not len(a) or not len(b):
+                out.append(f"{label}: {worse_m} vs {better_m}: undefined for one of them")
+                continue
+            spread = max(a.std(ddof=1) if len(a) > 1 else 0.0, b.std(ddof=1) if len(b) > 1 else 0.0)
+            gap = (b.mean() - a.mean()) * (1 if better == "higher" else -1)  # > 0: the paper's order
+            if abs(gap) < spread:
+                verdict = "too close to call (the gap is smaller than the seeds' spread)"
+            else:
+                verdict = "holds" if gap > 0 else "is REVERSED"
+            out.append(f"{label}: paper says {better_m} {better} than {worse_m}; here {verdict} "
+                       f"({better_m} {b.mean():.4g} vs {worse_m} {a.mean():.4g}, over {len(b)} and {len(a)} seeds)")
+    return out
+
+
+def analysis_table(preset: str, world: str, columns=ANALYSIS_COLUMNS) -> str:
+    """Markdown: the recorded analyses of one world, mean ± std over seeds (percentages where labelled so)."""
+    records = sorted(load_records(preset, analysis_world(world)), key=lambda r: method_order(r["method"]))
+    if not records:
+        return "_no records_"
+    scaled = []
+    for r in records:  # the paper's units: change in %, probe MSE x 1e-2, normalised MSE as it is
+        m = dict(r["metrics"])
+        for key in ("intervention_change_rate", "pedestrian_attribution_share", "pedestrian_pixel_share",
+                    "pedestrian_neighbourhood_share", "pedestrian_neighbourhood_pixel_share", "pedestrian_pointing_rate"):
+            if m.get(key) is not None:
+                m[key] = 100 * m[key]
+        if m.get("probe_prev_action_mse") is not None:
+            m["probe_prev_action_mse"] = 100 * m["probe_prev_action_mse"]
+        scaled.append({"method": r["method"], "metrics": m})
+    return markdown_table(summary_table(scaled, columns), ANALYSIS_LABELS, digits=2)

@@ -1,0 +1,318 @@
+"""The one experiment runner: a grid of (world, method, seed) runs, each trained, evaluated and recorded.
+
+One run = one method trained with one seed on a world's demonstrations by the one loop
+of :func:`copycat_lite.train.train`, then evaluated in closed loop in the world's
+environment (:class:`~copycat_lite.experiments.worlds.World` says how). A sweep:
+
+* checks the grid (worlds, methods, seeds) before anything runs, and collects (or finds)
+  each world's demonstrations once;
+* skips every run whose record exists (``overwrite=True`` replaces them), so an
+  interrupted sweep resumes; each record is written by its run as soon as it ends,
+  under ``data/results/<preset>/<world>/<method>/seed<k>.json``;
+* keeps each run's training state in ``.cache/checkpoints/`` while it trains (a run
+  stopped part-way, by Ctrl-C or SIGTERM, continues from there) and its trained
+  weights in ``.cache/models/`` for the analyses;
+* records a *variant* of the preset (``make_world(..., overrides=...)``) under its own
+  world ``<world>+KEY=VALUE``, never in the preset's grid;
+* hands the runs to an executor (:mod:`copycat_lite.experiments.executors`): local
+  processes by default.
+
+**DAgger** (an oracle: it drives and asks the expert), the same in every world: round 0
+is BCOH on the demonstrations for ``iterations``; then ``dagger_rounds`` rounds spend
+``dagger_queries`` expert labels (the paper's 1k) on states the learner visits (env
+seeds ``DAGGER_ENV_SEED, ...``), each round training ``dagger_round_iterations`` more
+iterations on the aggregated data (continuing from the weights), validated on the
+demonstrations' validation part.
+"""
+
+from __future__ import annotations
+
+import inspect
+import shlex
+import sys
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Sequence
+
+import torch
+from tqdm.auto import tqdm
+
+from ..augment import shift_augmentation
+from ..data import Demonstrations, HistoryBatches, config_hash
+from ..evaluate import Evaluation
+from ..methods import METHODS, Method, train_dagger
+from ..paths import cache_dir
+from ..records import git_commit, now_iso, record_path, write_record
+from ..seeding import DAGGER_ENV_SEED, seed_everything
+from ..train import TrainResult, train
+from .executors import Executor, LocalExecutor
+from .worlds import World
+
+TIMING_KEYS = ("train_s", "ms_per_iteration", "dagger_train_s", "eval_s")  # differ between machines, not models
+
+
+class UnknownMethodError(ValueError):
+    """A method name that is not one of :data:`copycat_lite.methods.METHODS`."""
+
+
+def check_methods(methods: Sequence[str]) -> tuple[str, ...]:
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown:
+        raise UnknownMethodError(f"unknown method(s) {', '.join(unknown)}; the methods are: {', '.join(METHODS)}")
+    return tuple(methods)
+
+
+def check_seeds(seeds: Sequence[int]) -> tuple[int, ...]:
+    bad = [s for s in seeds if not isinstance(s, int) or isinstance(s, bool) or s < 0]
+    if bad:
+        raise ValueError(f"seeds are whole numbers >= 0, got {bad}")
+    return tuple(seeds)
+
+
+# -- one run -----------------------------------------------------------------------
+
+def _fit(world: World, method: Method, batches: HistoryBatches, val_batches: HistoryBatches,
+         generator: torch.Generator, iterations: int, checkpoint: Path | None, progress: bool,
+         desc: str) -> TrainResult:
+    s = world.settings
+    return train(
+        method, batches, val_batches, iterations=iterations, batch_size=s.batch_size,
+        learning_rate=s.learning_rate, weight_decay=s.weight_decay, generator=generator,
+        eval_every=s.eval_every, lr_patience=s.lr_patience, early_stop_patience=s.early_stop_patience,
+        augment=shift_augmentation(s.shift_pad), checkpoint_path=checkpoint, progress=progress, desc=desc,
+        select_on=s.select_on,
+    )
+
+
+def train_method(world: World, name: str, seed: int, data: tuple[Demonstrations, Demonstrations] | None = None,
+                 checkpoint: Path | None = None, progress: bool = True) -> tuple[Method, TrainResult, dict]:
+    """Train method ``name`` on ``world`` with ``seed``: (model, its last TrainResult, extra metrics).
+
+    ``data``: the world's (train, validation) demonstrations if already loaded.
+    ``checkpoint``: a path that makes the run resumable (DAgger keeps one file per round).
+    """
+    check_methods([name])
+    train_demos, val_demos = world.demonstrations(progress=False, verbose=False) if data is None else data
+    generator = seed_everything(seed)
+    method = world.build_method(name, action_dim=train_demos.actions.shape[1])
+    val_batches = world.batches(val_demos)
+    desc = f"{name} {world.record_world} seed {seed}"
+    if name != "DAgger":
+        batches = world.batches(train_demos)
+        method.prepare(batches.demos, batches.rows.cpu().numpy())  # Keyframe's sample weights; a no-op for most
+        result = _fit(world, method, batches, val_batches, generator, world.settings.iterations, checkpoint,
+                      progress, desc)
+        return method, result, {}
+    rounds_fitted: list[Path | None] = []
+
+    def fit(model, demos):  # round 0: the full budget on the demonstrations; later rounds: a shorter one
+        round_index = len(rounds_fitted)
+        iterations = world.settings.iterations if round_index == 0 else world.settings.dagger_round_iterations
+        path = None if checkpoint is None else checkpoint.with_name(f"{checkpoint.stem}-round{round_index}.ckpt")
+        rounds_fitted.append(path)
+        return _fit(world, model, world.batches(demos), val_batches, generator, iterations, path, progress,
+                    f"{desc} round {round_index}")
+
+    dagger = train_dagger(method, train_demos, fit, world.make_env, expert_action=world.expert_action,
+                          takeover_step=world.takeover_step, env_seed=DAGGER_ENV_SEED, progress=progress)
+    extra = {"expert_queries": dagger.expert_queries, "dagger_rounds": len(dagger.rounds),
+             "dagger_train_s": round(sum(r.wall_s for r in dagger.train_results), 2),
+             "dagger_rows_added": sum(r["rows"] for r in dagger.rounds)}
+    return dagger.method, dagger.train_results[-1], extra
+
+
+@dataclass
+class Run:
+    world: str  # the record world (a variant's includes its overrides)
+    method: str
+    seed: int
+    model: Method
+    training: TrainResult
+    evaluation: Evaluation
+    metrics: dict
+    record: Path | None = None  # where its record was written, if it was
+
+
+def training_metrics(result: TrainResult) -> dict:
+    best_val = next(r for r in result.val_log if r["iteration"] == result.best_iteration)
+    return {
+        "val_action_mse": best_val.get("action_mse", best_val["loss"]),
+        "best_val_loss": result.best_val_loss,
+        "best_iteration": result.best_iteration,
+        "iterations_run": result.iterations,
+        "train_s": round(result.wall_s, 2),
+        "ms_per_iteration": round(result.ms_per_iteration, 3),
+    }
+
+
+def run_one(world: World, name: str, seed: int, data: tuple[Demonstrations, Demonstrations] | None = None,
+            checkpoint: Path | None = None, progress: bool = True) -> Run:
+    """Train, evaluate and measure one (world, method, seed)."""
+    data = world.demonstrations(progress=False, verbose=False) if data is None else data
+    model, result, extra = train_method(world, name, seed, data, checkpoint=checkpoint, progress=progress)
+    started = time.perf_counter()
+    evaluation = world.evaluate(model.act, progress=progress, desc=f"evaluating {name} on {world.record_world}")
+    metrics = {**world.evaluation_metrics(model, evaluation, data), "eval_s": round(time.perf_counter() - started, 2),
+               **training_metrics(result), **extra}
+    return Run(world.record_world, name, seed, model, result, evaluation, metrics)
+
+
+# -- where a run's state and weights live --------------------------------------------
+
+def checkpoint_path(preset: str, world: str, method: str, seed: int) -> Path:
+    """Where a run's training state is kept until its record is written (git-ignored cache)."""
+    return cache_dir() / "checkpoints" / preset / world / method / f"seed{seed}.ckpt"
+
+
+def model_path(preset: str, world: str, method: str, seed: int) -> Path:
+    """Where a run's trained weights are kept for the analyses (git-ignored cache, not committed)."""
+    return cache_dir() / "models" / preset / world / method / f"seed{seed}.pt"
+
+
+def training_code_hash(name: str) -> str:
+    """A hash of the source that shapes a trained model: its method's module, the shared networks and the loop."""
+    from .. import train as train_module
+    from ..methods import base, networks
+
+    modules = [sys.modules[METHODS[name].__module__], base, networks, train_module]
+    return config_hash({m.__name__: inspect.getsource(m) for m in modules})
+
+
+def model_key(world: World, name: str, seed: int) -> str:
+    """The key a kept model must match to stand for a run now: world, settings, method, seed and code."""
+    return config_hash({**world.fingerprint(), "method": name, "seed": seed, "code": training_code_hash(name)})
+
+
+def save_trained(world: World, run: Run) -> Path:
+    """Keep a run's trained weights (and its metrics) for the analyses; atomic."""
+    path = model_path(world.preset, world.record_world, run.method, run.seed)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    torch.save({"method": run.method, "world": run.world, "seed": run.seed, "action_dim": run.model.action_dim,
+                "settings": asdict(world.settings), "key": model_key(world, run.method, run.seed),
+                "metrics": run.metrics, "state_dict": run.model.state_dict()}, tmp)
+    tmp.replace(path)
+    return path
+
+
+@dataclass
+class TrainedModel:
+    method: str
+    seed: int
+    model: Method
+    metrics: dict  # the metrics of the run that trained it
+    cached: bool  # loaded from the cache rather than trained now
+    current: bool  # trained by the code and settings of now (its key matches)
+
+
+class MissingModelError(FileNotFoundError):
+    """No kept weights for a run, and training them here was not asked for."""
+
+
+def trained_model(world: World, name: str, seed: int, train_if_missing: bool = False,
+                  data: tuple[Demonstrations, Demonstrations] | None = None, progress: bool = True) -> TrainedModel:
+    """A run's trained model: the kept weights, or (with ``train_if_missing``) trained now and kept.
+
+    Kept weights whose key differs (other code or settings) count as missing when
+    ``train_if_missing`` (the run is deterministic: training again is exact); otherwise
+    they are returned with ``current=False``, for the caller to say so.
+    """
+    path = model_path(world.preset, world.record_world, name, seed)
+    saved = torch.load(path, weights_only=False) if path.exists() else None
+    current = saved is not None and saved.get("key") == model_key(world, name, seed)
+    if saved is not None and (current or not train_if_missing):
+        model = world.build_method(name, action_dim=saved["action_dim"])
+        model.load_state_dict(saved["state_dict"])
+        return TrainedModel(name, seed, model.eval(), saved.get("metrics", {}), cached=True, current=current)
+    if not train_if_missing:
+        raise MissingModelError(
+            f"no trained {name} for {world.record_world} seed {seed} ({world.preset}) at {path}: the sweep keeps the "
+            f"weights of the runs it trains on this machine. Train it with: python -m copycat_lite sweep --preset "
+            f"{world.preset} --worlds {world.name} --methods {name} --seeds {seed} --overwrite")
+    run = run_one(world, name, seed, data, progress=progress)
+    save_trained(world, run)
+    return TrainedModel(name, seed, run.model.eval(), run.metrics, cached=False, current=True)
+
+
+# -- the grid -------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Job:
+    """One run of a sweep, as a worker receives it (everything picklable)."""
+
+    world: World
+    method: str
+    seed: int
+    command: str
+    commit: str
+    results_root: Path | None = None
+    write: bool = True
+    overwrite: bool = False
+
+
+def run_job(job: Job) -> Run:
+    """One run (one torch thread): train, evaluate, write its record and keep its weights, drop its checkpoint."""
+    torch.set_num_threads(1)
+    world = job.world
+    started, t0 = now_iso(), time.perf_counter()
+    checkpoint = checkpoint_path(world.preset, world.record_world, job.method, job.seed) if job.write else None
+    if checkpoint is not None and job.overwrite:  # a run asked for anew starts anew
+        for stale in checkpoint.parent.glob(f"{checkpoint.stem}*.ckpt"):
+            stale.unlink()
+    run = run_one(world, job.method, job.seed, checkpoint=checkpoint, progress=False)
+    if job.write:
+        save_trained(world, run)
+        run.record = write_record(
+            world=world.record_world, method=job.method, preset=world.preset, seed=job.seed, metrics=run.metrics,
+            config=world.record_config(), command=job.command, started=started, wall_s=time.perf_counter() - t0,
+            root=job.results_root, overwrite=job.overwrite, commit=job.commit)
+        for stale in checkpoint.parent.glob(f"{checkpoint.stem}*.ckpt"):  # the record is safe: drop the state
+            stale.unlink()
+    return run
+
+
+def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seeds: Sequence[int] | None = None,
+          executor: Executor | None = None, workers: int | None = None, write_records: bool = True,
+          overwrite: bool = False, results_root: Path | None = None, progress: bool = True,
+          command: str | None = None) -> list[Run]:
+    """Every (world, method, seed) of a grid whose record does not exist yet; returns the runs made.
+
+    ``seeds`` default to each world's preset seeds; ``executor`` to a :class:`LocalExecutor`
+    with ``workers`` processes (default: the first world's preset ``workers``). Runs come
+    back in (world, seed, method) order.
+    """
+    worlds = list(worlds)
+    if not worlds:
+        raise ValueError("a sweep needs at least one world")
+    methods = check_methods(methods)
+    seeds = None if seeds is None else check_seeds(seeds)
+    executor = executor or LocalExecutor(worlds[0].settings.workers if workers is None else workers)
+    for world in worlds:  # collect (or find) each world's demonstrations once, before any worker starts
+        world.prepare_data(progress=progress)
+    command = command or "python -m copycat_lite " + shlex.join(sys.argv[1:])
+    commit = git_commit()  # the code the workers run, read before the first run (commits may land meanwhile)
+    jobs, skipped = [], 0
+    for world in worlds:
+        for seed in world.settings.seeds if seeds is None else seeds:
+            for method in methods:
+                path = record_path(world.preset, world.record_world, method, seed, results_root)
+                if write_records and path.exists() and not overwrite:
+                    skipped += 1
+                    continue
+                jobs.append(Job(world, method, seed, command, commit, results_root, write_records, overwrite))
+    if skipped and progress:
+        print(f"{skipped} runs already have records and are skipped (overwrite=True / --overwrite replaces them)")
+    names = ", ".join(dict.fromkeys(w.record_world for w in worlds))
+    runs: list[Run] = []
+    with tqdm(total=len(jobs), desc=f"sweep {names} ({worlds[0].preset})", disable=not progress) as bar:
+        for run in executor.map(run_job, jobs):
+            runs.append(run)
+            bar.update()
+    order = {(job.world.record_world, job.seed, job.method): k for k, job in enumerate(jobs)}
+    return sorted(runs, key=lambda run: order[(run.world, run.seed, run.method)])
+
+
+__all__ = ["Run", "Job", "TrainedModel", "MissingModelError", "UnknownMethodError", "train_method", "run_one",
+           "run_job", "sweep", "trained_model", "save_trained", "checkpoint_path", "model_path", "model_key",
+           "training_code_hash", "training_metrics", "check_methods", "check_seeds", "TIMING_KEYS"]

@@ -1,0 +1,388 @@
+"""World specs: everything the one runner needs to know about a world, and nothing else.
+
+A :class:`World` names its record folder, holds a preset's settings for it (possibly
+changed by a variant), and says how to make its environment, its demonstrations, its
+batches, its expert's action (for DAgger), its methods (the action bounds included),
+and which metrics an evaluation adds. :func:`make_world` builds one by name:
+
+* ``toy`` - the copycat driving world (:mod:`copycat_lite.worlds.toy`), its scripted
+  expert, NoCrash outcomes, the cruise-speed error and the paper's intervention metric;
+* a MuJoCo task (``Hopper-v5``, ...) - MuJoCo-Image (:mod:`copycat_lite.worlds.mujoco_image`),
+  the TRPO expert on state, returns.
+
+Choices where the paper is silent or implausible (written here once, used everywhere):
+
+* **Learning rate.** The paper's MuJoCo table gives Adam an initial LR of 0.1 (its
+  CARLA table: 2e-4). Adam's steps are about LR in size whatever the gradient's scale,
+  so 0.1 moves every weight by about 0.1 per step. Measured (lite, Hopper, BCSO, seed
+  0, 500 iterations): validation MSE 0.365 at LR 0.1, which is the action variance
+  (0.36): a constant policy; 0.073 at 1e-3. ``lite`` uses 1e-3, ``paper`` the paper's
+  CARLA value 2e-4 (see ``presets.py``).
+* **Evaluation.** Episodes on env seeds ``EVAL_SEED, EVAL_SEED + 1, ...`` (100000, ...;
+  the demonstrations use ``0, 1, ...``; :mod:`copycat_lite.seeding` names every range).
+  At t = 0 the history repeats ``o_0``, exactly as the demonstrations start
+  (``o_{-1} = o_0``), and frames come from the same renderer, camera and size as the
+  demonstrations. The policy's action is clipped to the world's action bounds, as the
+  expert's labels were. On the toy world the expert drives the first ``takeover_step``
+  steps and the learner takes over a moving car. MuJoCo episodes run at most the
+  task's 1000 steps; the return is the sum of the task's rewards.
+* **Augmentation.** Random shifts of up to ``shift_pad`` pixels on training frames
+  (:mod:`copycat_lite.augment`), the same for every method; never at evaluation.
+* **Splits.** The toy world validates on its last ``val_episodes`` whole episodes;
+  MuJoCo-Image on the last ``val_fraction`` of each task's transitions (HalfCheetah's
+  1k transitions are one episode).
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields, replace
+from functools import lru_cache
+from typing import Any, ClassVar
+
+import numpy as np
+
+from ..data import Demonstrations, HistoryBatches
+from ..evaluate import Evaluation, rollout_policy
+from ..methods import METHODS, Method, make_method
+from ..presets import ALL_TASKS, MujocoSettings, ToySettings, get_preset, preset_name
+from ..seeding import DAGGER_ENV_SEED, DEMO_SEED, EVAL_SEED
+
+TOY = "toy"
+WORLD_NAMES = (TOY,) + ALL_TASKS
+
+
+class UnknownWorldError(ValueError):
+    """A world name that is neither ``toy`` nor a MuJoCo-Image task."""
+
+
+@dataclass(frozen=True)
+class World:
+    """A world of one preset: what the runner asks of it. Subclasses fill in the world's parts."""
+
+    name: str  # the world's own name: "toy", "Hopper-v5"
+    preset: str
+    settings: Any  # ToySettings or MujocoSettings (with a variant's overrides applied)
+    overrides: tuple[tuple[str, Any], ...] = ()  # a variant's changed settings, sorted by key
+
+    settings_key: ClassVar[str]  # the record config's key of the settings ("toy", "mujoco")
+    # settings a variant may not change: they name the grid, size the machine, or only feed a notebook
+    fixed_settings: ClassVar[tuple[str, ...]] = ("name", "seeds", "workers")
+    # settings that change the demonstrations or their split: a variant of these is validated on other rows
+    demonstration_settings: ClassVar[tuple[str, ...]] = ()
+
+    # -- naming ---------------------------------------------------------------
+    @property
+    def record_world(self) -> str:
+        """Where records, checkpoints and weights go: the world's name, or ``name+k1=v1,k2=v2`` for a variant."""
+        return variant_world(self.name, dict(self.overrides))
+
+    @property
+    def takeover_step(self) -> int:
+        return 0
+
+    # -- data -----------------------------------------------------------------
+    def demonstrations(self, progress: bool = True, verbose: bool = True) -> tuple[Demonstrations, Demonstrations]:
+        """The preset's (train, validation) demonstrations, from the cache (collected once)."""
+        raise NotImplementedError
+
+    def batches(self, demos: Demonstrations) -> HistoryBatches:
+        """Batches of the rows a learner trains (and is validated) on."""
+        return HistoryBatches(demos, self.settings.history_frames, first_timestep=self.takeover_step)
+
+    def prepare_data(self, progress: bool = True) -> None:
+        """Collect (or find) everything a run needs, once, before any worker starts."""
+        self.demonstrations(progress=progress, verbose=progress)
+
+    # -- the environment ----------------------------------------------------------
+    def make_env(self):
+        raise NotImplementedError
+
+    def expert_action(self, env, info: dict) -> np.ndarray:
+        """The expert's action in the env's current state (DAgger's query)."""
+        raise NotImplementedError
+
+    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
+
+    def build_method(self, name: str, action_dim: int | None = None) -> Method:
+        """Method ``name`` at the preset's sizes, clipping its actions to the world's bounds."""
+        low, high = self.action_bounds()
+        s = self.settings
+        sizes = dict(history_frames=s.history_frames, action_dim=len(low) if action_dim is None else action_dim,
+                     image_size=s.image_size, feature_dim=s.feature_dim)
+        if name == "DAgger":
+            sizes.update(rounds=s.dagger_rounds, query_budget=s.dagger_queries)
+        return make_method(name, **sizes).set_action_bounds(low, high)
+
+    # -- evaluation ---------------------------------------------------------------
+    record_info: ClassVar[tuple[str, ...]] = ()  # info entries an evaluation traces per step
+    outcomes: ClassVar[tuple[str, ...]] = ()  # how the world's episodes can end
+
+    def evaluate(self, policy, episodes: int | None = None, keep_frames: bool = False, progress: bool = True,
+                 desc: str = "evaluating") -> Evaluation:
+        """``episodes`` closed-loop episodes of ``policy`` (a method's ``act``; ``None``: the expert drives)."""
+        episodes = self.settings.eval_episodes if episodes is None else episodes
+        return rollout_policy(policy, self.make_env, seeds=[EVAL_SEED + i for i in range(episodes)],
+                              history_frames=self.settings.history_frames, keep_frames=keep_frames,
+                              progress=progress, desc=desc, takeover_step=self.takeover_step,
+                              record_info=self.record_info, outcomes=self.outcomes)
+
+    def evaluation_metrics(self, model: Method, evaluation: Evaluation,
+                           data: tuple[Demonstrations, Demonstrations]) -> dict:
+        """The world's own metrics of a trained model (beside the runner's training metrics)."""
+        raise NotImplementedError
+
+    # -- records ----------------------------------------------------------------
+    def record_config(self) -> dict:
+        return {self.settings_key: asdict(self.settings), "overrides": dict(self.overrides),
+                "demo_seed": DEMO_SEED, "eval_seed": EVAL_SEED, "dagger_env_seed": DAGGER_ENV_SEED}
+
+    def fingerprint(self) -> dict:
+        """What shapes a trained model besides the code (part of the model cache's key)."""
+        return {"world": self.name, "settings": asdict(self.settings)}
+
+    # -- variants -----------------------------------------------------------------
+    @classmethod
+    def tunable_settings(cls, base) -> dict[str, Any]:
+        """The settings a variant may change, with the preset's value of each (its type is the value's type)."""
+        return {f.name: getattr(base, f.name) for f in fields(base) if f.name not in cls.fixed_settings}
+
+
+# -- the toy world -----------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ToyWorld(World):
+    settings_key: ClassVar[str] = "toy"
+    demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "train_episodes", "val_episodes")
+    record_info: ClassVar[tuple[str, ...]] = ("speed", "cruise_speed", "target_speed")
+    outcomes: ClassVar[tuple[str, ...]] = ("success", "collision", "timeout")
+
+    @property
+    def takeover_step(self) -> int:
+        return self.settings.takeover_step
+
+    def demonstrations(self, progress: bool = True, verbose: bool = True):
+        from ..data.collect import toy_demonstrations
+
+        return toy_demonstrations(self.settings, progress=progress, verbose=verbose)
+
+    def make_env(self):
+        from ..worlds.toy import CopycatDrivingEnv
+
+        return CopycatDrivingEnv(image_size=self.settings.image_size)
+
+    def expert_action(self, env, info: dict) -> np.ndarray:
+        from ..methods.dagger import expert_from_info
+
+        return expert_from_info(env, info)
+
+    def action_bounds(self):
+        return np.array([-1.0], np.float32), np.array([1.0], np.float32)
+
+    def evaluation_metrics(self, model, evaluation, data) -> dict:
+        from ..analysis.intervention import toy_intervention_change
+
+        val_demos = data[1]
+        intervention = toy_intervention_change(model, self.batches(val_demos), val_demos.state["speed"])
+        return {
+            **{f"{k}_rate": v for k, v in evaluation.rates().items()},
+            "mean_return": evaluation.mean_return(),
+            "cruise_speed_error": cruise_speed_error(evaluation, self.takeover_step),
+            "eval_episodes": len(evaluation.rollouts),
+            "intervention_change_rate": intervention["change_rate"],
+            "intervention_eligible_states": intervention["eligible_states"],
+        }
+
+    def fingerprint(self) -> dict:
+        from ..worlds.toy import world_constants
+
+        return {**super().fingerprint(), "world_constants": world_constants()}
+
+
+def free_road_speeds(evaluation: Evaluation, takeover_step: int) -> tuple[np.ndarray, np.ndarray]:
+    """Per toy episode: the hidden cruise speed, and the median speed actually driven on a free road.
+
+    "Free road" means the steps after takeover where no pedestrian constrains the
+    expert (its target speed is the cruise speed). Episodes with fewer than 10
+    such steps are left out.
+    """
+    cruise_speeds, driven = [], []
+    for roll in evaluation.rollouts:
+        cruise = roll.info_traces["cruise_speed"]
+        free = np.abs(roll.info_traces["target_speed"] - cruise) < 1e-6
+        free[: takeover_step + 1] = False
+        if free.sum() >= 10:
+            cruise_speeds.append(float(cruise[0]))
+            driven.append(float(np.median(roll.info_traces["speed"][free])))
+    return np.asarray(cruise_speeds), np.asarray(driven)
+
+
+def cruise_speed_error(evaluation: Evaluation, takeover_step: int) -> float | None:
+    """Mean relative gap between the free-road speed driven and the episode's cruise speed.
+
+    A driver that cannot see speed cannot hold it: this is BCSO's own failure.
+    ``None`` when no episode has enough free-road steps after takeover.
+    """
+    cruise, driven = free_road_speeds(evaluation, takeover_step)
+    return float(np.mean(np.abs(driven - cruise) / cruise)) if len(cruise) else None
+
+
+# -- MuJoCo-Image ------------------------------------------------------------------
+
+@lru_cache(maxsize=None)
+def _expert(task: str):
+    from ..worlds.experts import load_expert
+
+    return load_expert(task)
+
+
+@lru_cache(maxsize=None)
+def _task_action_bounds(task: str) -> tuple[np.ndarray, np.ndarray]:
+    import gymnasium as gym
+
+    env = gym.make(task)
+    space = env.action_space
+    env.close()
+    return space.low.astype(np.float32), space.high.astype(np.float32)
+
+
+@dataclass(frozen=True)
+class MujocoWorld(World):
+    settings_key: ClassVar[str] = "mujoco"
+    fixed_settings: ClassVar[tuple[str, ...]] = ("name", "tasks", "seeds", "workers", "demo_transitions",
+                                                 "expert_eval_episodes", "rollout_steps")
+    demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "deterministic_expert", "stochastic_driver",
+                                                         "driver_noise", "demo_episode_steps", "demo_seed",
+                                                         "val_fraction")
+
+    @property
+    def task(self) -> str:
+        return self.name
+
+    def demonstrations(self, progress: bool = True, verbose: bool = True):
+        """The preset's (train, validation) demonstrations of the task: the last ``val_fraction`` validate."""
+        from ..data.collect import mujoco_demonstrations
+
+        demos = mujoco_demonstrations(self.task, self.settings, progress=progress, verbose=verbose)
+        return demos.split_transitions(self.settings.val_fraction)
+
+    def prepare_data(self, progress: bool = True) -> None:
+        _expert(self.task)  # a missing expert is one clear error before anything starts
+        super().prepare_data(progress)
+
+    def make_env(self):
+        """The environment evaluation runs in: the demonstrations' renderer, camera and frame size.
+
+        ``settings.eval_max_steps`` shortens episodes (``smoke`` only, to keep CI fast).
+        """
+        from ..worlds.mujoco_image import MujocoImageEnv
+
+        limit = {} if self.settings.eval_max_steps is None else {"max_episode_steps": self.settings.eval_max_steps}
+        return MujocoImageEnv(self.task, image_size=self.settings.image_size, **limit)
+
+    def expert_action(self, env, info: dict) -> np.ndarray:
+        return _expert(self.task).act(info["state"], deterministic=True)
+
+    def action_bounds(self):
+        return _task_action_bounds(self.task)
+
+    def evaluation_metrics(self, model, evaluation, data) -> dict:
+        returns = np.array([r.total_reward for r in evaluation.rollouts])
+        return {
+            "mean_return": float(returns.mean()),
+            "std_return": float(returns.std()),
+            "episode_returns": [round(float(r), 2) for r in returns],
+            "episode_lengths": [r.steps for r in evaluation.rollouts],
+            "eval_episodes": len(evaluation.rollouts),
+        }
+
+    def record_config(self) -> dict:
+        return {**super().record_config(), "task": self.task}
+
+
+# -- building worlds, and variants of them ---------------------------------------------
+
+def world_class(name: str) -> type[World]:
+    if name == TOY:
+        return ToyWorld
+    if name in ALL_TASKS:
+        return MujocoWorld
+    raise UnknownWorldError(f"unknown world {name!r}; the worlds are: {', '.join(WORLD_NAMES)}")
+
+
+def make_world(name: str, preset: str | None = None, overrides: dict | None = None) -> World:
+    """World ``name`` of ``preset`` (default ``$COPYCAT_PRESET``, else lite), optionally a variant of it.
+
+    ``overrides`` (``{"iterations": 12000}``; see :func:`parse_overrides`) must change
+    a setting the world lets a variant change; one :class:`ValueError` otherwise.
+    """
+    cls = world_class(name)
+    preset = preset_name(preset)
+    base = get_preset(preset).toy if cls is ToyWorld else get_preset(preset).mujoco
+    overrides = dict(overrides or {})
+    tunable = cls.tunable_settings(base)
+    bad = [k for k in overrides if k not in tunable]
+    if bad:
+        raise ValueError(f"{', '.join(bad)}: not a setting a variant of {name} may change; "
+                         f"those are {', '.join(tunable)}")
+    unchanged = [f"{k}={v}" for k, v in overrides.items() if getattr(base, k) == v]
+    if unchanged:
+        raise ValueError(f"{', '.join(unchanged)}: already the {preset} preset's value; a variant must change a setting")
+    return cls(name=name, preset=preset, settings=replace(base, **overrides),
+               overrides=tuple(sorted(overrides.items())))
+
+
+def parse_overrides(world: str, pairs, preset: str | None = None) -> dict[str, Any]:
+    """``["iterations=12000", "shift_pad=4"]`` -> ``{"iterations": 12000, "shift_pad": 4}`` for ``world``.
+
+    Types follow the preset's values; settings annotated ``int | None`` accept ``none``.
+    One clear :class:`ValueError` for an unknown key or a bad value.
+    """
+    cls = world_class(world)
+    base = get_preset(preset).toy if cls is ToyWorld else get_preset(preset).mujoco
+    tunable = cls.tunable_settings(base)
+    optional = {f.name for f in fields(base) if "None" in str(f.type)}  # ``int | None``: "none" allowed
+    overrides: dict[str, Any] = {}
+    for pair in pairs or ():
+        key, sep, text = str(pair).partition("=")
+        key, text = key.strip(), text.strip()
+        if not sep or key not in tunable:
+            raise ValueError(f"a setting of {world} is KEY=VALUE with KEY one of {', '.join(tunable)}; got {pair!r}")
+        default = tunable[key]
+        try:
+            if text.lower() == "none" and key in optional:
+                value = None
+            elif isinstance(default, str):
+                value = text
+            elif isinstance(default, bool):
+                if text.lower() not in ("true", "false"):
+                    raise ValueError
+                value = text.lower() == "true"
+            elif isinstance(default, int) or default is None:
+                value = int(text)
+            else:
+                value = float(text)
+        except ValueError:
+            kind = ("true or false" if isinstance(default, bool)
+                    else "a whole number" if isinstance(default, int) or default is None else "a number")
+            raise ValueError(f"{key} must be {kind}, got {text!r} (in {pair!r})") from None
+        overrides[key] = value
+    return overrides
+
+
+def variant_world(name: str, overrides: dict | None = None) -> str:
+    """The record world of a variant: ``name`` itself without overrides, else ``name+k1=v1,k2=v2`` (sorted)."""
+    if not overrides:
+        return name
+    return name + "+" + ",".join(f"{key}={overrides[key]}" for key in sorted(overrides))
+
+
+def method_order(name: str) -> tuple[int, str]:
+    """Sort key for tables: the registry's order (BCSO, BCOH, OURS, then the baselines), unknown names last."""
+    names = list(METHODS)
+    return (names.index(name) if name in names else len(names), name)
+
+
+__all__ = ["World", "ToyWorld", "MujocoWorld", "make_world", "parse_overrides", "variant_world", "world_class",
+           "UnknownWorldError", "WORLD_NAMES", "TOY", "cruise_speed_error", "free_road_speeds", "method_order",
+           "MujocoSettings", "ToySettings"]

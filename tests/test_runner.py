@@ -1,0 +1,84 @@
+"""The one runner on the toy world: records per run, resumable, the same results in parallel, variants, DAgger."""
+
+import dataclasses
+
+import pytest
+
+from copycat_lite.experiments.executors import LocalExecutor
+from copycat_lite.experiments.runner import UnknownMethodError, checkpoint_path, model_path, sweep, trained_model
+from copycat_lite.experiments.worlds import ToyWorld, make_world, parse_overrides
+from copycat_lite.presets import get_preset
+from copycat_lite.records import load_records
+
+TINY = dataclasses.replace(get_preset("smoke").toy, iterations=20, eval_every=10, eval_episodes=2, seeds=(0,),
+                           dagger_rounds=2, dagger_queries=30, dagger_round_iterations=10)
+WORLD = ToyWorld(name="toy", preset="smoke", settings=TINY)
+
+
+@pytest.fixture
+def results(tmp_path, monkeypatch):
+    monkeypatch.setenv("COPYCAT_CACHE", str(tmp_path / "cache"))
+    return tmp_path / "results"
+
+
+def run(root, workers=1, world=WORLD, methods=("BCSO", "BCOH"), **kw):
+    return sweep([world], methods, workers=workers, results_root=root, progress=False, command="test", **kw)
+
+
+def test_sweep_writes_one_record_per_run_keeps_weights_and_resumes(results):
+    runs = run(results)
+    assert [(r.method, r.seed) for r in runs] == [("BCSO", 0), ("BCOH", 0)]
+    records = load_records("smoke", "toy", root=results)
+    assert sorted(r["method"] for r in records) == ["BCOH", "BCSO"]
+    assert all(r["config"]["toy"]["iterations"] == 20 for r in records)
+    assert all(model_path("smoke", "toy", m, 0).exists() for m in ("BCSO", "BCOH"))
+    assert not checkpoint_path("smoke", "toy", "BCSO", 0).exists()  # dropped once the record was safe
+    before = {p: p.read_text() for p in results.rglob("*.json")}
+    assert run(results) == []  # everything recorded: nothing is run again
+    assert {p: p.read_text() for p in results.rglob("*.json")} == before  # and nothing saved is lost
+    # the kept weights stand for the run: same key, same metrics
+    kept = trained_model(WORLD, "BCSO", 0)
+    assert kept.cached and kept.current and kept.metrics == runs[0].metrics
+
+
+def test_parallel_workers_give_the_same_runs(results, tmp_path):
+    one = run(results, workers=1)
+    two = sweep([WORLD], ("BCSO", "BCOH"), executor=LocalExecutor(2), results_root=tmp_path / "parallel",
+                progress=False, command="test")
+    assert [r.metrics["val_action_mse"] for r in one] == [r.metrics["val_action_mse"] for r in two]
+    assert [r.metrics["success_rate"] for r in one] == [r.metrics["success_rate"] for r in two]
+
+
+def test_a_variant_is_recorded_beside_the_grid_never_in_it(results):
+    variant = dataclasses.replace(WORLD, settings=dataclasses.replace(TINY, iterations=30),
+                                  overrides=(("iterations", 30),))
+    assert variant.record_world == "toy+iterations=30"
+    run(results, world=variant, methods=("BCSO",))
+    assert load_records("smoke", "toy", root=results) == []
+    (record,) = load_records("smoke", "toy+iterations=30", root=results)
+    assert record["config"]["overrides"] == {"iterations": 30} and record["metrics"]["iterations_run"] <= 30
+
+
+def test_toy_dagger_spends_its_budget_with_the_round_budget_of_every_world(results):
+    (dagger,) = run(results, methods=("DAgger",))
+    assert dagger.metrics["expert_queries"] == 30 and dagger.metrics["dagger_rounds"] == 2
+    # the last round trained dagger_round_iterations more, not the full budget again
+    assert dagger.training.iterations <= TINY.dagger_round_iterations
+
+
+def test_bad_grids_and_settings_are_refused_with_one_clear_error(results):
+    with pytest.raises(UnknownMethodError, match="the methods are: BCSO"):
+        run(results, methods=("GAIL",))
+    with pytest.raises(ValueError, match="workers"):
+        run(results, workers=0)
+    with pytest.raises(ValueError, match="seeds are whole numbers"):
+        sweep([WORLD], ("BCSO",), seeds=(-1,), progress=False)
+    with pytest.raises(ValueError, match="unknown world 'moon'"):
+        make_world("moon", "smoke")
+    with pytest.raises(ValueError, match="iterations must be a whole number"):
+        parse_overrides("toy", ["iterations=many"])
+    with pytest.raises(ValueError, match="KEY one of"):
+        parse_overrides("toy", ["seeds=3"])  # a grid axis, not a setting
+    with pytest.raises(ValueError, match="already the smoke preset's value"):
+        make_world("toy", "smoke", {"iterations": get_preset("smoke").toy.iterations})
+    assert make_world("toy", "smoke", parse_overrides("toy", ["iterations=99"])).record_world == "toy+iterations=99"
