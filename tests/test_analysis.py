@@ -137,7 +137,7 @@ def test_probe_model_fits_on_the_training_rows_only(synthetic_demos, monkeypatch
     scores = probe_model(model, train_b, val_b)
     assert sizes == [len(train), len(train)]  # one probe per target, both on the training rows
     assert set(scores) == {"prev_action", "action"}
-    assert scores.prev_action.val_rows == len(val_b) < len(val)
+    assert scores["prev_action"].val_rows == len(val_b) < len(val)
 
 
 def test_a_probe_reads_a_previous_action_that_is_in_the_features():

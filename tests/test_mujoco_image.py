@@ -257,9 +257,10 @@ def test_second_run_reuses_the_cache_and_says_so(tmp_cache, monkeypatch, capsys)
 
 def test_demonstrations_validate_memmaps_like_arrays(collected):
     _, demos = collected
-    part = demos.subset(slice(10, 30))  # rows of the memory-mapped set, validated like in-memory ones
-    assert len(part) == 20 and np.array_equal(part.frames, demos.frames[10:30])
-    assert np.array_equal(part.state["qpos"], demos.state["qpos"][10:30]) and part.episode_index[0] == 0
+    start = int(np.flatnonzero(demos.episode_starts)[-1])  # the last episode: rows of the memory-mapped set
+    part = demos.subset(slice(start, len(demos)))  # validated like in-memory ones
+    assert len(part) == len(demos) - start and np.array_equal(part.frames, demos.frames[start:])
+    assert np.array_equal(part.state["qpos"], demos.state["qpos"][start:]) and part.episode_index[0] == 0
     broken = np.array(demos.prev_actions)
     broken[5] += 1.0  # a previous action that is not the previous row's action
     with pytest.raises(DemonstrationFileError, match="prev_actions is not the previous row's action"):

@@ -236,7 +236,7 @@ def train_expert(
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from .records import now_iso
+    from ..records import now_iso
 
     _check_task(task)
     if final_eval_episodes < MIN_EVAL_EPISODES:
@@ -313,7 +313,7 @@ def publish_expert(task: str, work_dir: Path, out_dir: Path | None, *, seed: int
     Used at the end of :func:`train_expert`, and by ``python -m copycat_lite experts finalize``
     for a training run that was stopped before it could do this itself.
     """
-    from .records import git_commit, machine_description
+    from ..records import git_commit, machine_description
 
     t_publish = time.perf_counter()
     work_dir = Path(work_dir)
