@@ -77,7 +77,7 @@ class MujocoSettings:
     demo_seed: int = 0  # demonstration episodes use env seeds demo_seed, demo_seed + 1, ...
     expert_eval_episodes: int = 30  # episodes the expert evaluation in notebook 03 re-runs (a recorded one has >= 20)
     rollout_steps: int = 150  # length of the expert rollout strip/GIF in notebook 03
-    # -- training and evaluating the image policies (notebook 04, experiments.mujoco_image sweep) --
+    # -- training and evaluating the image policies (notebook 04, `python -m copycat_lite sweep`) --
     history_frames: int = 2  # [o_t, o_{t-1}]: the paper's H = 1 for BCOH
     feature_dim: int = 300  # each stream's CNN feature (the paper's appendix)
     iterations: int = 3000

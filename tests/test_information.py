@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from copycat_lite import information as info
+from copycat_lite.analysis import information as info
 
 # a local setting (not a global profile, which would change other test files too): keeps the file at a few seconds
 few_examples = settings(max_examples=40, deadline=None)

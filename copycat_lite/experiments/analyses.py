@@ -237,6 +237,11 @@ class LiveModels:
     data: tuple  # (train, validation) demonstrations of those settings
     source: str  # where the models came from, in words
 
+    @property
+    def settings(self):
+        """The settings the models were trained with."""
+        return self.world.settings
+
 
 def mujoco_live_models(task: str, methods=PAPER_METHODS, seed: int = 0, preset: str | None = None,
                        progress: bool = True) -> LiveModels:

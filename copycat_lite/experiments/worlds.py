@@ -80,6 +80,14 @@ class World:
     def takeover_step(self) -> int:
         return 0
 
+    def with_settings(self, **changes) -> "World":
+        """The same world with some settings changed, for live experiments in a notebook.
+
+        Its record folder does not say what changed: anything recorded goes through
+        :func:`make_world` with ``overrides``, which names a variant's folder after them.
+        """
+        return replace(self, settings=replace(self.settings, **changes))
+
     # -- data -----------------------------------------------------------------
     def demonstrations(self, progress: bool = True, verbose: bool = True) -> tuple[Demonstrations, Demonstrations]:
         """The preset's (train, validation) demonstrations, from the cache (collected once)."""
