@@ -1,0 +1,36 @@
+"""Every command answers bad input with one line and exit status 2, never a traceback."""
+
+import pytest
+
+from copycat_lite.cli import main
+
+BAD = [
+    (["sweep", "--worlds", "moon"], "unknown world 'moon'; the worlds are: toy, Hopper-v5"),
+    (["sweep", "--worlds", "toy", "--preset", "huge"], "Valid presets are: smoke, lite, paper"),
+    (["sweep", "--worlds", "toy", "--methods", "GAIL"], "unknown method(s) GAIL; the methods are: BCSO"),
+    (["sweep", "--worlds", "toy", "--seeds", "-1"], "a seed is a whole number >= 0"),
+    (["sweep", "--worlds", "toy", "--workers", "0"], "expected a whole number >= 1"),
+    (["sweep", "--worlds", "toy", "--set", "iterations=abc"], "iterations must be a whole number"),
+    (["sweep", "--worlds", "toy", "--set", "seeds=3"], "KEY one of"),
+    (["sweep", "--worlds", "toy", "--preset", "smoke", "--set", "iterations=60"], "already the smoke preset's value"),
+    (["sweep", "--worlds", "Ant-v5", "--preset", "smoke"], "python -m copycat_lite experts train Ant-v5"),
+    (["analyse", "--world", "Hopper-v5", "--preset", "smoke"], "python -m copycat_lite sweep --preset smoke"),
+    (["variants", "--world", "moon"], "unknown world 'moon'"),
+    (["table", "--worlds", "moon"], "unknown world 'moon'"),
+]
+
+
+@pytest.mark.parametrize("argv, message", BAD, ids=[" ".join(a) for a, _ in BAD])
+def test_bad_input_is_one_line_and_exit_status_2(argv, message, tmp_cache, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        main(argv)
+    assert stopped.value.code == 2
+    err = capsys.readouterr().err
+    assert message in err and "Traceback" not in err
+    assert len([line for line in err.splitlines() if "error:" in line]) == 1
+
+
+def test_the_toy_table_reads_the_committed_records(capsys):
+    assert main(["table", "--preset", "lite", "--worlds", "toy"]) == 0
+    out = capsys.readouterr().out
+    assert "| OURS |" in out and "success %" in out
