@@ -1,3 +1,4 @@
+import numpy as np
 import pytest
 import torch
 
@@ -87,3 +88,25 @@ def test_intervention_replaces_every_history_frame_and_nothing_else(make_batch):
     assert not torch.equal(done, b.history)
     done[:, 1] += 1  # a copy, not a view onto the current frame
     assert torch.equal(done[:, 0], b.history[:, 0])
+
+
+def test_act_clips_to_the_worlds_action_bounds_not_to_one(make_batch):
+    bcso = BCSO(**SIZES)
+    with torch.no_grad():
+        bcso.head.bias.fill_(5.0)  # every raw output far above any bound
+    b = make_batch(b=4, image_size=32)
+    assert np.allclose(bcso.act(b.history), 1.0)  # the default: [-1, 1]
+    bcso.set_action_bounds([-0.4, -0.4], [0.4, 0.2])
+    assert np.allclose(bcso.act(b.history), [0.4, 0.2])
+    assert bcso(b.history).min() > 1.0  # forward itself is not clipped: the loss sees raw outputs
+    with pytest.raises(ValueError, match="low <= high"):
+        bcso.set_action_bounds(1.0, -1.0)
+
+
+def test_a_world_builds_its_methods_with_its_own_bounds():
+    from copycat_lite.experiments.worlds import make_world
+
+    humanoid = make_world("Humanoid-v5", "smoke").build_method("BCSO")
+    assert humanoid.action_dim == 17 and torch.allclose(humanoid.action_high, torch.full((17,), 0.4))
+    toy = make_world("toy", "smoke").build_method("OURS")
+    assert toy.action_dim == 1 and toy.action_low.item() == -1.0

@@ -1,0 +1,87 @@
+"""The package's shape: no import circle (function-level imports included), world code out of generic code."""
+
+import ast
+import subprocess
+import sys
+from pathlib import Path
+
+import copycat_lite
+
+PACKAGE = Path(copycat_lite.__file__).parent
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+def import_graph() -> dict[str, set[str]]:
+    """module -> the copycat_lite modules it imports anywhere in its body (top level or inside functions)."""
+    modules = {module_name(p): p for p in PACKAGE.rglob("*.py")}
+    graph = {}
+    for name, path in modules.items():
+        package = name if path.name == "__init__.py" else name.rpartition(".")[0]
+        edges = set()
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                if node.level:
+                    base = package.split(".")[: len(package.split(".")) - node.level + 1]
+                    target = ".".join(base + ([node.module] if node.module else []))
+                else:
+                    target = node.module or ""
+                candidates = [target] + [f"{target}.{a.name}" for a in node.names]
+            elif isinstance(node, ast.Import):
+                candidates = [a.name for a in node.names]
+            else:
+                continue
+            edges |= {c for c in candidates if c in modules and c != name}
+        graph[name] = edges
+    return graph
+
+
+def find_cycle(graph: dict[str, set[str]]) -> list[str] | None:
+    state: dict[str, int] = {}
+    stack: list[str] = []
+
+    def visit(node):
+        state[node] = 1
+        stack.append(node)
+        for nxt in sorted(graph[node]):
+            if state.get(nxt) == 1:
+                return stack[stack.index(nxt):] + [nxt]
+            if nxt not in state and (found := visit(nxt)):
+                return found
+        state[node] = 2
+        stack.pop()
+        return None
+
+    for node in sorted(graph):
+        if node not in state and (found := visit(node)):
+            return found
+    return None
+
+
+def test_the_import_graph_has_no_circle():
+    graph = import_graph()
+    assert "copycat_lite.experiments.runner" in graph and graph["copycat_lite.cli"]  # the walk sees the package
+    assert find_cycle(graph) is None, " -> ".join(find_cycle(graph))
+
+
+def test_the_cycle_finder_finds_a_circle():
+    assert find_cycle({"a": {"b"}, "b": {"c"}, "c": {"a"}}) == ["a", "b", "c", "a"]
+    assert find_cycle({"a": {"b"}, "b": set()}) is None
+
+
+def test_the_toy_world_and_the_generic_layers_import_no_mujoco():
+    code = ("import sys, copycat_lite.worlds.toy, copycat_lite.data, copycat_lite.train, copycat_lite.evaluate, "
+            "copycat_lite.methods, copycat_lite.experiments.runner; "
+            "assert 'mujoco' not in sys.modules, 'mujoco was imported'")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+
+
+def test_generic_evaluation_names_no_toy_concept():
+    tree = ast.parse((PACKAGE / "evaluate.py").read_text())
+    code = ast.unparse([node for node in tree.body if not (isinstance(node, ast.Expr)
+                                                           and isinstance(node.value, ast.Constant))])
+    assert "collision" not in code and "'speed'" not in code and "success" not in code
