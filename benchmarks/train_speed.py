@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from copycat_lite.data import Batch
+from copycat_lite.devices import autocast
 from copycat_lite.experiments.worlds import make_world
 from copycat_lite.methods import METHODS
 from copycat_lite.presets import get_preset
@@ -30,27 +31,33 @@ from copycat_lite.presets import get_preset
 ACTION_DIM = 3  # Hopper's
 
 
-def synthetic_batch(settings, generator: torch.Generator) -> Batch:
+def synthetic_batch(settings, generator: torch.Generator, device: torch.device | str = "cpu") -> Batch:
     b, k, s = settings.batch_size, settings.history_frames, settings.image_size
-    return Batch(history=torch.rand(b, k, 3, s, s, generator=generator),
-                 action=torch.rand(b, ACTION_DIM, generator=generator) * 2 - 1,
-                 prev_action=torch.rand(b, ACTION_DIM, generator=generator) * 2 - 1,
-                 rows=torch.arange(b))
+    return Batch(history=torch.rand(b, k, 3, s, s, generator=generator).to(device),
+                 action=(torch.rand(b, ACTION_DIM, generator=generator) * 2 - 1).to(device),
+                 prev_action=(torch.rand(b, ACTION_DIM, generator=generator) * 2 - 1).to(device),
+                 rows=torch.arange(b, device=device))
 
 
-def time_method(name: str, world, steps: int, warmup: int) -> np.ndarray:
-    settings = world.settings
+def time_method(name: str, world, steps: int, warmup: int, precision: str = "fp32") -> np.ndarray:
+    """Milliseconds of each timed training step of ``name`` at ``world``'s sizes, on its device."""
+    settings, device = world.settings, world.device
     generator = torch.Generator().manual_seed(0)
     method = world.build_method(name, ACTION_DIM)
     if name == "Keyframe":  # its loss looks up per-row weights: give every row weight 1
-        method.row_weights = torch.ones(settings.batch_size)
+        method.row_weights = torch.ones(settings.batch_size, device=device)
     optimizer = method.configure_optimizer(settings.learning_rate, settings.weight_decay)
     method.train()
     times = []
     for i in range(warmup + steps):
-        batch = synthetic_batch(settings, generator)
+        batch = synthetic_batch(settings, generator, device)
+        if device.type == "cuda":
+            torch.cuda.synchronize()
         start = time.perf_counter()
-        method.train_step(batch, optimizer)
+        with autocast(precision, device):
+            method.train_step(batch, optimizer)
+        if device.type == "cuda":
+            torch.cuda.synchronize()
         if i >= warmup:
             times.append(time.perf_counter() - start)
     return 1000.0 * np.asarray(times)

@@ -5,6 +5,7 @@
     python -m copycat_lite sweep --worlds toy --preset lite                  # every method x seed, one record each
     python -m copycat_lite sweep --worlds Hopper-v5 Walker2d-v5 --methods OURS --seeds 0 1
     python -m copycat_lite sweep --worlds Hopper-v5 --set iterations=12000   # a variant, recorded beside the grid
+    python -m copycat_lite sweep --worlds Hopper-v5 --preset paper --executor ray --address auto   # a Ray cluster
     python -m copycat_lite table --preset lite                               # the toy table and Table 3
     python -m copycat_lite variants --world Hopper-v5                        # what tuning measured
     python -m copycat_lite collect Hopper-v5                                 # demonstrations into the cache
@@ -68,6 +69,13 @@ def build_parser() -> argparse.ArgumentParser:
                             "data/results/<preset>/<world>+KEY=VALUE/, never into the preset's grid")
     sweep.add_argument("--overwrite", action="store_true", help="replace existing records (and start those runs anew)")
     sweep.add_argument("--no-records", action="store_true", help="train and evaluate, write nothing")
+    sweep.add_argument("--device", default=None, help="auto (CUDA if present, else CPU), cpu, cuda or cuda:N "
+                                                      "(default: the preset's, auto)")
+    sweep.add_argument("--executor", choices=("local", "ray"), default="local",
+                       help="local: --workers processes on this machine; ray: one Ray task per run (one CPU, or one "
+                            "GPU where runs train on CUDA)")
+    sweep.add_argument("--address", default=None, help="with --executor ray: a running cluster (auto or HOST:PORT); "
+                                                       "default: a local Ray instance")
 
     table = sub.add_parser("table", help="print the recorded tables (mean ± std over seeds) beside the paper's")
     table.add_argument("--preset", default=None, help=PRESET_HELP)
@@ -132,7 +140,7 @@ def main(argv: list[str] | None = None) -> int:
         get_preset(getattr(args, "preset", None))  # an unknown preset: one line before anything starts
         return COMMANDS[args.cmd](args, parser)
     except (UnknownPresetError, UnknownWorldError, UnknownMethodError, MissingModelError, ExpertFileError,
-            DemonstrationFileError) as err:
+            DemonstrationFileError, ImportError) as err:
         parser.error(str(err))
     except ValueError as err:  # a bad grid or setting value, found by the runner
         parser.error(str(err))
@@ -141,17 +149,27 @@ def main(argv: list[str] | None = None) -> int:
 def _sweep(args, parser) -> int:
     import torch
 
-    from .experiments.executors import interrupt_on_sigterm
+    from .experiments.executors import LocalExecutor, RayExecutor, interrupt_on_sigterm
     from .experiments.runner import check_methods, sweep
     from .experiments.worlds import make_world, parse_overrides
     from .methods import METHODS
 
     torch.set_num_threads(1)
     methods = check_methods(args.methods or tuple(METHODS))
-    worlds = [make_world(name, args.preset, parse_overrides(name, args.overrides, args.preset)) for name in args.worlds]
+    worlds = [make_world(name, args.preset, parse_overrides(name, args.overrides, args.preset), device=args.device)
+              for name in args.worlds]
+    if args.executor == "ray":
+        if args.workers is not None:
+            parser.error("--workers is for the local executor; Ray runs as many runs at once as the cluster has CPUs")
+        on_cpu = all(w.settings.device == "cpu" for w in worlds)
+        executor = RayExecutor(args.address, gpus_per_run=0 if on_cpu else "auto")
+    else:
+        if args.address is not None:
+            parser.error("--address is for --executor ray")
+        executor = LocalExecutor(worlds[0].settings.workers if args.workers is None else args.workers)
     interrupt_on_sigterm()  # `kill <pid>` stops the workers too, each saving its checkpoint
     t0 = time.perf_counter()
-    runs = sweep(worlds, methods, args.seeds, workers=args.workers, write_records=not args.no_records,
+    runs = sweep(worlds, methods, args.seeds, executor=executor, write_records=not args.no_records,
                  overwrite=args.overwrite)
     for run in runs:
         m = run.metrics

@@ -30,6 +30,9 @@ class ToySettings:
     batch_size: int = 64
     learning_rate: float = 1e-3
     feature_dim: int = 128
+    backbone: str = "cnn"  # every stream's encoder (copycat_lite/methods/networks.py): the toy world keeps the small CNN
+    device: str = "auto"  # where runs train and evaluate: "auto" (CUDA if present, else CPU), "cpu", "cuda", "cuda:1"
+    precision: str = "auto"  # "fp32", "bf16" (autocast), or "auto" (bf16 on CUDA, fp32 on a CPU)
     weight_decay: float = 0.0
     eval_every: int = 200
     lr_patience: int = 2  # validations without improvement before the LR is multiplied by 0.1
@@ -79,7 +82,10 @@ class MujocoSettings:
     rollout_steps: int = 150  # length of the expert rollout strip/GIF in notebook 03
     # -- training and evaluating the image policies (notebook 04, `python -m copycat_lite sweep`) --
     history_frames: int = 2  # [o_t, o_{t-1}]: the paper's H = 1 for BCOH
-    feature_dim: int = 300  # each stream's CNN feature (the paper's appendix)
+    feature_dim: int = 300  # each stream's feature (the paper's appendix)
+    backbone: str = "cnn"  # every stream's encoder: "cnn" (small, for CPUs) or "resnet18" (the paper's; see networks.py)
+    device: str = "auto"  # where runs train and evaluate: "auto" (CUDA if present, else CPU), "cpu", "cuda", "cuda:1"
+    precision: str = "auto"  # "fp32", "bf16" (autocast), or "auto" (bf16 on CUDA, fp32 on a CPU)
     iterations: int = 3000
     batch_size: int = 64
     learning_rate: float = 1e-3  # Adam; the paper's table says 0.1, see copycat_lite/experiments/worlds.py
@@ -173,7 +179,8 @@ PRESETS: dict[str, Preset] = {
         # the main three tasks; Ant, Reacher and Humanoid join once their experts are trained
         # the paper's Table 9: 120k iterations, batch 128, Adam with weight decay 0.03, LR decay after 40k
         # stale iterations (here: 40 validations of 1000); Adam at 2e-4 (its CARLA value) instead of 0.1
-        mujoco=MujocoSettings(name="paper", image_size=128, expert_eval_episodes=20, iterations=120_000,
+        mujoco=MujocoSettings(name="paper", image_size=128, backbone="resnet18", expert_eval_episodes=20,
+                              iterations=120_000,
                               batch_size=128, learning_rate=2e-4, weight_decay=0.03, eval_every=1000,
                               lr_patience=40, early_stop_patience=80, eval_episodes=50, seeds=(0, 1, 2, 3, 4),
                               dagger_round_iterations=20_000),

@@ -20,6 +20,7 @@ from tqdm.auto import tqdm
 
 from .augment import Augmentation
 from .data import HistoryBatches
+from .devices import autocast
 from .methods.base import Method
 
 CHECKPOINT_VERSION = 1
@@ -87,6 +88,7 @@ def train(
     progress: bool = True,
     desc: str | None = None,
     select_on: str = "loss",
+    precision: str = "fp32",
 ) -> TrainResult:
     """Train ``method`` and leave it holding its best-validation weights.
 
@@ -98,7 +100,9 @@ def train(
     ``"loss"`` (the method's training objective) or any term its ``loss`` logs, such as
     ``"action_mse"`` (for OURS the objective adds the residual loss; for the others the
     two are the same). ``augment(history,
-    generator)`` transforms training histories (never validation ones).
+    generator)`` transforms training histories (never validation ones). ``precision``
+    ``"bf16"`` runs every training step and validation under bfloat16 autocast on the
+    batches' device (:mod:`copycat_lite.devices`); the weights stay fp32.
 
     ``checkpoint_path``: where the training state is kept. If a checkpoint is there,
     training continues from it (a finished one just restores the result); it must
@@ -117,6 +121,9 @@ def train(
                 "augment": augment is not None, "train_rows": len(train_batches), "val_rows": len(val_batches)}
     if select_on != "loss":  # named only when used: checkpoints saved before the option existed stay resumable
         settings["select_on"] = select_on
+    if precision != "fp32":  # the same
+        settings["precision"] = precision
+    device = train_batches.device
     best = (float("inf"), 0, copy.deepcopy(method.state_dict()))
     stale, finished, wall_before = 0, False, 0.0
     result = TrainResult(0, 0.0, float("inf"), 0)
@@ -158,12 +165,14 @@ def train(
             batch = train_batches.sample(batch_size, generator)
             if augment is not None:
                 batch = batch._replace(history=augment(batch.history, generator))
-            logs = method.train_step(batch, optimizer)
+            with autocast(precision, device):
+                logs = method.train_step(batch, optimizer)
             result.iterations = iteration
             if iteration % min(25, eval_every) == 0:  # a training-loss point at least every validation
                 result.train_log.append({"iteration": iteration, **logs})
             if iteration % eval_every == 0 or iteration == iterations:
-                val = validation_losses(method, val_batches)
+                with autocast(precision, device):
+                    val = validation_losses(method, val_batches)
                 if select_on not in val:
                     raise ValueError(f"select_on={select_on!r} is not a validation term of {method.name}; "
                                      f"its terms are {', '.join(val)}")

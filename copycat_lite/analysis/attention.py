@@ -54,17 +54,13 @@ from scipy import ndimage
 from torch import nn
 
 from ..methods.base import Method
-from ..methods.networks import ConvEncoder
 
 Score = str | int
 
 
-def rectified_last_conv(encoder: ConvEncoder) -> nn.Module:
-    """The module whose output is the last convolution's rectified feature maps (its ReLU, else the conv)."""
-    modules = list(encoder.conv)
-    index = modules.index(encoder.last_conv)
-    following = modules[index + 1] if index + 1 < len(modules) else None
-    return following if isinstance(following, nn.ReLU) else encoder.last_conv
+def rectified_last_conv(encoder: nn.Module) -> nn.Module:
+    """The layer Grad-CAM reads in an encoder: its last convolution's rectified output (``gradcam_layer``)."""
+    return encoder.gradcam_layer
 
 
 def gradcam_layers(method: Method) -> dict[str, nn.Module]:
@@ -133,6 +129,7 @@ def method_grad_cam(method: Method, history: torch.Tensor, score: Score = "norm"
         raise ValueError(f"{method.name} has Grad-CAM layers {list(layers)}, not {stream!r}")
     was_training = method.training
     method.eval()
+    history = history.to(next(method.parameters()).device)  # histories may come from the CPU, the model not
     try:
         return grad_cam(attribution_forward(method), layers[stream], history, score=score, **kwargs)
     finally:

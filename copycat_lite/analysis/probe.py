@@ -62,9 +62,9 @@ def frozen_outputs(model: Method, batches: HistoryBatches, batch_size: int = 512
     model.eval()
     features, residuals = [], []
     for batch in batches.iterate(batch_size):
-        features.append(model.features(batch.history).cpu().numpy())
+        features.append(model.features(batch.history).float().cpu().numpy())
         if hasattr(model, "streams"):
-            residuals.append(model.streams(batch.history)[1].cpu().numpy())
+            residuals.append(model.streams(batch.history)[1].float().cpu().numpy())
     return np.concatenate(features), (np.concatenate(residuals) if residuals else None)
 
 

@@ -8,6 +8,11 @@ exists is never handed to an executor, so any executor resumes a grid for free.
 
 * :class:`LocalExecutor` - this machine: in this process for one worker, else a pool of
   ``spawn`` processes, one torch thread each.
+* :class:`RayExecutor` - a Ray cluster (``ray start`` on a head and its workers), or a local
+  Ray instance: each run is one Ray task asking for one CPU, or one GPU where runs train on
+  CUDA. Every node needs this project installed (``pip install -r environment.txt``); a
+  run's checkpoint and trained weights stay in the cache of the node that ran it, and its
+  record comes back to the machine the sweep runs on.
 """
 
 from __future__ import annotations
@@ -17,6 +22,9 @@ import multiprocessing
 import os
 import signal
 from typing import Any, Callable, Iterable, Iterator, Protocol, Sequence
+
+# what a Ray worker must see as the sweep does (a local instance's workers get them; a cluster's nodes set their own)
+FORWARDED_ENV = ("COPYCAT_CACHE", "COPYCAT_PRESET", "MUJOCO_GL")
 
 
 class Executor(Protocol):
@@ -72,3 +80,56 @@ class LocalExecutor:
                 for process in processes:
                     process.join(timeout=60)
                 raise
+
+
+def _ray_task(fn: Callable[[Any], Any], job: Any) -> Any:
+    """A job as a Ray task: ``ray.cancel`` raises KeyboardInterrupt in it, and ``train()`` saves the checkpoint."""
+    return fn(job)
+
+
+class RayExecutor:
+    """Runs each job as a Ray task: one CPU each, or one GPU each when ``gpus_per_run`` is 1.
+
+    ``address``: ``None`` starts a local Ray instance (``num_cpus`` CPUs, default all of this
+    machine's); ``"auto"`` or ``"HOST:PORT"`` joins a running cluster. ``gpus_per_run="auto"``
+    asks for a GPU per run when the cluster has any (and runs then train on CUDA with the
+    presets' ``device="auto"``). Ctrl-C or SIGTERM cancels the runs in flight (each saves its
+    checkpoint) and the queued ones, and leaves a Ray instance it started shut down.
+    """
+
+    def __init__(self, address: str | None = None, num_cpus: int | None = None, gpus_per_run: float | str = "auto"):
+        try:
+            import ray  # noqa: F401
+        except ImportError:
+            raise ImportError("the Ray executor needs ray: pip install -r environment.txt (it pins ray)") from None
+        self.address, self.num_cpus, self.gpus_per_run = address, num_cpus, gpus_per_run
+
+    def map(self, fn: Callable[[Any], Any], jobs: Iterable[Any]) -> Iterator[Any]:
+        import ray
+
+        jobs = list(jobs)
+        if not jobs:
+            return
+        started_here = not ray.is_initialized()
+        if started_here:
+            env = {k: os.environ[k] for k in FORWARDED_ENV if k in os.environ}
+            options = {"runtime_env": {"env_vars": env}} if self.address is None and env else {}
+            ray.init(address=self.address, num_cpus=self.num_cpus if self.address is None else None,
+                     include_dashboard=False, log_to_driver=False, **options)
+        try:
+            gpus = self.gpus_per_run
+            if gpus == "auto":
+                gpus = 1 if ray.cluster_resources().get("GPU", 0) >= 1 else 0
+            task = ray.remote(num_cpus=1, num_gpus=gpus, max_retries=0)(_ray_task)
+            pending = [task.remote(fn, job) for job in jobs]
+            try:
+                while pending:
+                    done, pending = ray.wait(pending, num_returns=1)
+                    yield ray.get(done[0])
+            except BaseException:  # Ctrl-C, SIGTERM or a failed run: cancel what is left
+                for ref in pending:
+                    ray.cancel(ref)
+                raise
+        finally:
+            if started_here:
+                ray.shutdown()

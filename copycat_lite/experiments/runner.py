@@ -15,7 +15,9 @@ environment (:class:`~copycat_lite.experiments.worlds.World` says how). A sweep:
 * records a *variant* of the preset (``make_world(..., overrides=...)``) under its own
   world ``<world>+KEY=VALUE``, never in the preset's grid;
 * hands the runs to an executor (:mod:`copycat_lite.experiments.executors`): local
-  processes by default.
+  processes by default, or a Ray cluster. A run's trained weights (and its checkpoint while
+  it trains) stay on the disk of the machine that ran it; its record is written here, by
+  the sweep, as soon as the run comes back.
 
 **DAgger** (an oracle: it drives and asks the expert), the same in every world: round 0
 is BCOH on the demonstrations for ``iterations``; then ``dagger_rounds`` rounds spend
@@ -40,6 +42,7 @@ from tqdm.auto import tqdm
 
 from ..augment import shift_augmentation
 from ..data import Demonstrations, HistoryBatches, config_hash
+from ..devices import describe
 from ..evaluate import Evaluation
 from ..methods import METHODS, Method, train_dagger
 from ..paths import cache_dir
@@ -81,7 +84,7 @@ def _fit(world: World, method: Method, batches: HistoryBatches, val_batches: His
         learning_rate=s.learning_rate, weight_decay=s.weight_decay, generator=generator,
         eval_every=s.eval_every, lr_patience=s.lr_patience, early_stop_patience=s.early_stop_patience,
         augment=shift_augmentation(s.shift_pad), checkpoint_path=checkpoint, progress=progress, desc=desc,
-        select_on=s.select_on,
+        select_on=s.select_on, precision=world.precision,
     )
 
 
@@ -131,6 +134,10 @@ class Run:
     training: TrainResult
     evaluation: Evaluation
     metrics: dict
+    device: str = "cpu"  # where it trained, in words (resolved on the machine that ran it)
+    precision: str = "fp32"
+    started: str = ""  # when it started (ISO time) and how long it took, training and evaluation
+    wall_s: float = 0.0
     record: Path | None = None  # where its record was written, if it was
 
 
@@ -155,7 +162,8 @@ def run_one(world: World, name: str, seed: int, data: tuple[Demonstrations, Demo
     evaluation = world.evaluate(model.act, progress=progress, desc=f"evaluating {name} on {world.record_world}")
     metrics = {**world.evaluation_metrics(model, evaluation, data), "eval_s": round(time.perf_counter() - started, 2),
                **training_metrics(result), **extra}
-    return Run(world.record_world, name, seed, model, result, evaluation, metrics)
+    return Run(world.record_world, name, seed, model, result, evaluation, metrics, device=describe(world.device),
+               precision=world.precision)
 
 
 # -- where a run's state and weights live --------------------------------------------
@@ -219,7 +227,7 @@ def trained_model(world: World, name: str, seed: int, train_if_missing: bool = F
     they are returned with ``current=False``, for the caller to say so.
     """
     path = model_path(world.preset, world.record_world, name, seed)
-    saved = torch.load(path, weights_only=False) if path.exists() else None
+    saved = torch.load(path, weights_only=False, map_location=world.device) if path.exists() else None
     current = saved is not None and saved.get("key") == model_key(world, name, seed)
     if saved is not None and (current or not train_if_missing):
         model = world.build_method(name, action_dim=saved["action_dim"])
@@ -252,24 +260,38 @@ class Job:
 
 
 def run_job(job: Job) -> Run:
-    """One run (one torch thread): train, evaluate, write its record and keep its weights, drop its checkpoint."""
+    """One run (one torch thread), where the executor puts it: train, evaluate, keep its weights on this disk.
+
+    The run comes back with its model on the CPU; the sweep writes its record.
+    """
     torch.set_num_threads(1)
     world = job.world
     started, t0 = now_iso(), time.perf_counter()
     checkpoint = checkpoint_path(world.preset, world.record_world, job.method, job.seed) if job.write else None
     if checkpoint is not None and job.overwrite:  # a run asked for anew starts anew
-        for stale in checkpoint.parent.glob(f"{checkpoint.stem}*.ckpt"):
-            stale.unlink()
+        _drop_checkpoints(checkpoint)
     run = run_one(world, job.method, job.seed, checkpoint=checkpoint, progress=False)
+    run.started, run.wall_s = started, time.perf_counter() - t0
     if job.write:
         save_trained(world, run)
-        run.record = write_record(
-            world=world.record_world, method=job.method, preset=world.preset, seed=job.seed, metrics=run.metrics,
-            config=world.record_config(), command=job.command, started=started, wall_s=time.perf_counter() - t0,
-            root=job.results_root, overwrite=job.overwrite, commit=job.commit)
-        for stale in checkpoint.parent.glob(f"{checkpoint.stem}*.ckpt"):  # the record is safe: drop the state
-            stale.unlink()
+    run.model = run.model.cpu()
     return run
+
+
+def _drop_checkpoints(checkpoint: Path) -> None:
+    for stale in checkpoint.parent.glob(f"{checkpoint.stem}*.ckpt"):  # DAgger keeps one per round
+        stale.unlink()
+
+
+def keep_record(job: Job, run: Run) -> Path:
+    """Write a finished run's record (here, where the sweep runs) and drop its checkpoint if it is on this disk."""
+    world = job.world
+    path = write_record(
+        world=world.record_world, method=job.method, preset=world.preset, seed=job.seed, metrics=run.metrics,
+        config={**world.record_config(), "device": run.device, "precision": run.precision}, command=job.command,
+        started=run.started, wall_s=run.wall_s, root=job.results_root, overwrite=job.overwrite, commit=job.commit)
+    _drop_checkpoints(checkpoint_path(world.preset, world.record_world, job.method, job.seed))
+    return path
 
 
 def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seeds: Sequence[int] | None = None,
@@ -304,9 +326,13 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
     if skipped and progress:
         print(f"{skipped} runs already have records and are skipped (overwrite=True / --overwrite replaces them)")
     names = ", ".join(dict.fromkeys(w.record_world for w in worlds))
+    by_key = {(job.world.record_world, job.seed, job.method): job for job in jobs}
     runs: list[Run] = []
     with tqdm(total=len(jobs), desc=f"sweep {names} ({worlds[0].preset})", disable=not progress) as bar:
         for run in executor.map(run_job, jobs):
+            job = by_key[(run.world, run.seed, run.method)]
+            if job.write:  # as soon as the run is back, so an interrupted sweep loses only runs in flight
+                run.record = keep_record(job, run)
             runs.append(run)
             bar.update()
     order = {(job.world.record_world, job.seed, job.method): k for k, job in enumerate(jobs)}
@@ -314,5 +340,5 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
 
 
 __all__ = ["Run", "Job", "TrainedModel", "MissingModelError", "UnknownMethodError", "train_method", "run_one",
-           "run_job", "sweep", "trained_model", "save_trained", "checkpoint_path", "model_path", "model_key",
+           "run_job", "keep_record", "sweep", "trained_model", "save_trained", "checkpoint_path", "model_path", "model_key",
            "training_code_hash", "training_metrics", "check_methods", "check_seeds", "TIMING_KEYS"]

@@ -42,6 +42,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..data import Demonstrations, HistoryBatches
+from ..devices import resolve_device, resolve_precision
 from ..evaluate import Evaluation, rollout_policy
 from ..methods import METHODS, Method, make_method
 from ..presets import ALL_TASKS, MujocoSettings, ToySettings, get_preset, preset_name
@@ -66,7 +67,7 @@ class World:
 
     settings_key: ClassVar[str]  # the record config's key of the settings ("toy", "mujoco")
     # settings a variant may not change: they name the grid, size the machine, or only feed a notebook
-    fixed_settings: ClassVar[tuple[str, ...]] = ("name", "seeds", "workers")
+    fixed_settings: ClassVar[tuple[str, ...]] = ("name", "seeds", "workers", "device")
     # settings that change the demonstrations or their split: a variant of these is validated on other rows
     demonstration_settings: ClassVar[tuple[str, ...]] = ()
 
@@ -79,6 +80,16 @@ class World:
     @property
     def takeover_step(self) -> int:
         return 0
+
+    @property
+    def device(self):
+        """The torch device runs use on this machine (``settings.device`` resolved: ``auto`` -> CUDA if present)."""
+        return resolve_device(self.settings.device)
+
+    @property
+    def precision(self) -> str:
+        """``fp32`` or ``bf16`` on this machine (``settings.precision`` resolved for :attr:`device`)."""
+        return resolve_precision(self.settings.precision, self.device)
 
     def with_settings(self, **changes) -> "World":
         """The same world with some settings changed, for live experiments in a notebook.
@@ -95,7 +106,8 @@ class World:
 
     def batches(self, demos: Demonstrations) -> HistoryBatches:
         """Batches of the rows a learner trains (and is validated) on."""
-        return HistoryBatches(demos, self.settings.history_frames, first_timestep=self.takeover_step)
+        return HistoryBatches(demos, self.settings.history_frames, device=self.device,
+                              first_timestep=self.takeover_step)
 
     def prepare_data(self, progress: bool = True) -> None:
         """Collect (or find) everything a run needs, once, before any worker starts."""
@@ -113,14 +125,14 @@ class World:
         raise NotImplementedError
 
     def build_method(self, name: str, action_dim: int | None = None) -> Method:
-        """Method ``name`` at the preset's sizes, clipping its actions to the world's bounds."""
+        """Method ``name`` at the preset's sizes and backbone, on :attr:`device`, clipping to the world's bounds."""
         low, high = self.action_bounds()
         s = self.settings
         sizes = dict(history_frames=s.history_frames, action_dim=len(low) if action_dim is None else action_dim,
-                     image_size=s.image_size, feature_dim=s.feature_dim)
+                     image_size=s.image_size, feature_dim=s.feature_dim, backbone=s.backbone)
         if name == "DAgger":
             sizes.update(rounds=s.dagger_rounds, query_budget=s.dagger_queries)
-        return make_method(name, **sizes).set_action_bounds(low, high)
+        return make_method(name, **sizes).set_action_bounds(low, high).to(self.device)
 
     # -- evaluation ---------------------------------------------------------------
     record_info: ClassVar[tuple[str, ...]] = ()  # info entries an evaluation traces per step
@@ -146,8 +158,8 @@ class World:
                 "demo_seed": DEMO_SEED, "eval_seed": EVAL_SEED, "dagger_env_seed": DAGGER_ENV_SEED}
 
     def fingerprint(self) -> dict:
-        """What shapes a trained model besides the code (part of the model cache's key)."""
-        return {"world": self.name, "settings": asdict(self.settings)}
+        """What shapes a trained model besides the code (part of the model cache's key; the device is not)."""
+        return {"world": self.name, "settings": {k: v for k, v in asdict(self.settings).items() if k != "device"}}
 
     # -- variants -----------------------------------------------------------------
     @classmethod
@@ -318,11 +330,14 @@ def world_class(name: str) -> type[World]:
     raise UnknownWorldError(f"unknown world {name!r}; the worlds are: {', '.join(WORLD_NAMES)}")
 
 
-def make_world(name: str, preset: str | None = None, overrides: dict | None = None) -> World:
+def make_world(name: str, preset: str | None = None, overrides: dict | None = None,
+               device: str | None = None) -> World:
     """World ``name`` of ``preset`` (default ``$COPYCAT_PRESET``, else lite), optionally a variant of it.
 
     ``overrides`` (``{"iterations": 12000}``; see :func:`parse_overrides`) must change
     a setting the world lets a variant change; one :class:`ValueError` otherwise.
+    ``device`` (``auto``, ``cpu``, ``cuda``, ...) replaces the preset's; it is the machine's
+    choice, not a variant, so it never names a record folder.
     """
     cls = world_class(name)
     preset = preset_name(preset)
@@ -336,8 +351,10 @@ def make_world(name: str, preset: str | None = None, overrides: dict | None = No
     unchanged = [f"{k}={v}" for k, v in overrides.items() if getattr(base, k) == v]
     if unchanged:
         raise ValueError(f"{', '.join(unchanged)}: already the {preset} preset's value; a variant must change a setting")
-    return cls(name=name, preset=preset, settings=replace(base, **overrides),
-               overrides=tuple(sorted(overrides.items())))
+    settings = replace(base, **overrides, **({} if device is None else {"device": device}))
+    # a bad name is one clear error now; whether the device exists is checked where the run executes
+    resolve_precision(settings.precision, resolve_device(settings.device, available=False))
+    return cls(name=name, preset=preset, settings=settings, overrides=tuple(sorted(overrides.items())))
 
 
 def parse_overrides(world: str, pairs, preset: str | None = None) -> dict[str, Any]:

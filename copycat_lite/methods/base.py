@@ -82,10 +82,11 @@ class Method(nn.Module):
 
     @torch.no_grad()
     def act(self, history: torch.Tensor) -> np.ndarray:
-        """Actions for a batch of histories, clipped to the action bounds, as a numpy array."""
+        """Actions for a batch of histories, clipped to the action bounds, as a numpy array (on any device)."""
         was_training = self.training
         self.eval()
-        action = torch.clamp(self(history), min=self.action_low, max=self.action_high).cpu().numpy()
+        history = history.to(self.action_low.device)
+        action = torch.clamp(self(history), min=self.action_low, max=self.action_high).float().cpu().numpy()
         self.train(was_training)
         return action
 

@@ -12,7 +12,7 @@ import torch
 from torch import nn
 
 from .base import Method, mse
-from .networks import ConvEncoder, stack_frames
+from .networks import make_encoder, stack_frames
 
 
 class BehaviouralCloning(Method):
@@ -21,12 +21,12 @@ class BehaviouralCloning(Method):
     feature_name = "encoder output"
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
-                 frames_read: int, channels: int = 3):
+                 frames_read: int, channels: int = 3, backbone: str = "cnn"):
         super().__init__(history_frames, action_dim)
         if not 1 <= frames_read <= history_frames:
             raise ValueError(f"frames_read must be between 1 and history_frames={history_frames}")
         self.frames_read = frames_read
-        self.encoder = ConvEncoder(channels * frames_read, image_size, feature_dim)
+        self.encoder = make_encoder(backbone, channels * frames_read, image_size, feature_dim)
         self.head = nn.Linear(feature_dim, action_dim)
 
     def features(self, history: torch.Tensor) -> torch.Tensor:
@@ -46,8 +46,9 @@ class BCSO(BehaviouralCloning):
 
     name = "BCSO"
 
-    def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int):
-        super().__init__(history_frames, action_dim, image_size, feature_dim, frames_read=1)
+    def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
+                 backbone: str = "cnn"):
+        super().__init__(history_frames, action_dim, image_size, feature_dim, frames_read=1, backbone=backbone)
 
 
 class BCOH(BehaviouralCloning):
@@ -55,5 +56,7 @@ class BCOH(BehaviouralCloning):
 
     name = "BCOH"
 
-    def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int):
-        super().__init__(history_frames, action_dim, image_size, feature_dim, frames_read=history_frames)
+    def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
+                 backbone: str = "cnn"):
+        super().__init__(history_frames, action_dim, image_size, feature_dim, frames_read=history_frames,
+                         backbone=backbone)

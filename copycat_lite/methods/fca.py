@@ -56,7 +56,7 @@ import torch
 from torch import nn
 
 from .base import Method, mse
-from .networks import ConvEncoder, stack_frames
+from .networks import make_encoder, stack_frames
 
 
 class FightingCopycatAgents(Method):
@@ -64,10 +64,11 @@ class FightingCopycatAgents(Method):
     feature_name = "embedding e_t"
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
-                 adversary_weight: float = 1.0, adversary_hidden: int = 300, channels: int = 3):
+                 adversary_weight: float = 1.0, adversary_hidden: int = 300, channels: int = 3,
+                 backbone: str = "cnn"):
         super().__init__(history_frames, action_dim)
         self.adversary_weight = adversary_weight
-        self.encoder = ConvEncoder(channels * history_frames, image_size, feature_dim)
+        self.encoder = make_encoder(backbone, channels * history_frames, image_size, feature_dim)
         self.head = nn.Linear(feature_dim, action_dim)
         self.adversary = nn.Sequential(
             nn.Linear(feature_dim + action_dim, adversary_hidden), nn.LeakyReLU(0.2),

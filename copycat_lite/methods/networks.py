@@ -1,9 +1,27 @@
-"""The small convolutional encoder every image method shares."""
+"""The image encoders every method builds its streams from, chosen by the preset's ``backbone``.
+
+* ``"cnn"`` (:class:`ConvEncoder`, ``smoke`` and ``lite``): a small strided CNN. It departs
+  from the paper on purpose: the ``lite`` toy experiment trains 35 of these in minutes on a
+  2-core CPU, where a ResNet18 step costs about 10x more (measured: ``benchmarks/paper_scale.py``).
+* ``"resnet18"`` (:class:`ResNet18Encoder`, ``paper``): the paper's appendix, "ResNet18 as
+  the backbone ... to a 300-dimensional feature": the standard ResNet18 layout (He et al.
+  2016; torchvision's ``resnet18``: a 7x7 stride-2 stem and max-pool, four stages of two
+  basic blocks of 64, 128, 256 and 512 channels, global average pooling) with its first
+  convolution taking the stacked frames (3 x K channels) and its classifier replaced by a
+  linear layer to ``feature_dim`` and a ReLU. Where the paper is silent: trained from
+  scratch (no ImageNet weights: they expect 3 channels and another domain), batch norm
+  as in torchvision (train-mode statistics in training, running ones in ``eval``).
+  Written here because torchvision 0.28 does not import beside the CPU build of torch 2.13.
+
+Both centre their [0, 1] inputs and name the layer Grad-CAM reads (``gradcam_layer``).
+"""
 
 from __future__ import annotations
 
 import torch
 from torch import nn
+
+BACKBONES = ("cnn", "resnet18")
 
 
 class ConvEncoder(nn.Module):
@@ -28,16 +46,93 @@ class ConvEncoder(nn.Module):
 
     @property
     def last_conv(self) -> nn.Module:
-        """The last convolutional layer (where Grad-CAM looks)."""
+        """The last convolutional layer."""
         return [m for m in self.conv if isinstance(m, nn.Conv2d)][-1]
 
+    @property
+    def gradcam_layer(self) -> nn.Module:
+        """Where Grad-CAM looks: the last convolution's rectified output (the ReLU after it)."""
+        modules = list(self.conv)
+        following = modules[modules.index(self.last_conv) + 1]
+        return following if isinstance(following, nn.ReLU) else self.last_conv
+
     def forward(self, stacked: torch.Tensor) -> torch.Tensor:
-        if stacked.ndim != 4 or stacked.shape[1:] != (self.in_channels, self.image_size, self.image_size):
-            raise ValueError(
-                f"expected frames of shape (B, {self.in_channels}, {self.image_size}, {self.image_size}), "
-                f"got {tuple(stacked.shape)}"
-            )
+        check_frames(stacked, self.in_channels, self.image_size)
         return self.fc(self.conv(stacked - 0.5))
+
+
+def check_frames(stacked: torch.Tensor, in_channels: int, image_size: int) -> None:
+    if stacked.ndim != 4 or stacked.shape[1:] != (in_channels, image_size, image_size):
+        raise ValueError(f"expected frames of shape (B, {in_channels}, {image_size}, {image_size}), "
+                         f"got {tuple(stacked.shape)}")
+
+
+class BasicBlock(nn.Module):
+    """ResNet's basic block: two 3x3 convolutions with batch norm, and the identity (or a 1x1 projection)."""
+
+    def __init__(self, in_channels: int, channels: int, stride: int = 1):
+        super().__init__()
+        self.conv1 = nn.Conv2d(in_channels, channels, 3, stride=stride, padding=1, bias=False)
+        self.bn1 = nn.BatchNorm2d(channels)
+        self.conv2 = nn.Conv2d(channels, channels, 3, padding=1, bias=False)
+        self.bn2 = nn.BatchNorm2d(channels)
+        self.relu = nn.ReLU(inplace=True)
+        self.downsample = None
+        if stride != 1 or in_channels != channels:
+            self.downsample = nn.Sequential(nn.Conv2d(in_channels, channels, 1, stride=stride, bias=False),
+                                            nn.BatchNorm2d(channels))
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        identity = x if self.downsample is None else self.downsample(x)
+        out = self.relu(self.bn1(self.conv1(x)))
+        return self.relu(self.bn2(self.conv2(out)) + identity)
+
+
+class ResNet18Encoder(nn.Module):
+    """Frames stacked on channels -> ResNet18 -> a ``feature_dim`` vector (see the module's docstring)."""
+
+    STAGES = ((64, 1), (128, 2), (256, 2), (512, 2))  # (channels, stride of the first block), two blocks each
+
+    def __init__(self, in_channels: int, image_size: int, feature_dim: int):
+        super().__init__()
+        if image_size < 32:
+            raise ValueError(f"ResNet18 halves the frame five times: it needs frames of at least 32 px, got {image_size}")
+        self.stem = nn.Sequential(nn.Conv2d(in_channels, 64, 7, stride=2, padding=3, bias=False), nn.BatchNorm2d(64),
+                                  nn.ReLU(inplace=True), nn.MaxPool2d(3, stride=2, padding=1))
+        stages, channels = [], 64
+        for width, stride in self.STAGES:
+            stages.append(nn.Sequential(BasicBlock(channels, width, stride), BasicBlock(width, width)))
+            channels = width
+        self.layer1, self.layer2, self.layer3, self.layer4 = stages
+        self.pool = nn.AdaptiveAvgPool2d(1)
+        self.fc = nn.Sequential(nn.Flatten(), nn.Linear(512, feature_dim), nn.ReLU())
+        self.in_channels, self.image_size, self.feature_dim = in_channels, image_size, feature_dim
+        for module in self.modules():  # torchvision's initialisation
+            if isinstance(module, nn.Conv2d):
+                nn.init.kaiming_normal_(module.weight, mode="fan_out", nonlinearity="relu")
+            elif isinstance(module, nn.BatchNorm2d):
+                nn.init.ones_(module.weight)
+                nn.init.zeros_(module.bias)
+
+    @property
+    def gradcam_layer(self) -> nn.Module:
+        """Where Grad-CAM looks: the last stage's output (rectified by its last block's ReLU)."""
+        return self.layer4
+
+    def forward(self, stacked: torch.Tensor) -> torch.Tensor:
+        check_frames(stacked, self.in_channels, self.image_size)
+        x = self.stem(stacked - 0.5)
+        x = self.layer4(self.layer3(self.layer2(self.layer1(x))))
+        return self.fc(self.pool(x))
+
+
+def make_encoder(backbone: str, in_channels: int, image_size: int, feature_dim: int) -> nn.Module:
+    """The encoder of one stream: ``backbone`` is ``"cnn"`` or ``"resnet18"``."""
+    if backbone == "cnn":
+        return ConvEncoder(in_channels, image_size, feature_dim)
+    if backbone == "resnet18":
+        return ResNet18Encoder(in_channels, image_size, feature_dim)
+    raise ValueError(f"unknown backbone {backbone!r}; the backbones are: {', '.join(BACKBONES)}")
 
 
 def stack_frames(history: torch.Tensor) -> torch.Tensor:

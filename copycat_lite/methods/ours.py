@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from .base import Method, mse
-from .networks import ConvEncoder, stack_frames
+from .networks import make_encoder, stack_frames
 
 
 def residual_target(action: torch.Tensor, prev_action: torch.Tensor) -> torch.Tensor:
@@ -35,11 +35,12 @@ class ResidualActionPrediction(Method):
     name = "OURS"
     feature_name = "memory feature m_t"
 
-    def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int, channels: int = 3):
+    def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int, channels: int = 3,
+                 backbone: str = "cnn"):
         super().__init__(history_frames, action_dim)
-        self.memory_encoder = ConvEncoder(channels * history_frames, image_size, feature_dim)
+        self.memory_encoder = make_encoder(backbone, channels * history_frames, image_size, feature_dim)
         self.residual_head = nn.Linear(feature_dim, action_dim)
-        self.policy_encoder = ConvEncoder(channels, image_size, feature_dim)
+        self.policy_encoder = make_encoder(backbone, channels, image_size, feature_dim)
         self.policy_head = nn.Linear(2 * feature_dim, action_dim)
 
     def memory_feature(self, history: torch.Tensor) -> torch.Tensor:

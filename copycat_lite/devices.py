@@ -1,0 +1,69 @@
+"""Where runs execute and in what precision: the presets' ``device`` and ``precision`` settings, resolved.
+
+* ``device``: ``"auto"`` is CUDA when a GPU is visible, else the CPU; ``"cpu"``, ``"cuda"`` or
+  ``"cuda:N"`` name one. Asking for CUDA on a machine without it is one clear error.
+* ``precision``: ``"fp32"``, ``"bf16"`` (bfloat16 autocast around the forward and backward
+  passes, weights and optimiser state stay fp32), or ``"auto"``: bf16 on CUDA, fp32 on a CPU
+  (bf16 on CPUs with AMX/AVX512-BF16 is a measured option, not yet the default).
+
+Records name the device and precision a run resolved to, on the machine that ran it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+
+import torch
+
+PRECISIONS = ("auto", "fp32", "bf16")
+
+
+class DeviceError(ValueError):
+    """A device or precision that this machine cannot give."""
+
+
+def resolve_device(name: str = "auto", available: bool = True) -> torch.device:
+    """``"auto"`` -> ``cuda`` if available else ``cpu``; an explicit name is checked.
+
+    ``available=False`` checks the name only (a cluster's head may lack the workers' GPUs).
+    """
+    name = str(name).strip().lower()
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    try:
+        device = torch.device(name)
+    except (RuntimeError, ValueError):
+        raise DeviceError(f"unknown device {name!r}; use auto, cpu, cuda or cuda:N") from None
+    if device.type not in ("cpu", "cuda"):
+        raise DeviceError(f"device {name!r} is not supported; use auto, cpu, cuda or cuda:N")
+    if device.type == "cuda" and available:
+        if not torch.cuda.is_available():
+            raise DeviceError(f"device {name!r} asked for, but this machine has no CUDA GPU; use device=auto or cpu")
+        if device.index is not None and device.index >= torch.cuda.device_count():
+            raise DeviceError(f"device {name!r} asked for, but this machine has {torch.cuda.device_count()} GPU(s)")
+    return device
+
+
+def resolve_precision(precision: str, device: torch.device) -> str:
+    """``"auto"`` -> ``"bf16"`` on CUDA, ``"fp32"`` on a CPU; ``"fp32"`` and ``"bf16"`` as they are."""
+    if precision not in PRECISIONS:
+        raise DeviceError(f"unknown precision {precision!r}; use one of {', '.join(PRECISIONS)}")
+    if precision == "auto":
+        return "bf16" if device.type == "cuda" else "fp32"
+    return precision
+
+
+def autocast(precision: str, device: torch.device | str):
+    """A context that runs the enclosed forward (and backward) passes in ``precision`` on ``device``."""
+    device = torch.device(device)
+    if precision == "bf16":
+        return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
+def describe(device: torch.device) -> str:
+    """The device in words, for records: ``cpu`` or ``cuda:0 (NVIDIA H100 80GB HBM3)``."""
+    if device.type == "cuda":
+        index = device.index if device.index is not None else torch.cuda.current_device()
+        return f"cuda:{index} ({torch.cuda.get_device_name(index)})"
+    return "cpu"
