@@ -85,3 +85,16 @@ def test_generic_evaluation_names_no_toy_concept():
     code = ast.unparse([node for node in tree.body if not (isinstance(node, ast.Expr)
                                                            and isinstance(node.value, ast.Constant))])
     assert "collision" not in code and "'speed'" not in code and "success" not in code
+
+
+def test_the_headless_default_is_set_before_anything_imports_mujoco():
+    """The package's first import sets MUJOCO_GL=egl, whatever imports MuJoCo next (gymnasium here)."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    code = ("from copycat_lite.experiments.worlds import make_world; "
+            "world = make_world('Hopper-v5', 'smoke'); world.build_method('BCSO'); env = world.make_env(); "
+            "import os; assert os.environ['MUJOCO_GL'] == 'egl'; print(env.reset(seed=0)[0].shape)")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert run.returncode == 0, run.stderr[-2000:]
+    assert "(32, 32, 3)" in run.stdout

@@ -6,12 +6,9 @@
 
 Registration uses entry-point strings, so importing this package (or the toy world)
 does not import MuJoCo: ``MujocoImageEnv`` and friends load on first use. MuJoCo reads
-``MUJOCO_GL`` when it is first imported; the default ``egl`` is set here, before that.
+``MUJOCO_GL`` when it is first imported; the package sets the default ``egl`` on import
+(``copycat_lite/__init__.py``), before any of its modules can import MuJoCo.
 """
-
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")
 
 import gymnasium as gym  # noqa: E402
 
