@@ -137,3 +137,48 @@ def test_the_smoke_grid_through_ray_gives_the_local_executors_records(tmp_path, 
     # records are the source of truth: a second Ray sweep finds everything recorded and runs nothing
     assert sweep(worlds, methods, executor=RayExecutor(num_cpus=2), results_root=tmp_path / "ray",
                  progress=False) == []
+
+
+RAY_SWEEP = """
+import sys
+from dataclasses import replace
+from copycat_lite import presets
+from copycat_lite.experiments.executors import RayExecutor, interrupt_on_sigterm
+from copycat_lite.experiments.runner import sweep
+from copycat_lite.experiments.worlds import make_world
+smoke = presets.PRESETS["smoke"]
+presets.PRESETS["smoke"] = replace(smoke, mujoco=replace(smoke.mujoco, iterations=100000, eval_every=5,
+                                                         early_stop_patience=10**6))
+interrupt_on_sigterm()
+sweep([make_world("Hopper-v5", "smoke")], ("BCSO", "BCOH", "HD"), seeds=[0], executor=RayExecutor(num_cpus=2),
+      results_root=sys.argv[1], progress=False)
+"""
+
+
+def test_a_stopped_ray_sweep_cancels_its_runs_and_they_keep_their_checkpoints(tmp_path, monkeypatch):
+    pytest.importorskip("ray")
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from copycat_lite.data.collect import mujoco_demonstrations
+    from copycat_lite.experiments.runner import checkpoint_path
+
+    monkeypatch.setenv("COPYCAT_CACHE", str(tmp_path / "cache"))
+    mujoco_demonstrations("Hopper-v5", get_preset("smoke").mujoco, progress=False, verbose=False)
+    driver = subprocess.Popen([sys.executable, "-c", RAY_SWEEP, str(tmp_path / "r")], env=os.environ.copy())
+    paths = {m: checkpoint_path("smoke", "Hopper-v5", m, 0) for m in ("BCSO", "BCOH", "HD")}
+    deadline = time.time() + 180
+    while sum(p.exists() for p in paths.values()) < 2 and time.time() < deadline:
+        time.sleep(0.5)
+    assert sum(p.exists() for p in paths.values()) == 2, "two runs should be training (two CPUs), one queued"
+    driver.send_signal(signal.SIGTERM)
+    assert driver.wait(timeout=120) != 0
+    assert not list((tmp_path / "r").rglob("*.json"))  # nothing finished, nothing recorded
+    started = [p for p in paths.values() if p.exists()]
+    assert len(started) == 2  # the queued run never started
+    for path in started:
+        saved = torch.load(path, weights_only=False)
+        assert saved["result"]["iterations"] > 0 and not saved["finished"]

@@ -128,7 +128,9 @@ class RayExecutor:
                     yield ray.get(done[0])
             except BaseException:  # Ctrl-C, SIGTERM or a failed run: cancel what is left
                 for ref in pending:
-                    ray.cancel(ref)
+                    ray.cancel(ref)  # a running task gets KeyboardInterrupt: train() saves its checkpoint
+                if pending:  # let them save before the instance goes
+                    ray.wait(pending, num_returns=len(pending), timeout=60)
                 raise
         finally:
             if started_here:
