@@ -3,11 +3,12 @@
 Each method takes ``--warmup`` untimed steps, then ``--steps`` timed ones, on batches
 drawn from synthetic frames of the preset's size (the network and optimiser cost; the
 sweep's records also include reading batches from the demonstrations). One torch
-thread, as in the sweep. Prints the median and the interquartile range per method and
-the ratio to BCSO. Usage::
+thread, as in the sweep. Prints, per precision (fp32, and bf16 autocast with
+channels-last weights, side by side in one run), the median and the interquartile
+range per method, the ratio to BCSO, and the fp32/bf16 speed-up. Usage::
 
     python benchmarks/train_speed.py                      # lite sizes (64 px, batch 64)
-    python benchmarks/train_speed.py --preset paper --steps 20
+    python benchmarks/train_speed.py --preset paper --steps 20 --precision fp32
 
 Run it on an otherwise idle machine: on a shared or virtual CPU the figures move with
 the load (the lite Hopper records show 60-146 ms for the same method).
@@ -23,7 +24,7 @@ import numpy as np
 import torch
 
 from copycat_lite.data import Batch
-from copycat_lite.devices import autocast
+from copycat_lite.devices import autocast, cpu_has_bf16, prepare_model
 from copycat_lite.experiments.worlds import make_world
 from copycat_lite.methods import METHODS
 from copycat_lite.presets import get_preset
@@ -43,7 +44,7 @@ def time_method(name: str, world, steps: int, warmup: int, precision: str = "fp3
     """Milliseconds of each timed training step of ``name`` at ``world``'s sizes, on its device."""
     settings, device = world.settings, world.device
     generator = torch.Generator().manual_seed(0)
-    method = world.build_method(name, ACTION_DIM)
+    method = prepare_model(world.build_method(name, ACTION_DIM), precision)
     if name == "Keyframe":  # its loss looks up per-row weights: give every row weight 1
         method.row_weights = torch.ones(settings.batch_size, device=device)
     optimizer = method.configure_optimizer(settings.learning_rate, settings.weight_decay)
@@ -69,20 +70,30 @@ def main() -> None:
     parser.add_argument("--steps", type=int, default=50)
     parser.add_argument("--warmup", type=int, default=5)
     parser.add_argument("--methods", nargs="+", default=list(METHODS))
+    parser.add_argument("--precision", nargs="+", default=["fp32", "bf16"], choices=["fp32", "bf16"])
+    parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as in the sweep)")
     args = parser.parse_args()
-    torch.set_num_threads(1)
+    torch.set_num_threads(args.threads)
     settings = get_preset(args.preset).mujoco
-    world = make_world("Hopper-v5", args.preset)
+    world = make_world("Hopper-v5", args.preset, device="cpu")
     print(f"{args.preset}: {settings.image_size} px, history {settings.history_frames}, batch {settings.batch_size}, "
-          f"feature {settings.feature_dim}; torch {torch.__version__}, 1 thread, {platform.processor() or platform.machine()}")
-    medians = {}
-    print(f"{'method':9s} {'median ms':>10s} {'IQR':>14s} {'x BCSO':>7s}")
+          f"feature {settings.feature_dim}, {settings.backbone}; torch {torch.__version__}, {args.threads} thread(s), "
+          f"{platform.processor() or platform.machine()}, native bf16: {cpu_has_bf16()}")
+    medians: dict[tuple[str, str], float] = {}
+    head = f"{'method':9s}" + "".join(f" {p + ' median ms':>17s} {'IQR':>14s} {'x BCSO':>7s}" for p in args.precision)
+    print(head + ("  fp32/bf16" if len(args.precision) == 2 else ""))
     for name in args.methods:
-        ms = time_method(name, world, args.steps, args.warmup)
-        medians[name] = float(np.median(ms))
-        q1, q3 = np.percentile(ms, [25, 75])
-        ratio = medians[name] / medians["BCSO"] if "BCSO" in medians else float("nan")
-        print(f"{name:9s} {medians[name]:10.1f} {q1:6.1f} - {q3:5.1f} {ratio:7.2f}", flush=True)
+        row = f"{name:9s}"
+        for precision in args.precision:  # interleaved per method: both precisions see the same machine load
+            ms = time_method(name, world, args.steps, args.warmup, precision)
+            medians[(name, precision)] = float(np.median(ms))
+            q1, q3 = np.percentile(ms, [25, 75])
+            base = medians.get(("BCSO", precision))
+            ratio = medians[(name, precision)] / base if base else float("nan")
+            row += f" {medians[(name, precision)]:17.1f} {q1:6.1f} - {q3:5.1f} {ratio:7.2f}"
+        if len(args.precision) == 2:
+            row += f"  {medians[(name, 'fp32')] / medians[(name, 'bf16')]:9.2f}"
+        print(row, flush=True)
 
 
 if __name__ == "__main__":

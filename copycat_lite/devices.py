@@ -3,8 +3,10 @@
 * ``device``: ``"auto"`` is CUDA when a GPU is visible, else the CPU; ``"cpu"``, ``"cuda"`` or
   ``"cuda:N"`` name one. Asking for CUDA on a machine without it is one clear error.
 * ``precision``: ``"fp32"``, ``"bf16"`` (bfloat16 autocast around the forward and backward
-  passes, weights and optimiser state stay fp32), or ``"auto"``: bf16 on CUDA, fp32 on a CPU
-  (bf16 on CPUs with AMX/AVX512-BF16 is a measured option, not yet the default).
+  passes, the convolutions' weights in channels-last memory format; weights and optimiser
+  state stay fp32), or ``"auto"``: bf16 on CUDA, fp32 on a CPU. bf16 on a CPU with native
+  bf16 arithmetic (AMX-BF16 or AVX512-BF16, :func:`cpu_has_bf16`) is a measured option
+  (``--set precision=bf16``), not yet the default: the lite grid's records are fp32.
 
 Records name the device and precision a run resolved to, on the machine that ran it.
 """
@@ -51,6 +53,21 @@ def resolve_precision(precision: str, device: torch.device) -> str:
     if precision == "auto":
         return "bf16" if device.type == "cuda" else "fp32"
     return precision
+
+
+def cpu_has_bf16() -> bool:
+    """Whether this CPU does bf16 arithmetic natively (AMX-BF16 or AVX512-BF16, from ``/proc/cpuinfo``)."""
+    try:
+        with open("/proc/cpuinfo") as handle:
+            flags = handle.read()
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
+def prepare_model(model: torch.nn.Module, precision: str) -> torch.nn.Module:
+    """The model as ``precision`` trains it fastest: channels-last convolution weights for bf16."""
+    return model.to(memory_format=torch.channels_last) if precision == "bf16" else model
 
 
 def autocast(precision: str, device: torch.device | str):

@@ -182,3 +182,20 @@ def test_a_stopped_ray_sweep_cancels_its_runs_and_they_keep_their_checkpoints(tm
     for path in started:
         saved = torch.load(path, weights_only=False)
         assert saved["result"]["iterations"] > 0 and not saved["finished"]
+
+
+def test_bf16_runs_are_deterministic_on_one_machine_and_train_channels_last(tmp_path, monkeypatch):
+    from copycat_lite.experiments.runner import run_one
+
+    monkeypatch.setenv("COPYCAT_CACHE", str(tmp_path / "cache"))
+    settings = dataclasses.replace(get_preset("smoke").toy, iterations=20, eval_every=10, eval_episodes=2,
+                                   precision="bf16")
+    world = ToyWorld(name="toy", preset="smoke", settings=settings)
+    assert world.precision == "bf16"
+    model = world.build_method("BCOH")
+    assert model.encoder.conv[0].weight.is_contiguous(memory_format=torch.channels_last)
+    data = world.demonstrations(progress=False, verbose=False)
+    first, second = (run_one(world, "OURS", 0, data, progress=False) for _ in range(2))
+    assert first.precision == "bf16"
+    assert {k: v for k, v in first.metrics.items() if k not in TIMING_KEYS} == {
+        k: v for k, v in second.metrics.items() if k not in TIMING_KEYS}

@@ -42,7 +42,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..data import Demonstrations, HistoryBatches
-from ..devices import resolve_device, resolve_precision
+from ..devices import prepare_model, resolve_device, resolve_precision
 from ..evaluate import Evaluation, rollout_policy
 from ..methods import METHODS, Method, make_method
 from ..presets import ALL_TASKS, MujocoSettings, ToySettings, get_preset, preset_name
@@ -132,7 +132,8 @@ class World:
                      image_size=s.image_size, feature_dim=s.feature_dim, backbone=s.backbone)
         if name == "DAgger":
             sizes.update(rounds=s.dagger_rounds, query_budget=s.dagger_queries)
-        return make_method(name, **sizes).set_action_bounds(low, high).to(self.device)
+        model = make_method(name, **sizes).set_action_bounds(low, high).to(self.device)
+        return prepare_model(model, self.precision)
 
     # -- evaluation ---------------------------------------------------------------
     record_info: ClassVar[tuple[str, ...]] = ()  # info entries an evaluation traces per step
