@@ -102,12 +102,14 @@ def write_record(
     root: Path | None = None,
     overwrite: bool = False,
     commit: str | None = None,
+    machine: Mapping[str, Any] | None = None,
 ) -> Path:
     """Write one run's record and return its path.
 
     ``commit`` is the code's commit as read when the run *started* (a sweep reads
     it once, before its first run); without it the checkout's commit now is used,
-    which names the wrong code if commits land while a long run trains.
+    which names the wrong code if commits land while a long run trains. ``machine``
+    describes the machine that ran it (default: this one; a cluster's worker says its own).
 
     An existing record is never replaced unless ``overwrite=True``: a sweep that
     finds a record skips the run, so nothing already saved is lost by accident.
@@ -131,7 +133,7 @@ def write_record(
             "package_version": __version__,
             "started": started,
             "wall_s": round(float(wall_s), 3),
-            "machine": machine_description(),
+            "machine": dict(machine) if machine is not None else machine_description(),
         },
     }
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -129,7 +129,8 @@ def train(
     result = TrainResult(0, 0.0, float("inf"), 0)
     checkpoint_path = Path(checkpoint_path) if checkpoint_path is not None else None
     if checkpoint_path is not None and checkpoint_path.exists():
-        state = torch.load(checkpoint_path, weights_only=False)
+        # on the CPU: random-generator states must be, and load_state_dict puts weights where the model is
+        state = torch.load(checkpoint_path, weights_only=False, map_location="cpu")
         if state.get("version") != CHECKPOINT_VERSION or state.get("settings") != settings:
             raise CheckpointError(
                 f"{checkpoint_path} was saved by another run ({state.get('settings')}), not this one ({settings}). "
@@ -141,6 +142,8 @@ def train(
         best, stale, finished = (state["best_loss"], state["best_iteration"], state["best_model"]), state["stale"], state["finished"]
         generator.set_state(state["generator"])
         torch.set_rng_state(state["torch_rng"])
+        if state.get("cuda_rng") is not None and torch.cuda.is_available():  # HD draws its masks on the device
+            torch.cuda.set_rng_state_all(state["cuda_rng"])
         result = TrainResult(**state["result"])
         wall_before = result.wall_s
 
@@ -152,6 +155,7 @@ def train(
                 "optimizer": optimizer.state_dict(), "scheduler": scheduler.state_dict(),
                 "best_loss": best[0], "best_iteration": best[1], "best_model": best[2], "stale": stale,
                 "finished": done, "generator": generator.get_state(), "torch_rng": torch.get_rng_state(),
+                "cuda_rng": torch.cuda.get_rng_state_all() if torch.cuda.is_available() else None,
                 "result": asdict(result),
             })
 

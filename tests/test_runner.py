@@ -82,3 +82,34 @@ def test_bad_grids_and_settings_are_refused_with_one_clear_error(results):
     with pytest.raises(ValueError, match="already the smoke preset's value"):
         make_world("toy", "smoke", {"iterations": get_preset("smoke").toy.iterations})
     assert make_world("toy", "smoke", parse_overrides("toy", ["iterations=99"])).record_world == "toy+iterations=99"
+
+
+def test_dropping_a_runs_checkpoints_never_touches_another_seeds(tmp_path, monkeypatch):
+    from copycat_lite.experiments.runner import _drop_checkpoints
+
+    monkeypatch.setenv("COPYCAT_CACHE", str(tmp_path / "cache"))
+    folder = checkpoint_path("smoke", "toy", "DAgger", 1).parent
+    folder.mkdir(parents=True)
+    names = ["seed1.ckpt", "seed1-round0.ckpt", "seed1-round2.ckpt", "seed10.ckpt", "seed12-round0.ckpt"]
+    for name in names:
+        (folder / name).write_text("x")
+    _drop_checkpoints(checkpoint_path("smoke", "toy", "DAgger", 1))
+    assert sorted(p.name for p in folder.iterdir()) == ["seed10.ckpt", "seed12-round0.ckpt"]
+
+
+def test_the_device_is_the_machines_choice_never_a_variant_and_seeds_and_worlds_are_checked(results):
+    import numpy as np
+
+    with pytest.raises(ValueError, match="KEY one of"):
+        parse_overrides("Hopper-v5", ["device=cpu"])
+    with pytest.raises(ValueError, match="KEY one of"):
+        parse_overrides("toy", ["device=cpu"])
+    assert make_world("toy", "smoke", device="cpu").record_world == "toy"
+    variant = make_world("Hopper-v5", "smoke", {"demo_seed": 7})
+    assert variant.record_config()["demo_seed"] == 7 == variant.record_config()["mujoco"]["demo_seed"]
+    assert "--set demo_seed=7" in variant.sweep_command()
+    from copycat_lite.experiments.runner import check_seeds
+
+    assert check_seeds([np.int64(3), 4]) == (3, 4)
+    with pytest.raises(ValueError, match="appears twice"):
+        sweep([WORLD, WORLD], ("BCSO",), progress=False)

@@ -163,7 +163,7 @@ def layer_output_size(method: Method, stream: str, history: torch.Tensor) -> tup
     handle = layer.register_forward_hook(keep_shape)
     try:
         with torch.no_grad():
-            attribution_forward(method)(history[:1])
+            attribution_forward(method)(history[:1].to(next(method.parameters()).device))
     finally:
         handle.remove()
     return tuple(seen["shape"][-2:])

@@ -60,11 +60,13 @@ def frozen_outputs(model: Method, batches: HistoryBatches, batch_size: int = 512
     The model is put in eval mode and left there.
     """
     model.eval()
+    device = next(model.parameters()).device  # batches may live on another device than the model
     features, residuals = [], []
     for batch in batches.iterate(batch_size):
-        features.append(model.features(batch.history).float().cpu().numpy())
+        history = batch.history.to(device)
+        features.append(model.features(history).float().cpu().numpy())
         if hasattr(model, "streams"):
-            residuals.append(model.streams(batch.history)[1].float().cpu().numpy())
+            residuals.append(model.streams(history)[1].float().cpu().numpy())
     return np.concatenate(features), (np.concatenate(residuals) if residuals else None)
 
 

@@ -50,6 +50,7 @@ from ..analysis.intervention import (
 from ..analysis.pedestrians import PedestrianFrames, evenly, pedestrian_attribution, pedestrian_frames
 from ..analysis.probe import PROBE_HIDDEN, PROBE_MAX_ITER, probe_model
 from ..data import HistoryBatches
+from ..devices import describe
 from ..methods import METHODS, Method
 from ..paths import REPO_ROOT
 from ..records import git_commit, now_iso, read_record, record_path, write_record
@@ -114,8 +115,9 @@ def toy_analysis(world: ToyWorld, trained: TrainedModel, data, frames: Pedestria
 def mujoco_analysis(model: Method, data, settings, seed: int, threshold: float | None = None) -> dict:
     """Table 4's rows for one MuJoCo-Image model: the continuous intervention metric and the probes."""
     train_demos, val_demos = data
-    train_b = HistoryBatches(train_demos, settings.history_frames)
-    val_b = HistoryBatches(val_demos, settings.history_frames)
+    device = next(model.parameters()).device
+    train_b = HistoryBatches(train_demos, settings.history_frames, device=device)
+    val_b = HistoryBatches(val_demos, settings.history_frames, device=device)
     threshold = expert_residual_scale(train_demos) if threshold is None else threshold
     intervention = continuous_intervention_change(model, val_b, threshold)
     return {
@@ -178,7 +180,7 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
         print(f"{len(methods) * len(seeds) - len(todo)} analyses already have records and are skipped")
     missing = [] if toy else [(m, s) for m, s in todo
                               if not model_path(world.preset, world.record_world, m, s).exists()]
-    hint = f"They come from the sweep: python -m copycat_lite sweep --preset {world.preset} --worlds {world.name}"
+    hint = f"They come from the sweep: {world.sweep_command()}"
     if todo and len(missing) == len(todo):
         raise MissingModelError(f"no trained weights for {world.record_world} ({world.preset}) in the cache. {hint}")
     if missing:
@@ -198,7 +200,7 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
             differs = compare_with_record(trained.metrics, record)
             metrics.update(reproduces_training_record=not differs, differs_from_training_record=differs,
                            mean_return=trained.metrics["mean_return"], success_rate=trained.metrics["success_rate"])
-            config = {"toy": asdict(world.settings),
+            config = {"toy": asdict(world.settings), "device": describe(world.device), "precision": world.precision,
                       "attention": {"score": "brake", "frames": "validation, pedestrian blocking",
                                     "max_frames": MAX_ATTENTION_FRAMES},
                       "model": {"from_cache": trained.cached, **_provenance_of(record, world, name, seed)}}
@@ -206,7 +208,8 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
             metrics = mujoco_analysis(trained.model, data, world.settings, seed, threshold)
             if record is not None:
                 metrics["mean_return"] = record["metrics"]["mean_return"]
-            config = {"mujoco": asdict(world.settings), "task": world.name,
+            config = {"mujoco": asdict(world.settings), "task": world.name, "device": describe(world.device),
+                      "precision": world.precision,
                       "intervention": {"threshold": "median ||a_t - a_(t-1)|| of the expert, training split",
                                        "value": threshold},
                       "model": {"weights": model_path(world.preset, world.record_world, name, seed).name,

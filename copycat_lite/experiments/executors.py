@@ -114,7 +114,8 @@ class RayExecutor:
         if started_here:
             env = {k: os.environ[k] for k in FORWARDED_ENV if k in os.environ}
             options = {"runtime_env": {"env_vars": env}} if self.address is None and env else {}
-            ray.init(address=self.address, num_cpus=self.num_cpus if self.address is None else None,
+            # "local": a new instance here, never a cluster that RAY_ADDRESS or `ray start` left around
+            ray.init(address=self.address or "local", num_cpus=self.num_cpus if self.address is None else None,
                      include_dashboard=False, log_to_driver=False, **options)
         try:
             gpus = self.gpus_per_run

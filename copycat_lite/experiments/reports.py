@@ -18,7 +18,7 @@ from ..paper import paper_table
 from ..paths import RESULTS_DIR
 from ..presets import get_preset, preset_name
 from ..records import load_records, markdown_table, summarise, summary_table
-from .worlds import TOY, MujocoWorld, method_order
+from .worlds import TOY, MujocoWorld, method_order, world_class
 
 MUJOCO_METHODS = tuple(METHODS)  # all seven: BCSO, BCOH, OURS, HD, FCA, Keyframe, DAgger
 PAPER_TASK_NAMES = {"Hopper-v5": "Hopper", "Walker2d-v5": "Walker2D", "HalfCheetah-v5": "HalfCheetah"}
@@ -112,7 +112,9 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
     """
     name = preset_name(preset)
     base = (RESULTS_DIR if root is None else Path(root)) / name
-    worlds = [task] + sorted(p.name for p in base.glob(glob.escape(task) + "+*") if p.is_dir())
+    worlds = [task] + sorted(p.name for p in base.glob(glob.escape(task) + "+*")
+                             if p.is_dir() and not p.name.endswith("-analysis"))
+    demonstration_settings = world_class(task).demonstration_settings
     records = {world: load_records(name, world, root=root) for world in worlds}
     by_world = {world: {(r["method"], r["seed"]): r["metrics"] for r in recs} for world, recs in records.items()}
     # every record of a variant holds the same overrides (they name its world)
@@ -128,7 +130,7 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
             rows.append({
                 "variant": world[len(task) + 1:] if world != task else "(the preset)",
                 "world": world, "is_variant": world != task, "method": method, "seeds": seeds,
-                "same_validation_rows": not changed[world] & set(DEMONSTRATION_SETTINGS),
+                "same_validation_rows": not changed[world] & set(demonstration_settings),
                 "returns": [runs[seed]["mean_return"] for seed in seeds],
                 "val_action_mse": [runs[seed]["val_action_mse"] for seed in seeds],
                 "best_iteration": [runs[seed]["best_iteration"] for seed in seeds],

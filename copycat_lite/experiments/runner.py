@@ -30,6 +30,7 @@ demonstrations' validation part.
 from __future__ import annotations
 
 import inspect
+import numbers
 import shlex
 import sys
 import time
@@ -46,7 +47,7 @@ from ..devices import describe
 from ..evaluate import Evaluation
 from ..methods import METHODS, Method, train_dagger
 from ..paths import cache_dir
-from ..records import git_commit, now_iso, record_path, write_record
+from ..records import git_commit, machine_description, now_iso, record_path, write_record
 from ..seeding import DAGGER_ENV_SEED, seed_everything
 from ..train import TrainResult, train
 from .executors import Executor, LocalExecutor
@@ -67,10 +68,10 @@ def check_methods(methods: Sequence[str]) -> tuple[str, ...]:
 
 
 def check_seeds(seeds: Sequence[int]) -> tuple[int, ...]:
-    bad = [s for s in seeds if not isinstance(s, int) or isinstance(s, bool) or s < 0]
+    bad = [s for s in seeds if not isinstance(s, numbers.Integral) or isinstance(s, bool) or s < 0]
     if bad:
         raise ValueError(f"seeds are whole numbers >= 0, got {bad}")
-    return tuple(seeds)
+    return tuple(int(s) for s in seeds)
 
 
 # -- one run -----------------------------------------------------------------------
@@ -138,6 +139,7 @@ class Run:
     precision: str = "fp32"
     started: str = ""  # when it started (ISO time) and how long it took, training and evaluation
     wall_s: float = 0.0
+    machine: dict | None = None  # the machine that ran it (its record says so, wherever the record is written)
     record: Path | None = None  # where its record was written, if it was
 
 
@@ -236,8 +238,8 @@ def trained_model(world: World, name: str, seed: int, train_if_missing: bool = F
     if not train_if_missing:
         raise MissingModelError(
             f"no trained {name} for {world.record_world} seed {seed} ({world.preset}) at {path}: the sweep keeps the "
-            f"weights of the runs it trains on this machine. Train it with: python -m copycat_lite sweep --preset "
-            f"{world.preset} --worlds {world.name} --methods {name} --seeds {seed} --overwrite")
+            f"weights of the runs it trains on this machine. Train it with: "
+            f"{world.sweep_command([name], [seed], '--overwrite')}")
     run = run_one(world, name, seed, data, progress=progress)
     save_trained(world, run)
     return TrainedModel(name, seed, run.model.eval(), run.metrics, cached=False, current=True)
@@ -271,16 +273,18 @@ def run_job(job: Job) -> Run:
     if checkpoint is not None and job.overwrite:  # a run asked for anew starts anew
         _drop_checkpoints(checkpoint)
     run = run_one(world, job.method, job.seed, checkpoint=checkpoint, progress=False)
-    run.started, run.wall_s = started, time.perf_counter() - t0
+    run.started, run.wall_s, run.machine = started, time.perf_counter() - t0, machine_description()
     if job.write:
         save_trained(world, run)
+        _drop_checkpoints(checkpoint)  # on the disk that ran it: the kept weights and the metrics stand for it now
     run.model = run.model.cpu()
     return run
 
 
 def _drop_checkpoints(checkpoint: Path) -> None:
-    for stale in checkpoint.parent.glob(f"{checkpoint.stem}*.ckpt"):  # DAgger keeps one per round
-        stale.unlink()
+    """A run's checkpoint, and DAgger's one per round (``seed1-round0.ckpt``; never another seed's)."""
+    for stale in [checkpoint, *checkpoint.parent.glob(f"{checkpoint.stem}-round*.ckpt")]:
+        stale.unlink(missing_ok=True)
 
 
 def keep_record(job: Job, run: Run) -> Path:
@@ -289,8 +293,9 @@ def keep_record(job: Job, run: Run) -> Path:
     path = write_record(
         world=world.record_world, method=job.method, preset=world.preset, seed=job.seed, metrics=run.metrics,
         config={**world.record_config(), "device": run.device, "precision": run.precision}, command=job.command,
-        started=run.started, wall_s=run.wall_s, root=job.results_root, overwrite=job.overwrite, commit=job.commit)
-    _drop_checkpoints(checkpoint_path(world.preset, world.record_world, job.method, job.seed))
+        started=run.started, wall_s=run.wall_s, root=job.results_root, overwrite=job.overwrite, commit=job.commit,
+        machine=run.machine)
+    _drop_checkpoints(checkpoint_path(world.preset, world.record_world, job.method, job.seed))  # a shared disk's
     return path
 
 
@@ -307,6 +312,9 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
     worlds = list(worlds)
     if not worlds:
         raise ValueError("a sweep needs at least one world")
+    named = [w.record_world for w in worlds]
+    if len(set(named)) < len(named):
+        raise ValueError(f"a world appears twice in the sweep: {', '.join(named)}")
     methods = check_methods(methods)
     seeds = None if seeds is None else check_seeds(seeds)
     executor = executor or LocalExecutor(worlds[0].settings.workers if workers is None else workers)

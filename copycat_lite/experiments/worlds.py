@@ -158,6 +158,17 @@ class World:
         return {self.settings_key: asdict(self.settings), "overrides": dict(self.overrides),
                 "demo_seed": DEMO_SEED, "eval_seed": EVAL_SEED, "dagger_env_seed": DAGGER_ENV_SEED}
 
+    def sweep_command(self, methods=(), seeds=(), extra: str = "") -> str:
+        """The command that makes this world's runs (a variant's ``--set`` included)."""
+        parts = ["python -m copycat_lite sweep", f"--preset {self.preset}", f"--worlds {self.name}"]
+        if methods:
+            parts.append("--methods " + " ".join(methods))
+        if seeds:
+            parts.append("--seeds " + " ".join(map(str, seeds)))
+        if self.overrides:
+            parts.append("--set " + " ".join(f"{k}={v}" for k, v in self.overrides))
+        return " ".join(parts + ([extra] if extra else []))
+
     def fingerprint(self) -> dict:
         """What shapes a trained model besides the code (part of the model cache's key; the device is not)."""
         return {"world": self.name, "settings": {k: v for k, v in asdict(self.settings).items() if k != "device"}}
@@ -270,7 +281,7 @@ def _task_action_bounds(task: str) -> tuple[np.ndarray, np.ndarray]:
 @dataclass(frozen=True)
 class MujocoWorld(World):
     settings_key: ClassVar[str] = "mujoco"
-    fixed_settings: ClassVar[tuple[str, ...]] = ("name", "tasks", "seeds", "workers", "demo_transitions",
+    fixed_settings: ClassVar[tuple[str, ...]] = ("name", "tasks", "seeds", "workers", "device", "demo_transitions",
                                                  "expert_eval_episodes", "rollout_steps")
     demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "deterministic_expert", "stochastic_driver",
                                                          "driver_noise", "demo_episode_steps", "demo_seed",
@@ -318,7 +329,7 @@ class MujocoWorld(World):
         }
 
     def record_config(self) -> dict:
-        return {**super().record_config(), "task": self.task}
+        return {**super().record_config(), "task": self.task, "demo_seed": self.settings.demo_seed}
 
 
 # -- building worlds, and variants of them ---------------------------------------------
