@@ -36,13 +36,15 @@ def main() -> int:
     parser.add_argument("--iterations", type=int, default=300)
     parser.add_argument("--transitions", type=int, default=2000)
     parser.add_argument("--allow-cpu", action="store_true", help="run even without CUDA (to try the script itself)")
+    parser.add_argument("--no-benchmark", action="store_true", help="skip paper_scale.py (to try the rest quickly)")
     args = parser.parse_args()
     if not torch.cuda.is_available() and not args.allow_cpu:
         print("no CUDA GPU here: this check is for a GPU machine (pass --allow-cpu to try it on a CPU)")
         return 2
     t0 = time.perf_counter()
-    subprocess.run([sys.executable, str(HERE / "paper_scale.py"), "--methods", "OURS", "BCOH", "--steps", "5",
-                    "--warmup", "2", "--workers", "1", "8", "32"], check=True)
+    if not args.no_benchmark:
+        subprocess.run([sys.executable, str(HERE / "paper_scale.py"), "--methods", "OURS", "BCOH", "--steps", "5",
+                        "--warmup", "2", "--workers", "1", "8", "32"], check=True)
     world = make_world("Hopper-v5", "paper")
     s = world.settings
     world = world.with_settings(demo_transitions={**s.demo_transitions, "Hopper-v5": args.transitions},
