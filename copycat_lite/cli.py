@@ -170,7 +170,7 @@ def _sweep(args, parser) -> int:
     interrupt_on_sigterm()  # `kill <pid>` stops the workers too, each saving its checkpoint
     t0 = time.perf_counter()
     runs = sweep(worlds, methods, args.seeds, executor=executor, write_records=not args.no_records,
-                 overwrite=args.overwrite)
+                 overwrite=args.overwrite, keep_models=False)
     for run in runs:
         m = run.metrics
         outcome = (f"success {m['success_rate']:.2f} collision {m['collision_rate']:.2f} timeout {m['timeout_rate']:.2f}"

@@ -113,3 +113,9 @@ def test_the_device_is_the_machines_choice_never_a_variant_and_seeds_and_worlds_
     assert check_seeds([np.int64(3), 4]) == (3, 4)
     with pytest.raises(ValueError, match="appears twice"):
         sweep([WORLD, WORLD], ("BCSO",), progress=False)
+
+
+def test_a_sweep_can_leave_the_models_on_disk(results):
+    (bcso,) = run(results, methods=("BCSO",), keep_models=False)
+    assert bcso.model is None and bcso.record is not None
+    assert trained_model(WORLD, "BCSO", 0).metrics == bcso.metrics  # the kept weights stand for it

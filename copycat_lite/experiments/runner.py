@@ -131,7 +131,7 @@ class Run:
     world: str  # the record world (a variant's includes its overrides)
     method: str
     seed: int
-    model: Method
+    model: Method | None  # None when the sweep was asked not to keep models (keep_models=False)
     training: TrainResult
     evaluation: Evaluation
     metrics: dict
@@ -259,6 +259,7 @@ class Job:
     results_root: Path | None = None
     write: bool = True
     overwrite: bool = False
+    keep_model: bool = True  # send the trained model back (a paper-preset ResNet pair is ~90 MB)
 
 
 def run_job(job: Job) -> Run:
@@ -277,7 +278,7 @@ def run_job(job: Job) -> Run:
     if job.write:
         save_trained(world, run)
         _drop_checkpoints(checkpoint)  # on the disk that ran it: the kept weights and the metrics stand for it now
-    run.model = run.model.cpu()
+    run.model = run.model.cpu() if job.keep_model else None
     return run
 
 
@@ -302,12 +303,14 @@ def keep_record(job: Job, run: Run) -> Path:
 def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seeds: Sequence[int] | None = None,
           executor: Executor | None = None, workers: int | None = None, write_records: bool = True,
           overwrite: bool = False, results_root: Path | None = None, progress: bool = True,
-          command: str | None = None) -> list[Run]:
+          command: str | None = None, keep_models: bool = True) -> list[Run]:
     """Every (world, method, seed) of a grid whose record does not exist yet; returns the runs made.
 
     ``seeds`` default to each world's preset seeds; ``executor`` to a :class:`LocalExecutor`
     with ``workers`` processes (default: the first world's preset ``workers``). Runs come
-    back in (world, seed, method) order.
+    back in (world, seed, method) order; with ``keep_models=False`` without their models
+    (the kept weights are on the disk of the machine that ran each; a large grid's models
+    would not fit in memory together).
     """
     worlds = list(worlds)
     if not worlds:
@@ -330,7 +333,8 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
                 if write_records and path.exists() and not overwrite:
                     skipped += 1
                     continue
-                jobs.append(Job(world, method, seed, command, commit, results_root, write_records, overwrite))
+                jobs.append(Job(world, method, seed, command, commit, results_root, write_records, overwrite,
+                                keep_models))
     if skipped and progress:
         print(f"{skipped} runs already have records and are skipped (overwrite=True / --overwrite replaces them)")
     names = ", ".join(dict.fromkeys(w.record_world for w in worlds))
