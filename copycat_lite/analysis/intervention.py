@@ -94,13 +94,8 @@ def continuous_intervention_change(
     """
     if threshold <= 0:
         raise ValueError(f"threshold must be positive, got {threshold}")
-    changes, sizes = [], []
-    for batch in batches.iterate(batch_size):
-        original = method.act(batch.history)
-        intervened = method.act(intervene_history(batch.history))
-        changes.append(np.linalg.norm(intervened - original, axis=1))
-        sizes.append(np.linalg.norm(original, axis=1))
-    change, size = np.concatenate(changes), np.concatenate(sizes)
+    original, intervened = actions_before_and_after(method, batches, batch_size)
+    change, size = np.linalg.norm(intervened - original, axis=1), np.linalg.norm(original, axis=1)
     return {
         "states": int(len(change)),
         "threshold": float(threshold),
@@ -108,3 +103,20 @@ def continuous_intervention_change(
         "relative_change": float(change.mean() / max(size.mean(), 1e-12)),
         "mean_change": float(change.mean()),
     }
+
+
+@torch.no_grad()
+def actions_before_and_after(method: Method, batches: HistoryBatches, batch_size: int = 512
+                             ) -> tuple[np.ndarray, np.ndarray]:
+    """``(pi(o~_t), pi(do(o~_t)))`` for every state ``batches`` serves, in its order: ``(N, A)`` each."""
+    original, intervened = [], []
+    for batch in batches.iterate(batch_size):
+        original.append(method.act(batch.history))
+        intervened.append(method.act(intervene_history(batch.history)))
+    return np.concatenate(original), np.concatenate(intervened)
+
+
+def intervention_distances(method: Method, batches: HistoryBatches, batch_size: int = 512) -> np.ndarray:
+    """``d_t = ||pi(do(o~_t)) - pi(o~_t)||`` for every state ``batches`` serves: how far the intervention moves it."""
+    original, intervened = actions_before_and_after(method, batches, batch_size)
+    return np.linalg.norm(intervened - original, axis=1)

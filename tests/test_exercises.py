@@ -1,0 +1,214 @@
+"""Exercises that check themselves honestly: every check cell fails for wrong answers and passes for the solution.
+
+Each lesson runs top to bottom in one kernel (the ``smoke`` preset, as under nbmake).
+At each exercise, before its solution runs, the solution region is replaced by each
+wrong answer listed below in turn (the stub, trivially wrong values, the most likely
+mistakes: an off-by-one in the history, a_t for a_{t-1}, a copied frame, ...), and the
+exercise's check cell must fail; then the real solution and its check must pass, and
+the lesson goes on. Lesson 01 is rebuilt by the toy-NoCrash issue; its exercises join
+this list then.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import nbformat
+import pytest
+
+from copycat_lite.classroom import _exercise_cells
+
+NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
+STUB = 'raise NotImplementedError("the stub")'
+
+# notebook -> exercise number (1-based, in order) -> wrong answers (code replacing the solution region)
+WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
+    "02_mutual_information_bound": {
+        1: [STUB,
+            "return [info.entropy(p, (0,)), info.entropy(p, (1,)), info.entropy(p, (2,))]",  # marginals
+            "return [info.entropy(p, (0,)), info.entropy(p, (0, 1)), info.entropy(p, (0, 1, 2))]",  # joints
+            # conditioned on the wrong variable: H(X0 | X1) instead of H(X1 | X0)
+            "return [info.entropy(p, (0,)), info.entropy(p, (0, 1)) - info.entropy(p, (1,)),\n"
+            "        info.entropy(p, (0, 1, 2)) - info.entropy(p, (0, 1))]"],
+        2: [STUB,
+            # both joints tight: the loose one is not loose
+            "prev_tight, action_tight = np.array([0.0, 1.0]), np.array([0.0, 1.0, 2.0])\n"
+            "p_tight = np.zeros((2, 2, 3))\n"
+            "for m in range(2):\n"
+            "    for i, a_prev in enumerate(prev_tight):\n"
+            "        p_tight[m, i, np.searchsorted(action_tight, a_prev + m)] = 0.25\n"
+            "p_loose, prev_loose, action_loose = p_tight, prev_tight, action_tight",
+            # both loose: the tight one is not tight
+            "prev_loose, action_loose = np.array([0.0, 1.0]), np.array([0.0])\n"
+            "p_loose = np.full((2, 2, 1), 0.25)\n"
+            "p_tight, prev_tight, action_tight = p_loose, prev_loose, action_loose"],
+        3: [STUB,
+            # the second coordinate reads a_t instead of a_{t-1}
+            "s_ex3 = math.sqrt(1 - rho_ex3**2)\n"
+            "mixing_ex3 = np.array([[0.0, 1.0, SIGMA, 0.0], [rho_ex3, s_ex3, 0.0, 0.1], [1.0, 0.0, 0.0, 0.0],\n"
+            "                       [rho_ex3, s_ex3, 0.0, 0.0], [rho_ex3 - 1.0, s_ex3, 0.0, 0.0]])\n"
+            "cov_ex3 = mixing_ex3 @ mixing_ex3.T\n"
+            "terms_ex3 = gaussian_terms(cov_ex3, memory=(0, 1), prev=2, action=3, residual=4)",
+            # the one-number memory's covariance
+            "cov_ex3 = info.gaussian_copycat_covariance(rho_ex3, 0.0, SIGMA)\n"
+            "terms_ex3 = gaussian_terms(cov_ex3)"],
+    },
+    "03_mujoco_image": {
+        1: [STUB,
+            "share_small = 0.5",
+            # episode starts left in (a_{-1} = 0 is a convention, not an action)
+            "share_small = float(np.mean(np.sum((d.actions - d.prev_actions) ** 2, axis=1) < 1e-2))",
+            # the largest joint's change instead of the sum over joints
+            "inside = ~np.asarray(d.episode_starts, bool)\n"
+            "share_small = float(np.mean(np.max((d.actions[inside] - d.prev_actions[inside]) ** 2, axis=1) < 1e-2))"],
+        2: [STUB,
+            # a copied frame: renders nothing
+            "return frame_a_ex2.copy()",
+            # renders the env's current state, ignoring the pose asked for
+            "return env.renderer.render(env.mj_data)",
+            # sets the pose but never runs the kinematics (mj_forward)
+            "env.mj_data.qpos[:] = qpos\n"
+            "env.mj_data.qvel[:] = qvel\n"
+            "return env.renderer.render(env.mj_data)"],
+        3: [STUB,
+            "r2_copycat = {task: 0.5 for task in TASKS}",
+            # one slope shared by every joint instead of one per joint
+            "r2_copycat = {}\n"
+            "for task in TASKS:\n"
+            "    inside = ~np.asarray(demos[task].episode_starts, bool)\n"
+            "    x, y = demos[task].prev_actions[inside].ravel(), demos[task].actions[inside].ravel()\n"
+            "    beta, c = np.polyfit(x, y, 1)\n"
+            "    a = demos[task].actions[inside]\n"
+            "    r2_copycat[task] = 1 - np.sum((a - beta * demos[task].prev_actions[inside] - c) ** 2) / "
+            "np.sum((a - a.mean(0)) ** 2)",
+            # a_t predicted by a_t - a_{t-1}'s own... the plain copycat a_t = a_{t-1} (no fit)
+            "r2_copycat = {}\n"
+            "for task in TASKS:\n"
+            "    inside = ~np.asarray(demos[task].episode_starts, bool)\n"
+            "    a, p = demos[task].actions[inside], demos[task].prev_actions[inside]\n"
+            "    r2_copycat[task] = 1 - np.sum((a - p) ** 2) / np.sum((a - a.mean(0)) ** 2)"],
+    },
+    "04_train_all_methods": {
+        1: [STUB,
+            # the population std (ddof=0) instead of the table's sample std
+            "values = np.array([r['metrics']['mean_return'] for r in records])\n"
+            "cell_mean = float(values.mean()) if len(values) else None\n"
+            "cell_std = float(values.std()) if len(values) else None",
+            "cell_mean, cell_std = 0.0, 0.0"],
+        2: [STUB,
+            "loss_paper_lr, loss_our_lr = 1, 0",
+            # the same learning rate twice
+            "_, paper_run, _ = runner.train_method(short.with_settings(learning_rate=1e-3), 'BCSO', SEED, progress=False)\n"
+            "our_run = paper_run\n"
+            "loss_paper_lr, loss_our_lr = paper_run.best_val_loss, our_run.best_val_loss",
+            # numbers typed in
+            "loss_paper_lr, loss_our_lr = copy_mean, 0.5 * copy_mean"],
+    },
+    "05_intervention_and_probe": {
+        1: [STUB,
+            "return history",  # nothing changed
+            "return history.clone()",  # nothing changed, a copy
+            "return history[:, :1].expand_as(history)",  # a view, not a copy
+            # off by one: one frame fewer replaced than asked
+            "out = history.clone()\n"
+            "out[:, 1:k] = history[:, :1]\n"
+            "return out"],
+        2: [STUB,
+            "return np.zeros(len(thresholds))",
+            # >= instead of > : counts the states that do not move at all
+            "d = np.concatenate([np.linalg.norm(model.act(intervene_history(b.history)) - model.act(b.history), axis=1)\n"
+            "                    for b in batches.iterate(512)])\n"
+            "return np.array([np.mean(d >= t) for t in thresholds])"],
+        3: [STUB,
+            # a_t appended where a_{t-1} is asked
+            "features_ex3 = {s: probe.frozen_outputs(ours_ex3, b)[0] for s, b in (('train', train_batches), ('val', val_batches))}\n"
+            "act_ex3 = {s: probe.probe_targets(b)['action'] for s, b in (('train', train_batches), ('val', val_batches))}\n"
+            "prev_ex3 = {s: probe.probe_targets(b)['prev_action'] for s, b in (('train', train_batches), ('val', val_batches))}\n"
+            "leaky_features = {s: np.hstack([features_ex3[s], act_ex3[s] + rng_ex3.normal(0, 0.05, act_ex3[s].shape)])\n"
+            "                  for s in features_ex3}\n"
+            "leaky_score, _ = probe.probe_scores(leaky_features['train'], prev_ex3['train'], leaky_features['val'],\n"
+            "                                    prev_ex3['val'], 'prev_action', seed=LIVE_SEED)",
+            # the honest features, nothing appended
+            "leaky_features = {s: probe.frozen_outputs(ours_ex3, b)[0] for s, b in (('train', train_batches), ('val', val_batches))}\n"
+            "leaky_score = probes['OURS']['prev_action']"],
+    },
+    "06_attention_maps": {
+        1: [STUB,
+            # empty maps
+            "throttle_maps = np.zeros(frames.masks[rows_all].shape)\n"
+            "throttle_share = float('nan')",
+            # the braking maps under another name
+            "throttle_maps = attention.method_grad_cam(models['BCOH'], frames.history[rows_all], score='brake')\n"
+            "share_ex1, _ = attention.mass_inside(throttle_maps, frames.masks[rows_all])\n"
+            "throttle_share = float(np.nanmean(share_ex1))",
+            # the right maps, the share of the frame (chance) instead of the share on the pedestrian
+            "throttle_maps = attention.method_grad_cam(models['BCOH'], frames.history[rows_all], score=0)\n"
+            "_, chance_ex1 = attention.mass_inside(throttle_maps, frames.masks[rows_all])\n"
+            "throttle_share = float(np.mean(chance_ex1))"],
+        2: [STUB,
+            # a trained model of the same architecture
+            "untrained_model = models['Keyframe']\n"
+            "untrained = pedestrians.pedestrian_attribution(untrained_model, frames, rows_all, score='brake')",
+            # another seed than the one asked for
+            "torch.manual_seed(0)\n"
+            "untrained_model = toy_world.build_method('BCOH').eval()\n"
+            "untrained = pedestrians.pedestrian_attribution(untrained_model, frames, rows_all, score='brake')"],
+        3: [STUB,
+            "return np.zeros(len(maps))",
+            # off by one: the box one row and one column short
+            "positive = np.clip(maps, 0, None)\n"
+            "inside = positive[:, top : top + height - 1, left : left + width - 1].sum(axis=(1, 2))\n"
+            "total = positive.sum(axis=(1, 2))\n"
+            "return np.where(total > 0, inside / np.where(total > 0, total, 1), np.nan)",
+            # negative attribution kept
+            "inside = maps[:, top : top + height, left : left + width].sum(axis=(1, 2))\n"
+            "total = maps.sum(axis=(1, 2))\n"
+            "return inside / total"],
+    },
+}
+
+
+def with_answer(lines: list[str], regions, answer: str) -> str:
+    """The exercise cell with its (single) solution region replaced by ``answer``, at the region's indentation."""
+    (region,) = regions
+    body = [region.indent + line if line else line for line in answer.split("\n")]
+    return "\n".join(lines[: region.begin] + body + lines[region.end + 1:])
+
+
+def next_code_cell(nb, index: int) -> int:
+    return next(i for i in range(index + 1, len(nb.cells)) if nb.cells[i].cell_type == "code")
+
+
+@pytest.mark.parametrize("name", sorted(WRONG_ANSWERS))
+def test_every_check_fails_for_wrong_answers_and_passes_for_the_solution(name, tmp_path, monkeypatch):
+    from nbclient import NotebookClient
+    from nbclient.exceptions import CellExecutionError
+
+    monkeypatch.setenv("COPYCAT_PRESET", "smoke")
+    monkeypatch.setenv("COPYCAT_CACHE", str(tmp_path / "cache"))
+    nb = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
+    exercises = _exercise_cells(nb)
+    wrong = WRONG_ANSWERS[name]
+    assert sorted(wrong) == list(range(1, len(exercises) + 1)), f"{name}: list wrong answers for every exercise"
+    checks = {index: next_code_cell(nb, index) for index, _, _ in exercises}
+    by_index = {index: (number, lines, regions) for number, (index, lines, regions) in enumerate(exercises, start=1)}
+    client = NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}})
+    passed_wrongly = []
+    with client.setup_kernel():
+        for index, cell in enumerate(nb.cells):
+            if cell.cell_type != "code":
+                continue
+            if index in by_index:
+                number, lines, regions = by_index[index]
+                for answer in wrong[number]:
+                    trial = nbformat.v4.new_code_cell(with_answer(lines, regions, answer))
+                    check = nbformat.v4.new_code_cell(nb.cells[checks[index]].source)
+                    try:
+                        client.execute_cell(trial, index)
+                        client.execute_cell(check, checks[index])
+                    except CellExecutionError:
+                        continue  # the check (or the wrong answer itself) failed, as it must
+                    passed_wrongly.append(f"exercise {number}: {answer.splitlines()[0][:90]}")
+            client.execute_cell(cell, index)  # the real cell (an exercise's solution, its check): must pass
+    assert not passed_wrongly, f"{name}: checks that pass wrong answers: {passed_wrongly}"
+
