@@ -13,6 +13,11 @@ uses); the cell after it checks the student's work with plain ``assert``s.
 at the indentation of its ``BEGIN`` line. The hint is the text of a
 ``# HINT: ...`` comment inside the region, or else names the exercise.
 
+A lesson's **questionnaire** is a markdown cell of questions; each answer sits
+between the lines ``<!-- BEGIN ANSWER -->`` and ``<!-- END ANSWER -->`` and the
+student copy shows ``*Your answer:*`` in its place (the instructor copy, the
+source notebook, keeps the answers).
+
 Why not nbgrader itself: nbgrader 0.9.6 installs on Python 3.11 and targets
 JupyterLab 4, but it is a whole course-management system (a Jupyter server
 extension, Notebook 7, a SQLAlchemy/Alembic grade database, nbconvert
@@ -50,6 +55,9 @@ from .paths import REPO_ROOT
 BEGIN_MARKER = "### BEGIN SOLUTION"
 END_MARKER = "### END SOLUTION"
 STUB_LINE = "# YOUR CODE HERE"
+BEGIN_ANSWER = "<!-- BEGIN ANSWER -->"
+END_ANSWER = "<!-- END ANSWER -->"
+ANSWER_STUB = "*Your answer:*"
 NOTEBOOK_GLOB = "[0-9][0-9]_*.ipynb"
 DEFAULT_SOURCE_DIR = REPO_ROOT / "notebooks"
 DEFAULT_OUT_DIR = DEFAULT_SOURCE_DIR / "exercises"
@@ -184,6 +192,9 @@ def make_student_copy(source_nb: NotebookNode) -> NotebookNode:
         new_lines += lines[start:]
         student.cells[index].source = "\n".join(new_lines)
 
+    for index, cell in enumerate(student.cells):
+        if cell.cell_type == "markdown" and "ANSWER" in _source_text(cell):
+            cell.source = strip_answers(_source_text(cell), index)
     for key in _TRANSIENT_NOTEBOOK_METADATA:
         student.metadata.pop(key, None)
     for cell in student.cells:
@@ -193,6 +204,34 @@ def make_student_copy(source_nb: NotebookNode) -> NotebookNode:
             cell.outputs = []
             cell.execution_count = None
     return student
+
+
+def strip_answers(text: str, cell_index: int = 0) -> str:
+    """A questionnaire's markdown with every answer block replaced by :data:`ANSWER_STUB`.
+
+    Raises ``ValueError`` (naming the cell) for a block that is never closed, a stray
+    ``END``, nested blocks, or a marker that shares its line with other text.
+    """
+    out, inside = [], False
+    for number, line in enumerate(text.split("\n"), start=1):
+        stripped = line.strip()
+        if "ANSWER -->" in stripped and stripped not in (BEGIN_ANSWER, END_ANSWER):
+            raise ValueError(f"cell {cell_index}, line {number}: write {BEGIN_ANSWER!r} or {END_ANSWER!r} alone "
+                             "on its line")
+        if stripped == BEGIN_ANSWER:
+            if inside:
+                raise ValueError(f"cell {cell_index}, line {number}: nested {BEGIN_ANSWER!r}")
+            inside = True
+            out.append(ANSWER_STUB)
+        elif stripped == END_ANSWER:
+            if not inside:
+                raise ValueError(f"cell {cell_index}, line {number}: {END_ANSWER!r} without {BEGIN_ANSWER!r}")
+            inside = False
+        elif not inside:
+            out.append(line)
+    if inside:
+        raise ValueError(f"cell {cell_index}: {BEGIN_ANSWER!r} is never closed by {END_ANSWER!r}")
+    return "\n".join(out)
 
 
 def render(nb: NotebookNode) -> str:

@@ -291,3 +291,29 @@ def test_source_cells_without_ids_are_refused_rather_than_given_random_ones(tmp_
     (tmp_path / "05_no_ids.ipynb").write_text(json.dumps(raw), encoding="utf-8")
     with pytest.raises(ValueError, match=r"05_no_ids.ipynb: cells \[0, 1, 2, 3, 4, 5\] have no id"):
         generate(tmp_path, check=True)
+
+
+def test_questionnaire_answers_are_stripped_and_bad_markers_refused():
+    from copycat_lite.classroom import ANSWER_STUB, BEGIN_ANSWER, END_ANSWER, strip_answers
+
+    text = f"## Questionnaire\n\n1. Why?\n\n{BEGIN_ANSWER}\nBecause the history shows a_(t-1).\n{END_ANSWER}\n\n2. Next?"
+    student = strip_answers(text)
+    assert "Because" not in student and ANSWER_STUB in student and "2. Next?" in student
+    for bad in (f"{BEGIN_ANSWER}\nopen", f"{END_ANSWER}", f"{BEGIN_ANSWER}\n{BEGIN_ANSWER}\n{END_ANSWER}",
+                f"x {BEGIN_ANSWER}\ny\n{END_ANSWER}"):
+        with pytest.raises(ValueError, match="cell 3"):
+            strip_answers(bad, 3)
+
+
+def test_every_lesson_from_02_ends_with_a_questionnaire_whose_answers_the_student_copy_lacks():
+    from copycat_lite.classroom import ANSWER_STUB, BEGIN_ANSWER, make_student_copy, read_source
+
+    for path in sorted((REPO_ROOT / "notebooks").glob("0[2-6]_*.ipynb")):
+        nb = read_source(path)
+        questionnaires = [c for c in nb.cells if c.cell_type == "markdown" and BEGIN_ANSWER in c.source]
+        assert questionnaires, f"{path.name} has no questionnaire with answers"
+        answers = questionnaires[-1].source.count(BEGIN_ANSWER)
+        assert answers >= 4, f"{path.name}: a handful of questions, each with its answer"
+        student = make_student_copy(nb)
+        text = "\n".join(c.source for c in student.cells if c.cell_type == "markdown")
+        assert BEGIN_ANSWER not in text and text.count(ANSWER_STUB) >= answers
