@@ -81,7 +81,7 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "    a = demos[task].actions[inside]\n"
             "    r2_copycat[task] = 1 - np.sum((a - beta * demos[task].prev_actions[inside] - c) ** 2) / "
             "np.sum((a - a.mean(0)) ** 2)",
-            # a_t predicted by a_t - a_{t-1}'s own... the plain copycat a_t = a_{t-1} (no fit)
+            # the plain copycat a_t = a_{t-1}, no fit
             "r2_copycat = {}\n"
             "for task in TASKS:\n"
             "    inside = ~np.asarray(demos[task].episode_starts, bool)\n"
