@@ -34,6 +34,7 @@ def lesson_notebooks(prefixes: list[str] | None = None) -> list[Path]:
 
 def execute_notebook(path: Path, out_dir: Path = EXECUTED_DIR, timeout: int = 1800) -> Path:
     """Run one notebook with its own folder as working directory; write the executed copy."""
+    os.environ.setdefault("COPYCAT_NONINTERACTIVE", "1")  # unattended: no live widgets (copycat_lite/widgets.py)
     notebook = nbformat.read(path, as_version=4)
     client = NotebookClient(notebook, timeout=timeout, kernel_name="python3",
                             resources={"metadata": {"path": str(path.parent)}})

@@ -1,0 +1,26 @@
+"""Lesson controls: unattended runs draw the default state and open no widget; live ones get the right controls."""
+
+import pytest
+
+from copycat_lite import widgets
+
+
+def test_an_unattended_run_draws_the_defaults_and_creates_no_widget(monkeypatch):
+    monkeypatch.setenv(widgets.NONINTERACTIVE_ENV, "1")
+    monkeypatch.setattr(widgets, "_control", lambda spec: pytest.fail("no widget may be created unattended"))
+    seen = []
+    widgets.explore(lambda t, task: seen.append((t, task)), t=(3, 0, 10, 1), task=("b", ["a", "b"]))
+    assert seen == [(3, "b")]
+
+
+def test_a_live_session_gets_sliders_and_drop_downs(monkeypatch):
+    monkeypatch.setenv(widgets.NONINTERACTIVE_ENV, "0")
+    assert widgets.interactive_session()
+    from ipywidgets import Dropdown, FloatSlider, IntSlider
+
+    assert isinstance(widgets._control((3, 0, 10, 1)), IntSlider)
+    assert isinstance(widgets._control((0.5, 0.0, 1.0, 0.1)), FloatSlider)
+    drop = widgets._control(("b", ["a", "b"]))
+    assert isinstance(drop, Dropdown) and drop.value == "b"
+    with pytest.raises(ValueError, match="control 'x'"):
+        widgets.explore(lambda x: None, x=(1, 2, 3))
