@@ -52,7 +52,7 @@ def _positive(text: str) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="python -m copycat_lite", description=__doc__.splitlines()[0],
+    parser = argparse.ArgumentParser(prog="python -m copycat_lite", description=__doc__.replace("``", "`").replace("\n::\n", ""),
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = parser.add_subparsers(dest="cmd", required=True)
 
