@@ -18,11 +18,10 @@ from ..paper import paper_table
 from ..paths import RESULTS_DIR
 from ..presets import get_preset, preset_name
 from ..records import load_records, markdown_table, summarise, summary_table
-from .worlds import TOY, MujocoWorld, method_order, world_class
+from .worlds import TOY, method_order, world_class
 
 MUJOCO_METHODS = tuple(METHODS)  # all seven: BCSO, BCOH, OURS, HD, FCA, Keyframe, DAgger
 PAPER_TASK_NAMES = {"Hopper-v5": "Hopper", "Walker2d-v5": "Walker2D", "HalfCheetah-v5": "HalfCheetah"}
-DEMONSTRATION_SETTINGS = MujocoWorld.demonstration_settings
 
 TOY_COLUMNS = ("success_rate", "collision_rate", "timeout_rate", "intervention_change_rate", "cruise_speed_error")
 TOY_LABELS = {"success_rate": "success %", "collision_rate": "collision %", "timeout_rate": "timeout %",
@@ -107,7 +106,7 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
     per seed, and, for a variant, the preset's own runs *on the same seeds* beside it
     (seeds differ in data order and initialisation: only a paired comparison says
     what the setting changed). ``same_validation_rows`` is false for a variant of the
-    demonstrations (:data:`DEMONSTRATION_SETTINGS`): its validation MSE is measured on
+    demonstrations (its world's ``demonstration_settings``): its validation MSE is measured on
     other rows and is not comparable with the preset's.
     """
     name = preset_name(preset)
@@ -178,9 +177,8 @@ def _cell(values: list[float], scale: float = 1.0, digits: int = 2) -> str:
     values = [v for v in values if v is not None]
     if not values:
         return "n/a"
-    mean = float(np.mean(values)) * scale
-    std = float(np.std(values, ddof=1)) * scale if len(values) > 1 else 0.0
-    return f"{mean:.{digits}f} ± {std:.{digits}f}"
+    s = summarise(values)  # mean and sample std, as every other table
+    return f"{s.mean * scale:.{digits}f} ± {s.std * scale:.{digits}f}"
 
 
 def table4_markdown(records: list[dict], label: str) -> str:

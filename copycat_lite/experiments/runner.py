@@ -289,14 +289,13 @@ def _drop_checkpoints(checkpoint: Path) -> None:
 
 
 def keep_record(job: Job, run: Run) -> Path:
-    """Write a finished run's record (here, where the sweep runs) and drop its checkpoint if it is on this disk."""
+    """Write a finished run's record, here where the sweep runs (the run dropped its checkpoint where it ran)."""
     world = job.world
     path = write_record(
         world=world.record_world, method=job.method, preset=world.preset, seed=job.seed, metrics=run.metrics,
         config={**world.record_config(), "device": run.device, "precision": run.precision}, command=job.command,
         started=run.started, wall_s=run.wall_s, root=job.results_root, overwrite=job.overwrite, commit=job.commit,
         machine=run.machine)
-    _drop_checkpoints(checkpoint_path(world.preset, world.record_world, job.method, job.seed))  # a shared disk's
     return path
 
 
@@ -338,17 +337,16 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
     if skipped and progress:
         print(f"{skipped} runs already have records and are skipped (overwrite=True / --overwrite replaces them)")
     names = ", ".join(dict.fromkeys(w.record_world for w in worlds))
-    by_key = {(job.world.record_world, job.seed, job.method): job for job in jobs}
+    position = {(job.world.record_world, job.seed, job.method): k for k, job in enumerate(jobs)}
     runs: list[Run] = []
     with tqdm(total=len(jobs), desc=f"sweep {names} ({worlds[0].preset})", disable=not progress) as bar:
         for run in executor.map(run_job, jobs):
-            job = by_key[(run.world, run.seed, run.method)]
+            job = jobs[position[(run.world, run.seed, run.method)]]
             if job.write:  # as soon as the run is back, so an interrupted sweep loses only runs in flight
                 run.record = keep_record(job, run)
             runs.append(run)
             bar.update()
-    order = {(job.world.record_world, job.seed, job.method): k for k, job in enumerate(jobs)}
-    return sorted(runs, key=lambda run: order[(run.world, run.seed, run.method)])
+    return sorted(runs, key=lambda run: position[(run.world, run.seed, run.method)])
 
 
 __all__ = ["Run", "Job", "TrainedModel", "MissingModelError", "UnknownMethodError", "train_method", "run_one",

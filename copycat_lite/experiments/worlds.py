@@ -175,6 +175,11 @@ class World:
 
     # -- variants -----------------------------------------------------------------
     @classmethod
+    def preset_settings(cls, preset: str | None) -> Any:
+        """The preset's own settings for worlds of this kind (before any variant)."""
+        raise NotImplementedError
+
+    @classmethod
     def tunable_settings(cls, base) -> dict[str, Any]:
         """The settings a variant may change, with the preset's value of each (its type is the value's type)."""
         return {f.name: getattr(base, f.name) for f in fields(base) if f.name not in cls.fixed_settings}
@@ -185,6 +190,10 @@ class World:
 @dataclass(frozen=True)
 class ToyWorld(World):
     settings_key: ClassVar[str] = "toy"
+
+    @classmethod
+    def preset_settings(cls, preset: str | None) -> ToySettings:
+        return get_preset(preset).toy
     demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "train_episodes", "val_episodes")
     record_info: ClassVar[tuple[str, ...]] = ("speed", "cruise_speed", "target_speed")
     outcomes: ClassVar[tuple[str, ...]] = ("success", "collision", "timeout")
@@ -281,6 +290,10 @@ def _task_action_bounds(task: str) -> tuple[np.ndarray, np.ndarray]:
 @dataclass(frozen=True)
 class MujocoWorld(World):
     settings_key: ClassVar[str] = "mujoco"
+
+    @classmethod
+    def preset_settings(cls, preset: str | None) -> MujocoSettings:
+        return get_preset(preset).mujoco
     fixed_settings: ClassVar[tuple[str, ...]] = ("name", "tasks", "seeds", "workers", "device", "demo_transitions",
                                                  "expert_eval_episodes", "rollout_steps")
     demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "deterministic_expert", "stochastic_driver",
@@ -353,7 +366,7 @@ def make_world(name: str, preset: str | None = None, overrides: dict | None = No
     """
     cls = world_class(name)
     preset = preset_name(preset)
-    base = get_preset(preset).toy if cls is ToyWorld else get_preset(preset).mujoco
+    base = cls.preset_settings(preset)
     overrides = dict(overrides or {})
     tunable = cls.tunable_settings(base)
     bad = [k for k in overrides if k not in tunable]
@@ -376,7 +389,7 @@ def parse_overrides(world: str, pairs, preset: str | None = None) -> dict[str, A
     One clear :class:`ValueError` for an unknown key or a bad value.
     """
     cls = world_class(world)
-    base = get_preset(preset).toy if cls is ToyWorld else get_preset(preset).mujoco
+    base = cls.preset_settings(preset)
     tunable = cls.tunable_settings(base)
     optional = {f.name for f in fields(base) if "None" in str(f.type)}  # ``int | None``: "none" allowed
     overrides: dict[str, Any] = {}
