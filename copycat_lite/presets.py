@@ -31,6 +31,10 @@ class ToySettings:
     learning_rate: float = 1e-3
     feature_dim: int = 128
     backbone: str = "cnn"  # every stream's encoder (copycat_lite/methods/networks.py): the toy world keeps the small CNN
+    # every head's hidden layer (networks.make_head): the paper's CARLA models feed the fused features through
+    # MLPs; measured on the toy world (lite, seed 0): with linear heads OURS's memory cannot be combined with
+    # the gap (collisions 77%), with 128 hidden units it can (0%, and success falls to 7% with m_t zeroed)
+    head_hidden: int = 128
     device: str = "auto"  # where runs train and evaluate: "auto" (CUDA if present, else CPU), "cpu", "cuda", "cuda:1"
     precision: str = "auto"  # "fp32", "bf16" (autocast), or "auto" (bf16 on CUDA, fp32 on a CPU)
     weight_decay: float = 0.0
@@ -39,7 +43,8 @@ class ToySettings:
     early_stop_patience: int = 4  # validations without improvement before training stops
     select_on: str = "loss"  # the validation term schedule, early stopping and kept weights follow
     shift_pad: int = 0  # random-shift augmentation of training frames, pixels (0: none)
-    eval_episodes: int = 30
+    eval_episodes: int = 30  # in the training conditions (mixed traffic: regular or dense, drawn per episode)
+    heldout_episodes: int = 20  # in each held-out condition (new weather, new town, both), on the same seeds
     seeds: tuple[int, ...] = (0, 1, 2, 3, 4)
     workers: int = 2  # (method, seed) runs trained at once, one process and one CPU core each
     dagger_rounds: int = 4
@@ -84,6 +89,7 @@ class MujocoSettings:
     history_frames: int = 2  # [o_t, o_{t-1}]: the paper's H = 1 for BCOH
     feature_dim: int = 300  # each stream's feature (the paper's appendix)
     backbone: str = "cnn"  # every stream's encoder: "cnn" (small, for CPUs) or "resnet18" (the paper's; see networks.py)
+    head_hidden: int = 0  # the appendix's "one-layer MLP" heads: linear (see networks.make_head)
     device: str = "auto"  # where runs train and evaluate: "auto" (CUDA if present, else CPU), "cpu", "cuda", "cuda:1"
     precision: str = "auto"  # "fp32", "bf16" (autocast), or "auto" (bf16 on CUDA, fp32 on a CPU)
     iterations: int = 3000
@@ -134,6 +140,7 @@ PRESETS: dict[str, Preset] = {
             iterations=60,
             eval_every=30,
             eval_episodes=4,
+            heldout_episodes=2,
             seeds=(0, 1),
             dagger_round_iterations=20,
         ),
@@ -173,6 +180,7 @@ PRESETS: dict[str, Preset] = {
             batch_size=128,
             eval_every=1000,
             eval_episodes=100,
+            heldout_episodes=50,
             seeds=(0, 1, 2, 3, 4),
             dagger_round_iterations=5000,
         ),

@@ -247,19 +247,46 @@ def test_mass_inside_dilate_and_pointing_on_known_maps():
 
 # -- the toy world's frames -------------------------------------------------------
 
-def test_pedestrian_frames_replay_the_validation_demonstrations(tmp_cache):
+def test_lead_frames_replay_the_validation_demonstrations(tmp_cache):
     from copycat_lite import get_preset
-    from copycat_lite.analysis.pedestrians import pedestrian_frames
+    from copycat_lite.analysis.lead import (
+        lead_attribution,
+        lead_frames,
+        toy_validation_seeds,
+    )
     from copycat_lite.data.collect import toy_demonstrations
+    from copycat_lite.worlds.toy import COLORS, FREE_GAP
 
     settings = replace(get_preset("smoke").toy, train_episodes=2, val_episodes=1)
     _, val = toy_demonstrations(settings, progress=False, verbose=False)
-    frames = pedestrian_frames(settings, first_timestep=0)
+    frames = lead_frames(settings, first_timestep=0)
     assert len(frames.masks) > 0 and frames.masks.any(axis=(1, 2)).all()
+    assert set(frames.episode_seeds.tolist()) == set(toy_validation_seeds(settings))
+    # the very frames, actions and hidden state of the validation demonstrations (one episode: t indexes its rows)
     current = (frames.history[:, 0].permute(0, 2, 3, 1).numpy() * 255).round().astype(np.uint8)
     np.testing.assert_array_equal(current, val.frames[frames.timesteps])
     np.testing.assert_allclose(frames.expert_actions, val.actions[frames.timesteps, 0])
+    np.testing.assert_allclose(frames.speeds, val.state["speed"][frames.timesteps], rtol=1e-6)
+    np.testing.assert_allclose(frames.gaps, val.state["gap"][frames.timesteps], rtol=1e-6)
+    np.testing.assert_allclose(frames.closing_speeds, val.state["closing_speed"][frames.timesteps], atol=1e-6)
     assert frames.history.shape[1] == settings.history_frames
+    # the masks mark the lead car: every pixel it covers fully is in the mask, every mask pixel is mostly its
+    # orange (red well above blue: no road, kerb, grass, dash or ego pixel is; the red lamp sits beside the road)
+    rgb = current.astype(int)
+    full = (rgb == np.array(COLORS["lead"])).all(axis=-1)
+    assert full.any() and not (full & ~frames.masks).any()
+    assert np.all((rgb[..., 0] - rgb[..., 2])[frames.masks] > 40)
+    # braking rows: the expert brakes for the lead car (in the lane), and there are frames where it does not
+    assert frames.braking.any() and not frames.braking.all()
+    assert np.all(frames.expert_actions[frames.braking] < 0) and np.all(frames.gaps[frames.braking] < FREE_GAP)
+    # the attribution of a model on those rows: chance is the lead car's share of the frame
+    torch.manual_seed(0)
+    model = BCOH(history_frames=settings.history_frames, action_dim=1, image_size=settings.image_size,
+                 feature_dim=8).eval()
+    rows = np.flatnonzero(frames.braking)[:6]
+    found = lead_attribution(model, frames, rows, score="brake")
+    assert found["frames"] == len(rows) and found["pixel_share"] == pytest.approx(frames.masks[rows].mean())
+    assert found["neighbourhood_pixel_share"] >= found["pixel_share"]
 
 
 # -- the command's bookkeeping ----------------------------------------------------
@@ -302,3 +329,40 @@ def test_a_retrained_model_is_compared_with_its_record_without_timings():
     assert compare_with_record({"success_rate": 0.5, "train_s": 3.0, "val_action_mse": 0.1}, record) == []
     assert compare_with_record({"success_rate": 0.6, "train_s": 3.0, "val_action_mse": 0.1}, record) == ["success_rate"]
     assert compare_with_record({}, None) == ["<no training record>"]
+
+
+def test_toy_conditions_table_shows_nocrash_grid_from_the_records(tmp_path):
+    from copycat_lite.experiments import reports
+    from copycat_lite.records import write_record
+
+    def record(method, seed, metrics):
+        write_record(world="toy", method=method, preset="smoke", seed=seed, metrics=metrics, config={},
+                     command="test", started="now", wall_s=0.0, root=tmp_path, machine={})
+
+    def grid(regular, dense):  # the same success rates in every condition, a little less in each held-out one
+        found = {"regular_success_rate": regular, "dense_success_rate": dense, "success_rate": 0.5}
+        for k, condition in enumerate(("new_weather", "new_town", "new_town_weather"), start=1):
+            found[f"{condition}_regular_success_rate"] = regular - 0.1 * k
+            found[f"{condition}_dense_success_rate"] = dense - 0.1 * k
+        return found
+
+    record("OURS", 0, grid(0.9, 0.6))
+    record("OURS", 1, grid(0.7, 0.4))
+    record("BCOH", 0, {"regular_success_rate": 0.5, "dense_success_rate": None})  # no held-out runs, no dense episode
+    table = reports.toy_conditions_table("smoke", root=tmp_path)
+    head, rule, *rows = table.splitlines()
+    assert head == ("| method | training, regular | training, dense | new weather, regular | new weather, dense | "
+                    "new town, regular | new town, dense | new town & weather, regular | new town & weather, dense "
+                    "| seeds |")
+    assert rule.count("---") == 10
+    assert rows[0] == "| BCOH | 50.0 ± 0.0 | – | – | – | – | – | – | – | 1 |"  # the tables' method order
+    assert rows[1] == ("| OURS | 80.0 ± 14.1 | 50.0 ± 14.1 | 70.0 ± 14.1 | 40.0 ± 14.1 | 60.0 ± 14.1 | 30.0 ± 14.1 | "
+                       "50.0 ± 14.1 | 20.0 ± 14.1 | 2 |")
+    cells = reports.toy_conditions_rows("smoke", root=tmp_path, methods=["OURS"])
+    assert len(cells) == 8 and {c["method"] for c in cells} == {"OURS"}
+    new_town_dense = next(c for c in cells if c["condition"] == "new_town" and c["traffic"] == "dense")
+    assert new_town_dense["mean"] == pytest.approx(0.3) and new_town_dense["std"] == pytest.approx(0.1414, abs=1e-4)
+    assert new_town_dense["n"] == 2
+    bcoh = reports.toy_conditions_rows("smoke", root=tmp_path, methods=["BCOH"])
+    assert [(c["mean"], c["n"]) for c in bcoh[:2]] == [(0.5, 1), (None, 0)]
+    assert reports.toy_conditions_table("smoke", root=tmp_path / "empty") == "_no records_"

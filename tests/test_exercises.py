@@ -141,18 +141,18 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "throttle_maps = attention.method_grad_cam(models['BCOH'], frames.history[rows_all], score='brake')\n"
             "share_ex1, _ = attention.mass_inside(throttle_maps, frames.masks[rows_all])\n"
             "throttle_share = float(np.nanmean(share_ex1))",
-            # the right maps, the share of the frame (chance) instead of the share on the pedestrian
+            # the right maps, the share of the frame (chance) instead of the share on the lead car
             "throttle_maps = attention.method_grad_cam(models['BCOH'], frames.history[rows_all], score=0)\n"
             "_, chance_ex1 = attention.mass_inside(throttle_maps, frames.masks[rows_all])\n"
             "throttle_share = float(np.mean(chance_ex1))"],
         2: [STUB,
             # a trained model of the same architecture
             "untrained_model = models['Keyframe']\n"
-            "untrained = pedestrians.pedestrian_attribution(untrained_model, frames, rows_all, score='brake')",
+            "untrained = lead.lead_attribution(untrained_model, frames, rows_all, score='brake')",
             # another seed than the one asked for
             "torch.manual_seed(0)\n"
             "untrained_model = toy_world.build_method('BCOH').eval()\n"
-            "untrained = pedestrians.pedestrian_attribution(untrained_model, frames, rows_all, score='brake')"],
+            "untrained = lead.lead_attribution(untrained_model, frames, rows_all, score='brake')"],
         3: [STUB,
             "return np.zeros(len(maps))",
             # off by one: the box one row and one column short

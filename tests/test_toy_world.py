@@ -7,17 +7,19 @@ from copycat_lite.worlds import TOY_ENV_ID, CopycatDrivingEnv, ToyExpert
 from copycat_lite.worlds import toy
 
 
-def run_expert(env, seed):
+def run_policy(env, seed, policy=None):
+    """One episode: (outcome, frames, actions, infos); ``policy=None`` lets the expert drive."""
     obs, info = env.reset(seed=seed)
     expert = ToyExpert(env)
-    frames, actions = [obs], []
+    frames, actions, infos = [obs], [], [info]
     while True:
-        action = expert()
+        action = expert() if policy is None else policy(env)
         obs, _, terminated, truncated, info = env.step(action)
         frames.append(obs)
         actions.append(action[0])
+        infos.append(info)
         if terminated or truncated:
-            return info["outcome"], np.stack(frames), np.array(actions)
+            return info["outcome"], np.stack(frames), np.array(actions), infos
 
 
 def test_passes_gymnasium_env_checker():
@@ -32,25 +34,52 @@ def test_registered_and_observation_is_an_image():
 
 
 def test_deterministic_under_seed():
-    a = run_expert(CopycatDrivingEnv(), seed=7)
-    b = run_expert(CopycatDrivingEnv(), seed=7)
+    a = run_policy(CopycatDrivingEnv(), seed=7)
+    b = run_policy(CopycatDrivingEnv(), seed=7)
     assert a[0] == b[0] and np.array_equal(a[1], b[1]) and np.array_equal(a[2], b[2])
-    c = run_expert(CopycatDrivingEnv(), seed=8)
+    c = run_policy(CopycatDrivingEnv(), seed=8)
     assert not np.array_equal(a[1][:50], c[1][:50])
 
 
-def test_expert_succeeds_in_at_least_95_percent_of_episodes():
-    env = CopycatDrivingEnv()
-    outcomes = [run_expert(env, seed)[0] for seed in range(100)]
+@pytest.mark.parametrize("traffic", ["regular", "dense"])
+def test_expert_succeeds_in_at_least_95_percent_of_episodes(traffic):
+    env = CopycatDrivingEnv(traffic=traffic)
+    outcomes = [run_policy(env, seed)[0] for seed in range(100)]
     assert outcomes.count("success") >= 95, outcomes
 
 
-def test_speed_is_not_in_a_single_frame():
-    """Two states that differ only in speed render the same image: one frame is not Markov."""
+def test_expert_meets_red_lights_and_obeys_them():
+    env = CopycatDrivingEnv(traffic="dense")
+    met = 0
+    for seed in range(20):
+        outcome, _, _, infos = run_policy(env, seed)
+        met += infos[-1]["red_lights_met"]
+        assert infos[-1]["red_lights_run"] == 0
+    assert met >= 20  # most dense routes make it stop at both of their lights
+
+
+def test_conditions_change_the_look_not_the_route():
+    """New town / weather (NoCrash's held-out conditions): other pixels, the same traffic and expert."""
+    a = run_policy(CopycatDrivingEnv(traffic="regular"), seed=3)
+    for town, weather in (("A", "dusk"), ("B", "clear"), ("B", "dusk")):
+        b = run_policy(CopycatDrivingEnv(traffic="regular", town=town, weather=weather), seed=3)
+        assert np.array_equal(a[2], b[2])
+        assert not np.array_equal(a[1][10], b[1][10])
+
+
+def test_mixed_traffic_draws_both_densities():
+    env = CopycatDrivingEnv()
+    drawn = {env.reset(seed=s)[1]["traffic"] for s in range(20)}
+    assert drawn == {"regular", "dense"}
+
+
+def test_neither_speed_is_in_a_single_frame():
+    """States that differ only in the ego's or the lead's speed render the same image: one frame is not Markov."""
     env = CopycatDrivingEnv()
     env.reset(seed=1)
     frame = env.render_frame()
     env.state.speed = 0.0 if env.state.speed > 0.5 else 1.5
+    env.state.lead.speed += 0.7
     assert np.array_equal(frame, env.render_frame())
 
 
@@ -58,28 +87,48 @@ def test_motion_shows_between_frames():
     env = CopycatDrivingEnv()
     env.reset(seed=1)
     first = env.render_frame()
-    env.state.car_y += 0.4  # less than a pixel row: the anti-aliased dashes still move
+    env.state.car_y += 0.4  # less than a pixel row: the anti-aliased texture and dashes still move
     assert not np.array_equal(first, env.render_frame())
+    moved = env.render_frame()
+    env.state.lead.y += 0.2  # the gap grows by a fifth of a row: the lead car's edge shows it
+    assert not np.array_equal(moved, env.render_frame())
 
 
-def test_collision_and_timeout_outcomes():
+def test_the_expert_needs_the_closing_speed():
+    """Same gap, same ego speed: the expert brakes behind a braking lead and drives on behind one driving away."""
     env = CopycatDrivingEnv()
     env.reset(seed=0)
-    ped = env.state.pedestrians[0]
-    ped.y, ped.x, ped.crosses = env.state.car_y + 6.0, 0.0, False  # standing in the lane, just ahead
-    outcome = None
-    while outcome is None:  # full throttle into them
-        *_, info = env.step(np.array([1.0], np.float32))
-        outcome = info["outcome"]
-    assert outcome == "collision"
+    st = env.state
+    st.speed, st.lead.y = 1.0, st.car_y + 6.0
+    st.lead.speed = 0.4
+    closing = toy.expert_action(st)
+    st.lead.speed = 1.6
+    opening = toy.expert_action(st)
+    assert closing < -0.2 and opening > 0.5
+
+
+def test_driving_flat_out_does_not_succeed():
+    env = CopycatDrivingEnv()
+    outcomes = [run_policy(env, seed, lambda e: np.array([1.0], np.float32))[0] for seed in range(30)]
+    assert "success" not in outcomes
+
+
+def test_collision_timeout_and_red_light_outcomes():
+    env = CopycatDrivingEnv()
+    assert run_policy(env, 0, lambda e: np.array([1.0], np.float32))[0] == "collision"
     env = CopycatDrivingEnv(max_steps=30)
     env.reset(seed=0)
     for _ in range(30):
         *_, terminated, truncated, info = env.step(np.array([-1.0], np.float32))
     assert truncated and info["outcome"] == "timeout"
+    # drive as the expert, but never brake once the lead car has turned off: the first red light is run
+    env = CopycatDrivingEnv(traffic="regular")
+    outcome, *_ = run_policy(env, 0, lambda e: np.array([toy.expert_action(e.state) if e.state.lead.in_lane
+                                                         else 0.6], np.float32))
+    assert outcome == "red_light"
 
 
-def test_bad_actions_and_sizes_are_refused():
+def test_bad_actions_sizes_and_conditions_are_refused():
     env = CopycatDrivingEnv()
     env.reset(seed=0)
     with pytest.raises(ValueError, match="one finite number"):
@@ -88,23 +137,26 @@ def test_bad_actions_and_sizes_are_refused():
         env.step(np.array([np.nan]))
     with pytest.raises(ValueError, match="image_size"):
         CopycatDrivingEnv(image_size=8)
+    with pytest.raises(ValueError, match="town"):
+        CopycatDrivingEnv(town="C")
+    with pytest.raises(ValueError, match="traffic"):
+        CopycatDrivingEnv(traffic="heavy")
 
 
 def test_expert_actions_are_smooth_most_of_the_time():
     """The premise of the copycat problem (the paper's Table 1): most steps barely change the action."""
-    changes = np.concatenate([np.diff(run_expert(CopycatDrivingEnv(), s)[2]) ** 2 for s in range(20)])
+    changes = np.concatenate([np.diff(run_policy(CopycatDrivingEnv(), s)[2]) ** 2 for s in range(20)])
     assert np.mean(changes < 1e-3) > 0.6
     assert np.mean(changes >= 1e-1) > 0.005  # but the rare large changes exist: braking and restarting
 
 
-def test_pedestrian_mask_marks_pedestrian_pixels():
+def test_masks_mark_the_lead_car_and_the_lights():
     env = CopycatDrivingEnv()
     env.reset(seed=0)
-    ped = env.state.pedestrians[0]
-    env.state.car_y = ped.y - 10.0
-    mask = env.pedestrian_mask()
+    mask = env.lead_mask()
     frame = env.render_frame().astype(int)
     assert mask.any()
-    red = frame[..., 0] - frame[..., 1]
-    assert red[mask].mean() > red[~mask].mean() + 50
-    assert toy.COLORS["pedestrian"][0] > 200
+    yellow = frame[..., 0] + frame[..., 1] - 2 * frame[..., 2]
+    assert yellow[mask].mean() > yellow[~mask].mean() + 100
+    env.state.car_y = env.state.lights[0].y - 10.0
+    assert env.light_mask().any()

@@ -1,10 +1,10 @@
-"""Attention maps: Grad-CAM (captum) on the last convolutional layer, and how much of it lands on a pedestrian.
+"""Attention maps: Grad-CAM (captum) on the last convolutional layer, and how much of it lands on the lead car.
 
 The paper's appendix ("Reactions to traffic lights") shows Grad-CAM maps in which
 OURS looks at the traffic light while BCOH and Keyframe look at "spurious road
-features". The toy world has a cue of the same kind: a pedestrian, a few pixels
-of a 32 px frame, is the reason the expert brakes. Taught in
-``notebooks/06_attention_maps.ipynb``.
+features". The toy world has a cue of the same kind: the lead car, 12 to 16 pixels
+of a 32 px frame, is what the expert brakes for (until it turns off; then the
+lights do). Taught in ``notebooks/06_attention_maps.ipynb``.
 
 Grad-CAM (Selvaraju et al.) weights each feature map ``A_k`` of a convolutional
 layer by the spatial mean of the gradient of a score ``y`` with respect to it,
@@ -29,15 +29,15 @@ Choices (the paper names only "Grad-CAM"):
   values, so this map attributes the very action the policy takes.
 * **The score**: ``"norm"`` (``||a_t||``), an action dimension ``d`` (``a_t[d]``), or
   ``"brake"`` (``-a_t[0]``, the toy world's braking command: positive attribution
-  marks what pushes the policy to brake, the pedestrian's job).
+  marks what pushes the policy to brake: the lead car, a red light).
 * **How much lands on a small object.** A map is only as fine as its layer (8x8 cells
-  for the toy world's 32 px frames: 4 px a cell), and the pedestrian covers two or
-  three pixels, so even a map that puts all its mass on the pedestrian's cell puts
-  most of it *beside* the pedestrian. :func:`mass_inside` gives the share inside a
-  mask with its chance level (the mask's share of the frame); on the mask grown by
-  one cell (:func:`dilate`) the share and its chance are both larger and compare
-  at the map's own resolution; :func:`pointing_hits` asks whether the map's peak
-  falls there.
+  for the toy world's 32 px frames: 4 px a cell), and the lead car covers three or
+  four rows by four columns (12 to 16 pixels), not aligned with the cells, so even a
+  map that puts all its mass on the lead car's cells puts much of it *beside* the
+  car. :func:`mass_inside` gives the share inside a mask with its chance level (the
+  mask's share of the frame); on the mask grown by one cell (:func:`dilate`) the
+  share and its chance are both larger and compare at the map's own resolution;
+  :func:`pointing_hits` asks whether the map's peak falls there.
 * Maps are computed in eval mode on the frame the policy reads now (``o_t``); a
   history method's last layer sees every history frame stacked on channels, at the
   same pixel positions, so its map is drawn over ``o_t`` too.

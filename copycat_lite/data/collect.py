@@ -115,7 +115,7 @@ def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bo
             ToyExpert,
             n_episodes=n_episodes,
             seed=DEMO_SEED,
-            state_keys=("speed",),
+            state_keys=("speed", "gap", "lead_speed", "closing_speed", "lead_acceleration", "dense"),
             meta={**expect, "config": config},
             progress=progress,
         )

@@ -20,8 +20,9 @@ What each record holds (Table 4's two rows, and the attention analysis):
 
 * toy: the paper's intervention metric (:func:`~copycat_lite.analysis.intervention.toy_intervention_change`)
   on the validation demonstrations; probes of ``a_{t-1}`` and ``a_t``; Grad-CAM of the
-  braking score and the share of it on the pedestrians, on validation frames where a
-  crossing pedestrian is what the expert brakes for;
+  braking score and the share of it on the lead car, on validation frames where the
+  expert brakes for the lead car (it is in the lane, no red light is ahead, the
+  expert brakes);
 * MuJoCo-Image: the continuous intervention metric
   (:func:`~copycat_lite.analysis.intervention.continuous_intervention_change`, threshold:
   the expert's median ``||a_t - a_{t-1}||`` on the training split) on the validation
@@ -47,7 +48,7 @@ from ..analysis.intervention import (
     reads_history,
     toy_intervention_change,
 )
-from ..analysis.pedestrians import PedestrianFrames, evenly, pedestrian_attribution, pedestrian_frames
+from ..analysis.lead import LeadFrames, evenly, lead_attribution, lead_frames
 from ..analysis.probe import PROBE_HIDDEN, PROBE_MAX_ITER, probe_model
 from ..data import HistoryBatches
 from ..devices import describe
@@ -87,8 +88,8 @@ def probe_metrics(model: Method, train_b: HistoryBatches, val_b: HistoryBatches,
     }
 
 
-def toy_analysis(world: ToyWorld, trained: TrainedModel, data, frames: PedestrianFrames) -> dict:
-    """Table 4's rows and the pedestrian attribution for one toy model."""
+def toy_analysis(world: ToyWorld, trained: TrainedModel, data, frames: LeadFrames) -> dict:
+    """Table 4's rows and the lead-car attribution for one toy model."""
     train_demos, val_demos = data
     train_b, val_b = world.batches(train_demos), world.batches(val_demos)
     model = trained.model
@@ -100,15 +101,15 @@ def toy_analysis(world: ToyWorld, trained: TrainedModel, data, frames: Pedestria
         "intervention_changed_states": intervention["changed_states"],
         **probe_metrics(model, train_b, val_b, trained.seed),
     }
-    blocking = evenly(np.flatnonzero(frames.blocking), MAX_ATTENTION_FRAMES)
+    braking = evenly(np.flatnonzero(frames.braking), MAX_ATTENTION_FRAMES)  # the expert brakes for the lead car
     for stream in gradcam_layers(model):
         suffix = "" if stream in ("encoder", "policy") else f"_{stream}"
-        found = pedestrian_attribution(model, frames, blocking, score="brake", stream=stream)
+        found = lead_attribution(model, frames, braking, score="brake", stream=stream)
         for key in ("attribution_share", "neighbourhood_share", "pointing_rate", "frames_without_attribution"):
-            metrics[f"pedestrian_{key}{suffix}"] = found[key]
-        metrics.update(pedestrian_pixel_share=found["pixel_share"],
-                       pedestrian_neighbourhood_pixel_share=found["neighbourhood_pixel_share"],
-                       pedestrian_frames=found["frames"], gradcam_cell_pixels=found["cell_pixels"])
+            metrics[f"lead_{key}{suffix}"] = found[key]
+        metrics.update(lead_pixel_share=found["pixel_share"],
+                       lead_neighbourhood_pixel_share=found["neighbourhood_pixel_share"],
+                       lead_frames=found["frames"], gradcam_cell_pixels=found["cell_pixels"])
     return metrics
 
 
@@ -188,7 +189,7 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
               f"({', '.join(f'{m} seed {s}' for m, s in missing)}). {hint}; then run this command again.")
         todo = [job for job in todo if job not in missing]
     data = world.demonstrations(progress=progress, verbose=progress)
-    frames = pedestrian_frames(world.settings) if toy else None
+    frames = lead_frames(world.settings) if toy else None
     threshold = None if toy else expert_residual_scale(data[0])
     results = [{"method": m, "seed": s, "missing": True} for m, s in missing]
     for name, seed in tqdm(todo, desc=f"{world.record_world} analyses ({world.preset})", disable=not progress):
@@ -201,7 +202,8 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
             metrics.update(reproduces_training_record=not differs, differs_from_training_record=differs,
                            mean_return=trained.metrics["mean_return"], success_rate=trained.metrics["success_rate"])
             config = {"toy": asdict(world.settings), "device": describe(world.device), "precision": world.precision,
-                      "attention": {"score": "brake", "frames": "validation, pedestrian blocking",
+                      "attention": {"score": "brake", "frames": "validation, the expert brakes for the lead car",
+                                    "braking": "lead car in the lane, no red light ahead, expert action < 0",
                                     "max_frames": MAX_ATTENTION_FRAMES},
                       "model": {"from_cache": trained.cached, **_provenance_of(record, world, name, seed)}}
         else:
@@ -225,8 +227,8 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
                     f"{metrics['probe_prev_action_normalised_mse']:.3f} of Var, a_t "
                     f"{metrics['probe_action_normalised_mse']:.3f}")
             if toy:
-                line += (f", Grad-CAM on pedestrian {_show(metrics['pedestrian_attribution_share'])} (chance "
-                         f"{metrics['pedestrian_pixel_share']:.3f}); reproduces record: {metrics['reproduces_training_record']}")
+                line += (f", Grad-CAM on the lead car {_show(metrics['lead_attribution_share'])} (chance "
+                         f"{metrics['lead_pixel_share']:.3f}); reproduces record: {metrics['reproduces_training_record']}")
             print(line)
     return results
 

@@ -1,7 +1,7 @@
 """Reports: tables and verdicts read from records, never from runs.
 
 * Table 3 (MuJoCo-Image returns) beside the paper's, and the variants (tuning) table;
-* the toy world's outcome table;
+* the toy world's outcome table, and NoCrash's grid of success rates (condition x traffic);
 * Table 4 (intervention and probes) beside the paper's, its ordering verdicts, and the
   analysis tables (:mod:`copycat_lite.experiments.analyses` writes those records).
 """
@@ -18,26 +18,31 @@ from ..paper import paper_table
 from ..paths import RESULTS_DIR
 from ..presets import get_preset, preset_name
 from ..records import load_records, markdown_table, summarise, summary_table
-from .worlds import TOY, method_order, world_class
+from .worlds import CONDITIONS, TOY, method_order, world_class
 
 MUJOCO_METHODS = tuple(METHODS)  # all seven: BCSO, BCOH, OURS, HD, FCA, Keyframe, DAgger
 PAPER_TASK_NAMES = {"Hopper-v5": "Hopper", "Walker2d-v5": "Walker2D", "HalfCheetah-v5": "HalfCheetah"}
 
-TOY_COLUMNS = ("success_rate", "collision_rate", "timeout_rate", "intervention_change_rate", "cruise_speed_error")
+TOY_COLUMNS = ("success_rate", "collision_rate", "timeout_rate", "red_light_rate", "stalled_share",
+               "red_light_compliance", "intervention_change_rate")
 TOY_LABELS = {"success_rate": "success %", "collision_rate": "collision %", "timeout_rate": "timeout %",
-              "intervention_change_rate": "intervention change %", "cruise_speed_error": "cruise speed error %"}
+              "red_light_rate": "ran a red light %", "stalled_share": "stalled while the expert drives %",
+              "red_light_compliance": "red lights obeyed %", "intervention_change_rate": "intervention change %"}
+TOY_TRAFFICS = ("regular", "dense")  # the traffic columns of NoCrash's grid (``mixed`` draws one per episode)
+CONDITION_LABELS = {"training": "training", "new_weather": "new weather", "new_town": "new town",
+                    "new_town_weather": "new town & weather"}
 
 ANALYSIS_COLUMNS = ("intervention_change_rate", "probe_prev_action_mse", "probe_prev_action_normalised_mse",
                     "probe_action_normalised_mse")
-ATTENTION_COLUMNS = ("pedestrian_attribution_share", "pedestrian_pixel_share", "pedestrian_neighbourhood_share",
-                     "pedestrian_neighbourhood_pixel_share", "pedestrian_pointing_rate")
+ATTENTION_COLUMNS = ("lead_attribution_share", "lead_pixel_share", "lead_neighbourhood_share",
+                     "lead_neighbourhood_pixel_share", "lead_pointing_rate")
 ANALYSIS_LABELS = {"intervention_change_rate": "change %", "probe_prev_action_mse": "probe MSE a_{t-1} x1e-2",
                    "probe_prev_action_normalised_mse": "probe MSE a_{t-1} / Var", "probe_action_normalised_mse":
-                   "probe MSE a_t / Var (control)", "pedestrian_attribution_share": "Grad-CAM on pedestrian %",
-                   "pedestrian_pixel_share": "pedestrian pixels % (chance)",
-                   "pedestrian_neighbourhood_share": "Grad-CAM near pedestrian %",
-                   "pedestrian_neighbourhood_pixel_share": "near-pedestrian pixels % (chance)",
-                   "pedestrian_pointing_rate": "map peaks near pedestrian %"}
+                   "probe MSE a_t / Var (control)", "lead_attribution_share": "Grad-CAM on the lead car %",
+                   "lead_pixel_share": "lead car pixels % (chance)",
+                   "lead_neighbourhood_share": "Grad-CAM near the lead car %",
+                   "lead_neighbourhood_pixel_share": "near-lead-car pixels % (chance)",
+                   "lead_pointing_rate": "map peaks near the lead car %"}
 
 
 def analysis_world(world: str) -> str:
@@ -49,6 +54,70 @@ def toy_table(preset: str | None = None, world: str = TOY) -> str:
     """Markdown: the recorded toy runs of a preset, mean ± std over seeds (percentages)."""
     records = sorted(load_records(preset_name(preset), world), key=lambda r: method_order(r["method"]))
     return markdown_table(summary_table(records, TOY_COLUMNS), TOY_LABELS, scale=100) if records else "_no records_"
+
+
+def condition_key(condition: str, traffic: str, outcome: str = "success") -> str:
+    """The record key of one cell of NoCrash's grid: ``regular_success_rate``, ``new_town_dense_success_rate``, ..."""
+    return f"{traffic}_{outcome}_rate" if condition == "training" else f"{condition}_{traffic}_{outcome}_rate"
+
+
+def toy_conditions_rows(preset: str | None = None, world: str = TOY, methods=None,
+                        root: Path | None = None, seeds=None) -> list[dict]:
+    """NoCrash's grid from the toy records: one row per (method, condition, traffic), for plots.
+
+    Each row holds ``method``, ``condition`` (``training`` and the held-out ones of
+    :data:`~copycat_lite.experiments.worlds.CONDITIONS`), ``traffic`` (``regular``,
+    ``dense``), and the success rate's ``mean`` and ``std`` over the recorded seeds
+    (fractions, not percentages) with ``n``, the seeds that recorded it (``mean`` and
+    ``std`` are None where no record has the key). ``methods``: default, every
+    method with records, in the tables' order. ``seeds``: only the records of these seeds
+    (default: every recorded seed; e.g. the design seeds apart from the confirmation ones).
+    """
+    records = load_records(preset_name(preset), world, root=root)
+    if seeds is not None:
+        records = [r for r in records if r["seed"] in set(seeds)]
+    if methods is None:
+        methods = sorted({r["method"] for r in records}, key=method_order)
+    cells = [(c, t) for c in CONDITIONS for t in TOY_TRAFFICS]
+    table = summary_table(records, [condition_key(c, t) for c, t in cells])
+    rows = []
+    for method in methods:
+        for condition, traffic in cells:
+            found = table.get(method, {}).get(condition_key(condition, traffic))
+            n = found.n if found is not None else 0
+            rows.append({"method": method, "condition": condition, "traffic": traffic,
+                         "mean": found.mean if n else None, "std": found.std if n else None, "n": n})
+    return rows
+
+
+def toy_conditions_table(preset: str | None = None, world: str = TOY, methods=None, root: Path | None = None,
+                         seeds=None) -> str:
+    """Markdown: NoCrash's grid, success % (mean ± std over seeds) per method and (condition, traffic) cell.
+
+    Conditions: training (town A, clear), new weather, new town, new town & weather;
+    traffic: regular and dense (each episode of a ``mixed`` evaluation is one of them).
+    A cell no record holds shows "–"; a cell recorded by fewer seeds than the row's
+    fullest cell says ``(n=k)``; ``seeds`` is that fullest cell's count.
+    """
+    rows = toy_conditions_rows(preset, world, methods, root, seeds)
+    if not rows:
+        return "_no records_"
+    cells = list(dict.fromkeys((r["condition"], r["traffic"]) for r in rows))
+    by_method: dict[str, dict] = {}
+    for r in rows:
+        by_method.setdefault(r["method"], {})[(r["condition"], r["traffic"])] = r
+
+    def show(r, seeds):
+        if not r["n"]:
+            return "–"
+        return f"{100 * r['mean']:.1f} ± {100 * r['std']:.1f}" + ("" if r["n"] == seeds else f" (n={r['n']})")
+
+    head = "| method | " + " | ".join(f"{CONDITION_LABELS.get(c, c)}, {t}" for c, t in cells) + " | seeds |"
+    lines = [head, "|---|" + "---|" * (len(cells) + 1)]
+    for method, found in by_method.items():
+        seeds = max(r["n"] for r in found.values())
+        lines.append(f"| {method} | " + " | ".join(show(found[cell], seeds) for cell in cells) + f" | {seeds} |")
+    return "\n".join(lines)
 
 
 # -- Table 3 ----------------------------------------------------------------------------
@@ -251,8 +320,7 @@ def analysis_table(preset: str, world: str, columns=ANALYSIS_COLUMNS) -> str:
     scaled = []
     for r in records:  # the paper's units: change in %, probe MSE x 1e-2, normalised MSE as it is
         m = dict(r["metrics"])
-        for key in ("intervention_change_rate", "pedestrian_attribution_share", "pedestrian_pixel_share",
-                    "pedestrian_neighbourhood_share", "pedestrian_neighbourhood_pixel_share", "pedestrian_pointing_rate"):
+        for key in ("intervention_change_rate", *ATTENTION_COLUMNS):
             if m.get(key) is not None:
                 m[key] = 100 * m[key]
         if m.get("probe_prev_action_mse") is not None:

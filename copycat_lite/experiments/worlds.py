@@ -129,7 +129,8 @@ class World:
         low, high = self.action_bounds()
         s = self.settings
         sizes = dict(history_frames=s.history_frames, action_dim=len(low) if action_dim is None else action_dim,
-                     image_size=s.image_size, feature_dim=s.feature_dim, backbone=s.backbone)
+                     image_size=s.image_size, feature_dim=s.feature_dim, backbone=s.backbone,
+                     head_hidden=s.head_hidden)
         if name == "DAgger":
             sizes.update(rounds=s.dagger_rounds, query_budget=s.dagger_queries)
         model = make_method(name, **sizes).set_action_bounds(low, high).to(self.device)
@@ -195,8 +196,9 @@ class ToyWorld(World):
     def preset_settings(cls, preset: str | None) -> ToySettings:
         return get_preset(preset).toy
     demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "train_episodes", "val_episodes")
-    record_info: ClassVar[tuple[str, ...]] = ("speed", "cruise_speed", "target_speed")
-    outcomes: ClassVar[tuple[str, ...]] = ("success", "collision", "timeout")
+    record_info: ClassVar[tuple[str, ...]] = ("speed", "gap", "lead_speed", "closing_speed", "dense", "red_light",
+                                              "red_lights_met", "red_lights_run")
+    outcomes: ClassVar[tuple[str, ...]] = ("success", "collision", "timeout", "red_light")
 
     @property
     def takeover_step(self) -> int:
@@ -207,10 +209,23 @@ class ToyWorld(World):
 
         return toy_demonstrations(self.settings, progress=progress, verbose=verbose)
 
-    def make_env(self):
+    def make_env(self, condition: str = "training", traffic: str = "mixed"):
+        """The toy env of a NoCrash condition (:data:`CONDITIONS`) and traffic (``mixed``: drawn per episode)."""
         from ..worlds.toy import CopycatDrivingEnv
 
-        return CopycatDrivingEnv(image_size=self.settings.image_size)
+        if condition not in CONDITIONS:
+            raise ValueError(f"unknown condition {condition!r}; the conditions are: {', '.join(CONDITIONS)}")
+        return CopycatDrivingEnv(image_size=self.settings.image_size, traffic=traffic, **CONDITIONS[condition])
+
+    def evaluate_condition(self, policy, condition: str, episodes: int | None = None, traffic: str = "mixed",
+                           keep_frames: bool = False, progress: bool = True) -> Evaluation:
+        """Like :meth:`evaluate`, in a held-out condition: the same evaluation seeds, so the same routes and traffic."""
+        episodes = self.settings.heldout_episodes if episodes is None else episodes
+        return rollout_policy(policy, lambda: self.make_env(condition, traffic),
+                              seeds=[EVAL_SEED + i for i in range(episodes)],
+                              history_frames=self.settings.history_frames, keep_frames=keep_frames,
+                              progress=progress, desc=f"evaluating ({condition})", takeover_step=self.takeover_step,
+                              record_info=self.record_info, outcomes=self.outcomes)
 
     def expert_action(self, env, info: dict) -> np.ndarray:
         from ..methods.dagger import expert_from_info
@@ -221,18 +236,30 @@ class ToyWorld(World):
         return np.array([-1.0], np.float32), np.array([1.0], np.float32)
 
     def evaluation_metrics(self, model, evaluation, data) -> dict:
+        """NoCrash's grid: outcome rates per condition and traffic, red lights obeyed, the copycat's signatures."""
         from ..analysis.intervention import toy_intervention_change
+        from ..analysis.memory import has_memory, memory_ablation_metrics
 
         val_demos = data[1]
         intervention = toy_intervention_change(model, self.batches(val_demos), val_demos.state["speed"])
-        return {
+        metrics = {
             **{f"{k}_rate": v for k, v in evaluation.rates().items()},
+            **rates_by_traffic(evaluation),
             "mean_return": evaluation.mean_return(),
-            "cruise_speed_error": cruise_speed_error(evaluation, self.takeover_step),
+            "stalled_share": stalled_share(evaluation, self.takeover_step),
+            "red_light_compliance": red_light_compliance(evaluation),
             "eval_episodes": len(evaluation.rollouts),
             "intervention_change_rate": intervention["change_rate"],
             "intervention_eligible_states": intervention["eligible_states"],
         }
+        for condition in HELDOUT_CONDITIONS if self.settings.heldout_episodes else ():
+            held = self.evaluate_condition(model.act, condition, progress=False)
+            metrics.update({f"{condition}_{k}_rate": v for k, v in held.rates().items()})
+            metrics.update({f"{condition}_{k}": v for k, v in rates_by_traffic(held).items()})
+        metrics["heldout_episodes"] = self.settings.heldout_episodes
+        if has_memory(model):  # OURS: does its policy use m_t? (the same evaluation seeds, m_t taken away)
+            metrics.update(memory_ablation_metrics(self, model, self.batches(val_demos)))
+        return metrics
 
     def fingerprint(self) -> dict:
         from ..worlds.toy import world_constants
@@ -240,32 +267,45 @@ class ToyWorld(World):
         return {**super().fingerprint(), "world_constants": world_constants()}
 
 
-def free_road_speeds(evaluation: Evaluation, takeover_step: int) -> tuple[np.ndarray, np.ndarray]:
-    """Per toy episode: the hidden cruise speed, and the median speed actually driven on a free road.
+# NoCrash's conditions (its Table 2): the training town and weather, a new weather, a new town, both new
+CONDITIONS = {"training": {"town": "A", "weather": "clear"}, "new_weather": {"town": "A", "weather": "dusk"},
+              "new_town": {"town": "B", "weather": "clear"}, "new_town_weather": {"town": "B", "weather": "dusk"}}
+HELDOUT_CONDITIONS = ("new_weather", "new_town", "new_town_weather")
 
-    "Free road" means the steps after takeover where no pedestrian constrains the
-    expert (its target speed is the cruise speed). Episodes with fewer than 10
-    such steps are left out.
+
+def red_light_compliance(evaluation: Evaluation) -> float | None:
+    """The share of red lights met that the car stopped at (None when no episode met one)."""
+    met = sum(float(r.info_traces["red_lights_met"][-1]) for r in evaluation.rollouts)
+    run = sum(float(r.info_traces["red_lights_run"][-1]) for r in evaluation.rollouts)
+    return 1.0 - run / met if met else None
+
+
+def stalled_share(evaluation: Evaluation, takeover_step: int) -> float:
+    """The copycat's signature: the share of steps after takeover where the car stands while the expert would drive.
+
+    "Stands": speed below the expert's own hold-brake speed. "Would drive": the expert's
+    action in that very state is throttle (the lead has driven off). Mean over episodes.
     """
-    cruise_speeds, driven = [], []
+    from ..worlds.toy import HOLD_BRAKE_BELOW
+
+    shares = []
     for roll in evaluation.rollouts:
-        cruise = roll.info_traces["cruise_speed"]
-        free = np.abs(roll.info_traces["target_speed"] - cruise) < 1e-6
-        free[: takeover_step + 1] = False
-        if free.sum() >= 10:
-            cruise_speeds.append(float(cruise[0]))
-            driven.append(float(np.median(roll.info_traces["speed"][free])))
-    return np.asarray(cruise_speeds), np.asarray(driven)
+        speed = roll.info_traces["speed"][:-1][takeover_step:]
+        wants = roll.expert_actions[takeover_step:, 0] > 0
+        if len(speed):
+            shares.append(float(np.mean((speed < HOLD_BRAKE_BELOW) & wants)))
+    return float(np.mean(shares)) if shares else 0.0
 
 
-def cruise_speed_error(evaluation: Evaluation, takeover_step: int) -> float | None:
-    """Mean relative gap between the free-road speed driven and the episode's cruise speed.
-
-    A driver that cannot see speed cannot hold it: this is BCSO's own failure.
-    ``None`` when no episode has enough free-road steps after takeover.
-    """
-    cruise, driven = free_road_speeds(evaluation, takeover_step)
-    return float(np.mean(np.abs(driven - cruise) / cruise)) if len(cruise) else None
+def rates_by_traffic(evaluation: Evaluation) -> dict[str, float]:
+    """Success / collision / timeout rates of the regular and the dense episodes of a mixed evaluation."""
+    found = {}
+    for traffic, dense in (("regular", 0.0), ("dense", 1.0)):
+        rolls = [r for r in evaluation.rollouts if r.info_traces["dense"][0] == dense]
+        for outcome in ToyWorld.outcomes:
+            found[f"{traffic}_{outcome}_rate"] = (sum(r.outcome == outcome for r in rolls) / len(rolls)
+                                                  if rolls else None)
+    return found
 
 
 # -- MuJoCo-Image ------------------------------------------------------------------
@@ -434,5 +474,5 @@ def method_order(name: str) -> tuple[int, str]:
 
 
 __all__ = ["World", "ToyWorld", "MujocoWorld", "make_world", "parse_overrides", "variant_world", "world_class",
-           "UnknownWorldError", "WORLD_NAMES", "TOY", "cruise_speed_error", "free_road_speeds", "method_order",
+           "UnknownWorldError", "WORLD_NAMES", "TOY", "rates_by_traffic", "stalled_share", "red_light_compliance", "CONDITIONS", "HELDOUT_CONDITIONS", "method_order",
            "MujocoSettings", "ToySettings"]

@@ -12,22 +12,22 @@ import torch
 from torch import nn
 
 from .base import Method, mse
-from .networks import make_encoder, stack_frames
+from .networks import make_encoder, make_head, stack_frames
 
 
 class BehaviouralCloning(Method):
-    """One CNN on the stacked frames it reads, one linear head to ``a_t``."""
+    """One CNN on the stacked frames it reads, a head (linear, or an MLP: ``head_hidden``) to ``a_t``."""
 
     feature_name = "encoder output"
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
-                 frames_read: int, channels: int = 3, backbone: str = "cnn"):
+                 frames_read: int, channels: int = 3, backbone: str = "cnn", head_hidden: int = 0):
         super().__init__(history_frames, action_dim)
         if not 1 <= frames_read <= history_frames:
             raise ValueError(f"frames_read must be between 1 and history_frames={history_frames}")
         self.frames_read = frames_read
         self.encoder = make_encoder(backbone, channels * frames_read, image_size, feature_dim)
-        self.head = nn.Linear(feature_dim, action_dim)
+        self.head = make_head(feature_dim, action_dim, head_hidden)
 
     def features(self, history: torch.Tensor) -> torch.Tensor:
         self.check_history(history)
@@ -47,8 +47,9 @@ class BCSO(BehaviouralCloning):
     name = "BCSO"
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
-                 backbone: str = "cnn"):
-        super().__init__(history_frames, action_dim, image_size, feature_dim, frames_read=1, backbone=backbone)
+                 backbone: str = "cnn", head_hidden: int = 0):
+        super().__init__(history_frames, action_dim, image_size, feature_dim, frames_read=1, backbone=backbone,
+                         head_hidden=head_hidden)
 
 
 class BCOH(BehaviouralCloning):
@@ -57,6 +58,6 @@ class BCOH(BehaviouralCloning):
     name = "BCOH"
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
-                 backbone: str = "cnn"):
+                 backbone: str = "cnn", head_hidden: int = 0):
         super().__init__(history_frames, action_dim, image_size, feature_dim, frames_read=history_frames,
-                         backbone=backbone)
+                         backbone=backbone, head_hidden=head_hidden)

@@ -70,8 +70,9 @@ class DAgger(BCOH):
     name = "DAgger"
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
-                 rounds: int = 4, query_budget: int = 1000, backbone: str = "cnn"):
-        super().__init__(history_frames, action_dim, image_size, feature_dim, backbone=backbone)
+                 rounds: int = 4, query_budget: int = 1000, backbone: str = "cnn", head_hidden: int = 0):
+        super().__init__(history_frames, action_dim, image_size, feature_dim, backbone=backbone,
+                         head_hidden=head_hidden)
         if rounds < 1 or query_budget < rounds:
             raise ValueError(f"need rounds >= 1 and query_budget >= rounds, got {rounds} and {query_budget}")
         self.rounds, self.query_budget = rounds, query_budget

@@ -56,7 +56,7 @@ import torch
 from torch import nn
 
 from .base import Method, mse
-from .networks import make_encoder, stack_frames
+from .networks import make_encoder, make_head, stack_frames
 
 
 class FightingCopycatAgents(Method):
@@ -65,11 +65,11 @@ class FightingCopycatAgents(Method):
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
                  adversary_weight: float = 1.0, adversary_hidden: int = 300, channels: int = 3,
-                 backbone: str = "cnn"):
+                 backbone: str = "cnn", head_hidden: int = 0):
         super().__init__(history_frames, action_dim)
         self.adversary_weight = adversary_weight
         self.encoder = make_encoder(backbone, channels * history_frames, image_size, feature_dim)
-        self.head = nn.Linear(feature_dim, action_dim)
+        self.head = make_head(feature_dim, action_dim, head_hidden)
         self.adversary = nn.Sequential(
             nn.Linear(feature_dim + action_dim, adversary_hidden), nn.LeakyReLU(0.2),
             nn.Linear(adversary_hidden, action_dim),

@@ -45,8 +45,9 @@ class HistoricalDropout(BCOH):
     name = "HD"
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
-                 drop_probability: float = 0.5, fill: str = "copy", backbone: str = "cnn"):
-        super().__init__(history_frames, action_dim, image_size, feature_dim, backbone=backbone)
+                 drop_probability: float = 0.5, fill: str = "copy", backbone: str = "cnn", head_hidden: int = 0):
+        super().__init__(history_frames, action_dim, image_size, feature_dim, backbone=backbone,
+                         head_hidden=head_hidden)
         if not 0.0 <= drop_probability <= 1.0:
             raise ValueError(f"drop_probability must be in [0, 1], got {drop_probability}")
         if fill not in FILLS:

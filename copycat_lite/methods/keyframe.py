@@ -2,7 +2,7 @@
 
 Where the expert's action is *predictable from its previous actions*, a copycat is
 right for free; the samples where the action changes unexpectedly (braking for a
-pedestrian, starting again) are the ones a copycat gets wrong. Keyframe finds them
+red light or a braking car, starting again) are the ones a copycat gets wrong. Keyframe finds them
 and up-weights them in an otherwise ordinary BCOH loss:
 
 1. an **action-prediction-error (APE) model**, a small MLP from the previous ``P``
@@ -110,8 +110,9 @@ class KeyframeFocused(BCOH):
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
                  action_window: int = 9, key_weight: float = 5.0, top_fraction: float = 0.1,
                  ape_epochs: int = 30, ape_batch_size: int = 256, ape_learning_rate: float = 1e-3,
-                 backbone: str = "cnn"):
-        super().__init__(history_frames, action_dim, image_size, feature_dim, backbone=backbone)
+                 backbone: str = "cnn", head_hidden: int = 0):
+        super().__init__(history_frames, action_dim, image_size, feature_dim, backbone=backbone,
+                         head_hidden=head_hidden)
         self.action_window, self.key_weight, self.top_fraction = action_window, key_weight, top_fraction
         self.ape_epochs, self.ape_batch_size, self.ape_learning_rate = ape_epochs, ape_batch_size, ape_learning_rate
         # Per training row; bookkeeping of the data, not of the model, so not in the state dict.

@@ -135,6 +135,17 @@ def make_encoder(backbone: str, in_channels: int, image_size: int, feature_dim: 
     raise ValueError(f"unknown backbone {backbone!r}; the backbones are: {', '.join(BACKBONES)}")
 
 
+def make_head(in_features: int, action_dim: int, hidden: int = 0) -> nn.Module:
+    """What turns a stream's features into an action: one linear layer (``hidden=0``, the paper's MuJoCo
+    appendix), or an MLP with one ReLU hidden layer of ``hidden`` units (its CARLA models feed the fused
+    features "into the following layers" of MLPs: a product of gap and closing speed needs one)."""
+    if hidden < 0:
+        raise ValueError(f"head_hidden must be 0 (a linear head) or a positive width, got {hidden}")
+    if hidden == 0:
+        return nn.Linear(in_features, action_dim)
+    return nn.Sequential(nn.Linear(in_features, hidden), nn.ReLU(), nn.Linear(hidden, action_dim))
+
+
 def stack_frames(history: torch.Tensor) -> torch.Tensor:
     """``(B, K, C, H, W)`` -> ``(B, K*C, H, W)``: the frames of a history side by side on channels."""
     if history.ndim != 5:

@@ -23,7 +23,7 @@ import torch
 from torch import nn
 
 from .base import Method, mse
-from .networks import make_encoder, stack_frames
+from .networks import make_encoder, make_head, stack_frames
 
 
 def residual_target(action: torch.Tensor, prev_action: torch.Tensor) -> torch.Tensor:
@@ -36,12 +36,12 @@ class ResidualActionPrediction(Method):
     feature_name = "memory feature m_t"
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int, channels: int = 3,
-                 backbone: str = "cnn"):
+                 backbone: str = "cnn", head_hidden: int = 0):
         super().__init__(history_frames, action_dim)
         self.memory_encoder = make_encoder(backbone, channels * history_frames, image_size, feature_dim)
-        self.residual_head = nn.Linear(feature_dim, action_dim)
+        self.residual_head = make_head(feature_dim, action_dim, head_hidden)
         self.policy_encoder = make_encoder(backbone, channels, image_size, feature_dim)
-        self.policy_head = nn.Linear(2 * feature_dim, action_dim)
+        self.policy_head = make_head(2 * feature_dim, action_dim, head_hidden)
 
     def memory_feature(self, history: torch.Tensor) -> torch.Tensor:
         self.check_history(history)
@@ -50,15 +50,20 @@ class ResidualActionPrediction(Method):
     def features(self, history: torch.Tensor) -> torch.Tensor:
         return self.memory_feature(history)
 
-    def streams(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(predicted action a_t, predicted residual r_t)."""
+    def streams(self, history: torch.Tensor, memory_transform=None) -> tuple[torch.Tensor, torch.Tensor]:
+        """(predicted action a_t, predicted residual r_t).
+
+        ``memory_transform`` (analyses only) replaces the ``m_t`` the policy head reads,
+        e.g. by zeros or by another state's (``copycat_lite.analysis.memory``).
+        """
         memory = self.memory_feature(history)
         policy_feature = self.policy_encoder(history[:, 0])
-        fused = torch.cat([policy_feature, memory.detach()], dim=1)  # the stop-gradient
+        read = memory.detach() if memory_transform is None else memory_transform(memory.detach())
+        fused = torch.cat([policy_feature, read], dim=1)  # the stop-gradient
         return self.policy_head(fused), self.residual_head(memory)
 
-    def forward(self, history: torch.Tensor) -> torch.Tensor:
-        return self.streams(history)[0]
+    def forward(self, history: torch.Tensor, memory_transform=None) -> torch.Tensor:
+        return self.streams(history, memory_transform)[0]
 
     def loss(self, batch):
         action, residual = self.streams(batch.history)

@@ -15,7 +15,7 @@ import gymnasium as gym  # noqa: E402
 from ..presets import ALL_TASKS  # noqa: E402
 from .toy import CopycatDrivingEnv, ToyExpert, expert_action  # noqa: E402
 
-TOY_ENV_ID = "copycat_lite/CopycatDriving-v0"
+TOY_ENV_ID = "copycat_lite/CopycatDriving-v1"
 
 
 def image_env_id(task: str) -> str:

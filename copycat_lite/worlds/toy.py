@@ -1,102 +1,210 @@
-"""The copycat toy world: an ego car, a road, and pedestrians who cross it.
+"""The copycat toy world: an ego car following a lead car through stop-and-go traffic.
 
-After the paper's Fig. 2 (taught in ``notebooks/01_copycat_toy.ipynb``). The agent
-sees a small top-down image of the road ahead; its own speed is *not* drawn, so a
-single frame is not Markov: speed (and the way a pedestrian is walking) can only
-be read from a history of frames. The action is one number in [-1, 1]: throttle
-when positive, brake when negative.
+After the paper's Fig. 2 and its NoCrash benchmark (taught in
+``notebooks/01_copycat_toy.ipynb``). The agent sees a small top-down image of the
+road ahead: its own car at the bottom, the lead car somewhere above. The action is
+one number in [-1, 1]: throttle when positive, brake when negative.
 
-The scripted expert is a speed controller that reads the hidden state. It drives
-at the episode's cruise speed (drawn per episode, never drawn in the image), and
-for a crossing pedestrian ahead it lowers its target speed along a comfortable
-braking curve ``v_allow(d) = sqrt(2 b (d - d_stop))``, holds the brake while
-waiting, and drives on once the pedestrian has passed the car's lane. Its action
-is a function of the current state alone (speed, cruise speed, pedestrians), and
-it changes smoothly because the state does, so the previous action predicts the
-next one well almost everywhere: the shortcut behind the copycat problem. The two
-places where the shortcut is wrong are exactly where it matters: when a
-pedestrian steps out (the copycat drives on) and when the road clears (the
-copycat stays put).
+**One frame is not enough.** A frame shows the gap to the lead car, but neither car's
+speed: the ego's speed is never drawn, the lead has no brake lights. A gap of 6 m
+is comfortable behind a lead driving away and an emergency behind a lead that has
+just braked hard; only two frames tell them apart (the gap's change is the closing
+speed; the road texture's shift is the ego's own speed). This is the paper's
+"the agent can not observe the motion of the surrounding agent, as well as that of
+itself" in one dimension.
 
-Episodes end as in CARLA NoCrash: ``success`` (end of the route reached),
-``collision`` (a pedestrian hit), or ``timeout`` (time limit reached).
+**History invites the copycat.** The scripted expert is a car-following controller
+(the Intelligent Driver Model, Treiber, Hennecke and Helbing 2000) on the hidden
+state: its action is a smooth function of gap, speed and closing speed, so the
+previous action (readable from the texture's acceleration over three frames)
+predicts the next one almost everywhere. It holds the brake while waiting behind a
+stopped lead; the one place the shortcut is fatal is the restart (the copycat keeps
+braking: a timeout).
 
-Units: metres and steps. One step moves the car ``v`` metres.
+**Why residuals carry the motion.** The expert's one-step action change is, to first
+order, the gap's change (the closing speed) times the action's sensitivity to the
+gap, plus the lead's acceleration: predicting ``a_t - a_{t-1}`` *requires* the
+motion a single frame lacks, which is what OURS's memory stream is trained on.
+
+NoCrash analogue: conditions ``town`` (``"A"`` trains; ``"B"``: another road surface,
+lane marking and kerb) x ``weather`` (``"clear"`` trains; ``"dusk"``: another
+palette) x ``traffic`` (``"regular"``: two stops and one speed change of the lead per
+route; ``"dense"``: three harder stops, two changes and less room to start with;
+``"mixed"``: one of them drawn per episode, what the demonstrations use). Episodes
+end ``success`` (end of the route), ``collision`` (the lead car hit) or
+``timeout``; driving flat out ends in the lead car.
+
+Units: metres and steps. One step moves a car its speed in metres.
 """
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-# --- dynamics ---------------------------------------------------------------
+_SOURCE_SHA256 = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
+
+# --- ego dynamics -----------------------------------------------------------
 THROTTLE_GAIN = 0.08  # m/step^2 per unit of positive action
 BRAKE_GAIN = 0.16  # m/step^2 per unit of negative action
-DRAG = 0.04  # fraction of speed lost per step
+DRAG = 0.04  # fraction of speed lost per step (full throttle tops out at 2 m/step)
 MAX_SPEED = 2.0  # m/step
-CRUISE_SPEED_RANGE = (0.5, 1.5)  # m/step, drawn per episode; hidden from the image
+
+# --- the lead car -------------------------------------------------------------
+LEAD_CRUISE_RANGE = (0.6, 1.3)  # m/step, drawn per episode and again at each speed change
+LEAD_ACCELERATION = 0.04  # m/step^2 towards a higher cruise speed (and when it drives off)
+LEAD_EASE = 0.03  # m/step^2 towards a lower cruise speed
+LEAD_START_GAP_RANGE = {"regular": (8.0, 14.0), "dense": (5.0, 9.0)}  # m, bumper to bumper at reset
+LEAD_STOPS = {"regular": 2, "dense": 3}  # full stops per route
+LEAD_CHANGES = {"regular": 1, "dense": 2}  # changes of cruise speed per route
+LEAD_BRAKING_RANGE = {"regular": (0.03, 0.08), "dense": (0.06, 0.12)}  # m/step^2 of a stop
+LEAD_WAIT_RANGE = (15, 40)  # steps the lead stands at each stop
+TRAFFICS = ("regular", "dense", "mixed")
+JUNCTION_AT = {"regular": 95.0, "dense": 80.0}  # m along the route: the lead car turns off here, the lights follow
+LEAD_TURN_RATE = 0.5  # m/step sideways while it turns off
+FREE_GAP = 200.0  # m: the "gap" once no car is ahead in the lane
+
+# --- traffic lights -----------------------------------------------------------------
+LIGHTS = {"regular": 1, "dense": 2}  # traffic lights per route, past the junction, each with a stop line
+LIGHT_TRIGGER_RANGE = (22.0, 28.0)  # m: a light turns red when the ego is this far from its stop line
+LIGHT_MIN_DISTANCE = 15.0  # m: an ego already nearer when it would turn red drives through on green
+LIGHT_RED_RANGE = (50, 80)  # steps a light stays red, then green for good
+LIGHT_SIZE = 2.0  # m, the lamp's side, on the right kerb just before the stop line
+STOP_LINE_WIDTH = 1.0  # m, across the road; drawn red while its light is red
+
+# --- the expert: the Intelligent Driver Model on the hidden state ---------------
+IDM_DESIRED_SPEED = 1.6  # m/step on a free road
+IDM_HEADWAY = 2.5  # steps: the time gap it keeps
+IDM_MIN_GAP = 2.5  # m: the gap it stops at
+IDM_ACCELERATION = 0.06  # m/step^2, its largest wish to speed up
+IDM_COMFORT_BRAKING = 0.08  # m/step^2
+HOLD_BRAKE_BELOW = 0.05  # m/step: standing (nearly) still and not wishing to go, it holds the brake
 
 # --- geometry (metres) ------------------------------------------------------
 ROAD_HALF_WIDTH = 4.0
-SIDEWALK_OUTER = 6.0
 VIEW_HALF_WIDTH = 8.0
 CAR_HALF_WIDTH = 1.0
 CAR_LENGTH = 3.0
-PED_HALF_SIZE = 0.5
 VIEW_AHEAD = 29.0  # metres visible beyond the car's front bumper (at 32 px: 1 m per row)
-DASH_PERIOD = 6.0
-DASH_LENGTH = 3.0
-DASH_X = 3.6  # lateral position of the dashed edge lines
-ROAD_TEXTURE_CONTRAST = 18.0  # grey levels of the worn asphalt's patches: motion shows all over the road
 
-# --- expert -----------------------------------------------------------------
-EXPERT_SPEED_GAIN = 0.3  # desired acceleration per m/step of speed error
-EXPERT_DECELERATION = 0.035  # b of the braking curve, m/step^2: it brakes early and gently
-STOP_GAP = 2.5  # d_stop: the expert stops this far before a crossing pedestrian
-CLEAR_MARGIN = 0.8  # a pedestrian is clear once it is this far past the car's side
-PED_SPEED_RANGE = (0.1, 0.2)  # m/step while crossing: a crossing takes 35-70 steps
-CROSSING_SIDES = (1,)  # sides pedestrians start from (+1: right); (-1, 1) makes a harder world
-TRIGGER_DISTANCE_RANGE = (12.0, 20.0)  # a pedestrian starts crossing when the car is this close
-STAND_AT = 3.0  # after crossing, a pedestrian stands at the far edge of the road (out of the car's way)
-
-COLORS = {
-    "grass": (70, 125, 70),
-    "sidewalk": (165, 165, 160),
-    "road": (60, 60, 66),
-    "dash": (235, 235, 235),
-    "car": (40, 110, 230),
-    "pedestrian": (230, 50, 40),
+# --- conditions: the towns' road surfaces and the weathers' palettes ---------------
+TOWNS = {
+    # sidewalk_outer: the kerb's outer edge; texture_patch: metres per asphalt patch
+    "A": {"sidewalk_outer": 6.0, "dash_period": 6.0, "dash_length": 3.0, "dash_x": 3.6, "texture_patch": 1.0,
+          "texture_contrast": 18.0},
+    "B": {"sidewalk_outer": 5.0, "dash_period": 4.0, "dash_length": 1.5, "dash_x": 3.0, "texture_patch": 2.0,
+          "texture_contrast": 24.0},
 }
+WEATHERS = {
+    "clear": {"grass": (70, 125, 70), "sidewalk": (165, 165, 160), "road": (60, 60, 66), "dash": (235, 235, 235),
+              "car": (40, 110, 230), "lead": (235, 170, 30), "red": (235, 40, 40), "green": (40, 215, 90)},
+    "dusk": {"grass": (45, 70, 60), "sidewalk": (115, 110, 120), "road": (42, 40, 52), "dash": (190, 185, 150),
+             "car": (40, 110, 230), "lead": (235, 170, 30), "red": (165, 80, 75), "green": (95, 145, 90)},
+}
+TRAINING_CONDITIONS = {"town": "A", "weather": "clear"}
+COLORS = WEATHERS["clear"]
 
 
 def world_constants() -> dict:
-    """Every constant that shapes the world (part of the demonstrations' cache key)."""
-    return {k: v for k, v in globals().items() if k.isupper() and isinstance(v, (int, float, tuple, dict))}
+    """Every constant that shapes the world, and its code's hash (the demonstrations' and models' cache key).
+
+    The hash matters: a change of how the world draws or moves (no constant changed) must
+    not reuse demonstrations collected before it (it once did: a lamp moved, the cache stayed).
+    """
+    constants = {k: v for k, v in globals().items() if k.isupper() and isinstance(v, (int, float, tuple, dict))}
+    return {**constants, "source_sha256": _SOURCE_SHA256}
 
 
 @dataclass
-class Pedestrian:
-    """A pedestrian who waits on one sidewalk and crosses when the car comes near."""
+class LeadEvent:
+    """Something the lead car does once its position passes ``y``: stop (and wait) or change its cruise speed."""
 
-    y: float  # position along the route (m)
-    x: float  # lateral position (m), 0 is the car's lane centre
-    side: int  # +1 starts on the right, -1 on the left; walks towards -side
-    speed: float  # m/step while crossing
-    trigger_distance: float  # starts crossing once the car's front is this close
-    crosses: bool = True  # a pedestrian who never crosses is scenery
-    walking: bool = False
-    done: bool = False
+    y: float
+    kind: str  # "stop" or "change"
+    braking: float = 0.0  # m/step^2 of a stop
+    wait: int = 0  # steps of a stop
+    cruise: float = 0.0  # the new cruise speed of a change
 
-    def blocking(self, car_y: float) -> bool:
-        """True while the pedestrian is crossing and has not yet cleared the car's lane."""
-        if not (self.walking and self.crosses) or self.done:
-            return False
-        ahead = self.y - car_y > -CAR_LENGTH
-        not_past = self.side * self.x > -(CAR_HALF_WIDTH + PED_HALF_SIZE + CLEAR_MARGIN)
-        return ahead and not_past
+
+@dataclass
+class LeadCar:
+    """The lead car: a scripted driver with a cruise speed, full stops and speed changes."""
+
+    y: float  # its rear bumper, along the route (m)
+    speed: float
+    cruise: float
+    events: list[LeadEvent]
+    turn_at: float = float("inf")  # it turns off the road once its rear passes this point
+    x: float = 0.0  # lateral offset: 0 in the lane, growing while it turns off
+    mode: str = "cruise"  # "cruise", "braking", "waiting", "turning"
+    braking: float = 0.0
+    wait_left: int = 0
+    acceleration: float = 0.0  # its last speed change (m/step^2), for the analyses
+
+    @property
+    def in_lane(self) -> bool:
+        """Whether it still overlaps the ego's lane (a turning car stops counting once it is a car's width out)."""
+        return self.x < 2 * CAR_HALF_WIDTH
+
+    def step(self) -> None:
+        if self.mode == "cruise" and self.y >= self.turn_at:
+            self.mode = "turning"
+        if self.mode == "turning":
+            self.x += LEAD_TURN_RATE
+        while self.events and self.y >= self.events[0].y and self.mode == "cruise":
+            event = self.events.pop(0)
+            if event.kind == "stop":
+                self.mode, self.braking, self.wait_left = "braking", event.braking, event.wait
+            else:
+                self.cruise = event.cruise
+        before = self.speed
+        if self.mode == "braking":
+            self.speed = max(self.speed - self.braking, 0.0)
+            if self.speed == 0.0:
+                self.mode = "waiting"
+        elif self.mode == "waiting":
+            self.wait_left -= 1
+            if self.wait_left <= 0:
+                self.mode = "cruise"
+        elif self.speed < self.cruise:
+            self.speed = min(self.speed + LEAD_ACCELERATION, self.cruise)
+        else:
+            self.speed = max(self.speed - LEAD_EASE, self.cruise)
+        self.acceleration = self.speed - before
+        self.y += self.speed
+
+
+@dataclass
+class TrafficLight:
+    """A traffic light with its stop line at ``y``: green, red once (when the ego comes near), then green for good."""
+
+    y: float
+    trigger: float  # the ego's distance to the line that turns it red
+    red_steps: int
+    state: str = "green"  # "green", "red", "spent" (green for good)
+    red_left: int = 0
+
+    def step(self, ego_front: float) -> None:
+        distance = self.y - ego_front
+        if self.state == "green" and LIGHT_MIN_DISTANCE <= distance <= self.trigger:
+            self.state, self.red_left = "red", self.red_steps
+        elif self.state == "green" and distance < LIGHT_MIN_DISTANCE:
+            self.state = "spent"  # the ego came too close before the lead had passed: it drives through on green
+        elif self.state == "red":
+            self.red_left -= 1
+            if self.red_left <= 0:
+                self.state = "spent"
+
+    @property
+    def red(self) -> bool:
+        """What the lamp shows (and what a crossing on red is counted by)."""
+        return self.state == "red"
+
 
 
 @dataclass
@@ -104,20 +212,39 @@ class ToyState:
     """The hidden state: everything the expert and the analyses see, the image policy never."""
 
     t: int = 0
-    car_y: float = 0.0
+    car_y: float = 0.0  # the ego's front bumper
     speed: float = 0.0
     prev_action: float = 0.0
-    cruise_speed: float = 1.0
-    pedestrians: list[Pedestrian] = field(default_factory=list)
+    traffic: str = "regular"
+    lead: LeadCar = field(default_factory=lambda: LeadCar(y=10.0, speed=1.0, cruise=1.0, events=[]))
+    lights: list[TrafficLight] = field(default_factory=list)
+    red_lights_run: int = 0  # stop lines crossed on red
+    red_lights_met: int = 0  # lights that were red while the ego was before their line
+
+    def red_light_ahead(self) -> TrafficLight | None:
+        """The nearest red light whose stop line is still ahead of the ego's front bumper."""
+        ahead = [light for light in self.lights if light.red and light.y > self.car_y]
+        return min(ahead, key=lambda light: light.y) if ahead else None
+
+    @property
+    def gap(self) -> float:
+        """Metres from the ego's front bumper to the lead's rear one (:data:`FREE_GAP` once it has turned off)."""
+        return self.lead.y - self.car_y if self.lead.in_lane else FREE_GAP
+
+    @property
+    def closing_speed(self) -> float:
+        """How fast the gap shrinks (m/step): the motion one frame does not show (0 once the lane is free)."""
+        return self.speed - self.lead.speed if self.lead.in_lane else 0.0
 
 
 class CopycatDrivingEnv(gym.Env):
-    """The copycat toy world as a gymnasium environment (id ``copycat_lite/CopycatDriving-v0``).
+    """The copycat toy world as a gymnasium environment (id ``copycat_lite/CopycatDriving-v1``).
 
     Observation: ``(image_size, image_size, 3)`` uint8 RGB, top-down, the car at the
     bottom, the road ahead above it. Action: ``(1,)`` float32 in [-1, 1].
-    ``info`` holds ``speed``, ``outcome`` (at the end), ``expert_action`` (what the
-    scripted expert would do now) and the car's position; none of it is in the image.
+    ``info`` holds ``speed``, ``gap``, ``lead_speed``, ``closing_speed``, ``traffic``,
+    ``outcome`` (at the end) and ``expert_action`` (what the scripted expert would do
+    now); none of the speeds is in the image.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -126,18 +253,23 @@ class CopycatDrivingEnv(gym.Env):
         self,
         image_size: int = 32,
         route_length: float = 160.0,
-        max_steps: int = 450,
-        max_pedestrians: int = 3,
+        max_steps: int = 600,
+        town: str = "A",
+        weather: str = "clear",
+        traffic: str = "mixed",
         render_mode: str | None = None,
     ):
         if image_size < 16:
             raise ValueError(f"image_size must be at least 16 pixels, got {image_size}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        for name, value, known in (("town", town, TOWNS), ("weather", weather, WEATHERS), ("traffic", traffic, TRAFFICS)):
+            if value not in known:
+                raise ValueError(f"unknown {name} {value!r}; the toy world's {name}s are: {', '.join(known)}")
         self.image_size = int(image_size)
         self.route_length = float(route_length)
         self.max_steps = int(max_steps)
-        self.max_pedestrians = int(max_pedestrians)
+        self.town, self.weather, self.traffic = town, weather, traffic
         self.render_mode = render_mode
         self.observation_space = spaces.Box(0, 255, (self.image_size, self.image_size, 3), np.uint8)
         self.action_space = spaces.Box(-1.0, 1.0, (1,), np.float32)
@@ -147,6 +279,8 @@ class CopycatDrivingEnv(gym.Env):
     # -- rendering -----------------------------------------------------------
     def _setup_pixel_grid(self) -> None:
         s = self.image_size
+        town, colors = TOWNS[self.town], WEATHERS[self.weather]
+        self.colors = colors
         self._metres_per_row = (VIEW_AHEAD + CAR_LENGTH) / s
         self._metres_per_col = 2 * VIEW_HALF_WIDTH / s
         rows = np.arange(s)
@@ -158,9 +292,9 @@ class CopycatDrivingEnv(gym.Env):
         self._col_hi = self._col_lo + self._metres_per_col
         centre = 0.5 * (self._col_lo + self._col_hi)
         background = np.empty((s, s, 3), np.float32)
-        background[:] = COLORS["grass"]
-        background[:, np.abs(centre) < SIDEWALK_OUTER] = COLORS["sidewalk"]
-        background[:, np.abs(centre) < ROAD_HALF_WIDTH] = COLORS["road"]
+        background[:] = colors["grass"]
+        background[:, np.abs(centre) < town["sidewalk_outer"]] = colors["sidewalk"]
+        background[:, np.abs(centre) < ROAD_HALF_WIDTH] = colors["road"]
         self._background = background
         self._road_columns = np.abs(centre) < ROAD_HALF_WIDTH
         self._texture_cumsum = np.zeros(2)
@@ -175,21 +309,19 @@ class CopycatDrivingEnv(gym.Env):
 
     def _dash_cover(self) -> np.ndarray:
         """Anti-aliased coverage of the dashed edge lines per row, so sub-pixel motion shows."""
+        period, length = TOWNS[self.town]["dash_period"], TOWNS[self.town]["dash_length"]
 
         def dashed_length_below(u: np.ndarray) -> np.ndarray:
-            whole, rest = np.divmod(u, DASH_PERIOD)
-            return whole * DASH_LENGTH + np.minimum(rest, DASH_LENGTH)
+            whole, rest = np.divmod(u, period)
+            return whole * length + np.minimum(rest, length)
 
         y0 = self.state.car_y
         return (dashed_length_below(y0 + self._row_hi) - dashed_length_below(y0 + self._row_lo)) / self._metres_per_row
 
-    def _pedestrian_cover(self, ped: "Pedestrian") -> np.ndarray:
-        """``(H, W)`` fraction of each pixel that a pedestrian covers."""
-        rel = ped.y - self.state.car_y
-        return np.outer(
-            self._cover_y(rel - PED_HALF_SIZE, rel + PED_HALF_SIZE),
-            self._cover_x(ped.x - PED_HALF_SIZE, ped.x + PED_HALF_SIZE),
-        )
+    def _lead_cover(self) -> np.ndarray:
+        """``(H, W)`` fraction of each pixel the lead car covers (anti-aliased: a 0.2 m gap change shows)."""
+        rel, x = self.state.lead.y - self.state.car_y, self.state.lead.x
+        return np.outer(self._cover_y(rel, rel + CAR_LENGTH), self._cover_x(x - CAR_HALF_WIDTH, x + CAR_HALF_WIDTH))
 
     @staticmethod
     def _paint(image: np.ndarray, coverage: np.ndarray, color: tuple[int, int, int]) -> None:
@@ -198,98 +330,118 @@ class CopycatDrivingEnv(gym.Env):
         image += alpha * np.asarray(color, np.float32)
 
     def _road_texture(self) -> np.ndarray:
-        """Per-row brightness of the asphalt, the exact mean of a 1 m patch texture over each row."""
+        """Per-row brightness of the asphalt, the exact mean of a patch texture over each row."""
+        patch = TOWNS[self.town]["texture_patch"]
+
         def integral(u: np.ndarray) -> np.ndarray:
-            return np.interp(u, np.arange(len(self._texture_cumsum)), self._texture_cumsum)
+            return np.interp(u / patch, np.arange(len(self._texture_cumsum)), self._texture_cumsum) * patch
 
         y0 = self.state.car_y + CAR_LENGTH + 1.0  # texture index 0 lies behind the car's start
         return (integral(y0 + self._row_hi) - integral(y0 + self._row_lo)) / self._metres_per_row
+
+    def _lamp_cover(self, rel: float) -> np.ndarray:
+        """A light's lamp on the right kerb, just before its stop line ``rel`` metres ahead: in view whenever
+        the light can turn red (the expert never reacts to a lamp the policy cannot see)."""
+        return np.outer(self._cover_y(rel - LIGHT_SIZE, rel),
+                        self._cover_x(ROAD_HALF_WIDTH + 0.3, ROAD_HALF_WIDTH + 0.3 + LIGHT_SIZE))
 
     def render_frame(self) -> np.ndarray:
         """The observation image of the current state."""
         image = self._background.copy()
         image[:, self._road_columns] += self._road_texture()[:, None, None]
         dash = self._dash_cover()
-        for x in (-DASH_X, DASH_X):
-            self._paint(image, np.outer(dash, self._cover_x(x - 0.2, x + 0.2)), COLORS["dash"])
-        for ped in self.state.pedestrians:
-            cover = self._pedestrian_cover(ped)
-            if cover.any():
-                self._paint(image, cover, COLORS["pedestrian"])
+        dash_x = TOWNS[self.town]["dash_x"]
+        for x in (-dash_x, dash_x):
+            self._paint(image, np.outer(dash, self._cover_x(x - 0.2, x + 0.2)), self.colors["dash"])
+        for light in self.state.lights:
+            rel = light.y - self.state.car_y
+            line = np.outer(self._cover_y(rel - STOP_LINE_WIDTH, rel), self._cover_x(-ROAD_HALF_WIDTH, ROAD_HALF_WIDTH))
+            self._paint(image, line, self.colors["red" if light.red else "dash"])  # the stop line shows red too
+            self._paint(image, self._lamp_cover(rel), self.colors["red" if light.red else "green"])
+        self._paint(image, self._lead_cover(), self.colors["lead"])
         car = np.outer(self._cover_y(-CAR_LENGTH, 0.0), self._cover_x(-CAR_HALF_WIDTH, CAR_HALF_WIDTH))
-        self._paint(image, car, COLORS["car"])
-        return np.round(image).astype(np.uint8)
+        self._paint(image, car, self.colors["car"])
+        return np.round(np.clip(image, 0, 255)).astype(np.uint8)
 
     def render(self):
         if self.render_mode == "rgb_array":
             return self.render_frame()
         return None
 
-    def pedestrian_mask(self) -> np.ndarray:
-        """Boolean ``(H, W)`` mask of the pixels a pedestrian covers (for attribution analyses)."""
+    def light_mask(self) -> np.ndarray:
+        """Boolean ``(H, W)`` mask of the traffic lights' lamps."""
         mask = np.zeros((self.image_size, self.image_size), bool)
-        for ped in self.state.pedestrians:
-            mask |= self._pedestrian_cover(ped) > 0.25
+        for light in self.state.lights:
+            mask |= self._lamp_cover(light.y - self.state.car_y) > 0.25
         return mask
 
-    # -- world ---------------------------------------------------------------
-    def _spawn_pedestrians(self) -> list[Pedestrian]:
-        rng = self.np_random
-        count = int(rng.integers(1, self.max_pedestrians + 1))
-        # evenly spread slots along the route, jittered, so that crossings never overlap
-        first, last = 40.0, self.route_length - 20.0
-        slots = np.linspace(first, last, count + 1)[:-1] if count > 1 else np.array([first])
-        gap = (last - first) / count
-        pedestrians = []
-        for start in slots:
-            side = int(rng.choice(CROSSING_SIDES))
-            pedestrians.append(
-                Pedestrian(
-                    y=float(start + rng.uniform(0.0, 0.5 * gap)),
-                    x=float(side * rng.uniform(4.6, 5.6)),
-                    side=side,
-                    speed=float(rng.uniform(*PED_SPEED_RANGE)),
-                    trigger_distance=float(rng.uniform(*TRIGGER_DISTANCE_RANGE)),
-                    crosses=bool(rng.random() < 0.85),
-                )
-            )
-        return pedestrians
+    def lead_mask(self) -> np.ndarray:
+        """Boolean ``(H, W)`` mask of the pixels the lead car covers (for attribution analyses)."""
+        return self._lead_cover() > 0.25
 
-    def _move_pedestrians(self) -> None:
-        for ped in self.state.pedestrians:
-            if ped.done or not ped.crosses:
-                continue
-            if not ped.walking and ped.y - self.state.car_y < ped.trigger_distance:
-                ped.walking = True
-            if ped.walking:
-                ped.x -= ped.side * ped.speed
-                if ped.side * ped.x < -STAND_AT:
-                    ped.walking, ped.done = False, True
+    # -- world ---------------------------------------------------------------
+    def _spawn_lead(self, traffic: str) -> LeadCar:
+        rng = self.np_random
+        n_stops, n_changes = LEAD_STOPS[traffic], LEAD_CHANGES[traffic]
+        # events at evenly spread, jittered positions along the lead's way; their order is shuffled
+        count = n_stops + n_changes
+        junction = JUNCTION_AT[traffic]
+        slots = np.linspace(25.0, junction - 10.0, count + 1)[:-1]
+        gap = (junction - 35.0) / count
+        kinds = ["stop"] * n_stops + ["change"] * n_changes
+        rng.shuffle(kinds)
+        events = []
+        for start, kind in zip(slots, kinds):
+            events.append(LeadEvent(
+                y=float(start + rng.uniform(0.0, 0.6 * gap)), kind=kind,
+                braking=float(rng.uniform(*LEAD_BRAKING_RANGE[traffic])),
+                wait=int(rng.integers(LEAD_WAIT_RANGE[0], LEAD_WAIT_RANGE[1] + 1)),
+                cruise=float(rng.uniform(*LEAD_CRUISE_RANGE)),
+            ))
+        cruise = float(rng.uniform(*LEAD_CRUISE_RANGE))
+        start_gap = float(rng.uniform(*LEAD_START_GAP_RANGE[traffic]))
+        return LeadCar(y=start_gap, speed=cruise, cruise=cruise, events=events, turn_at=junction)
+
+    def _spawn_lights(self, traffic: str) -> list[TrafficLight]:
+        rng = self.np_random
+        count = LIGHTS[traffic]
+        first = JUNCTION_AT[traffic] + 20.0
+        slots = np.linspace(first, self.route_length - 12.0, count + 1)[:-1]
+        room = (self.route_length - 12.0 - first) / count
+        return [TrafficLight(y=float(start + rng.uniform(0.0, 0.5 * room)),
+                             trigger=float(rng.uniform(*LIGHT_TRIGGER_RANGE)),
+                             red_steps=int(rng.integers(LIGHT_RED_RANGE[0], LIGHT_RED_RANGE[1] + 1)))
+                for start in slots]
 
     def _collided(self) -> bool:
-        for ped in self.state.pedestrians:
-            rel = ped.y - self.state.car_y
-            if -CAR_LENGTH - PED_HALF_SIZE < rel < PED_HALF_SIZE and abs(ped.x) < CAR_HALF_WIDTH + PED_HALF_SIZE:
-                return True
-        return False
+        return self.state.lead.in_lane and self.state.gap <= 0.0
 
     def _info(self, outcome: str | None = None) -> dict:
+        st = self.state
         return {
-            "speed": self.state.speed,
-            "car_y": self.state.car_y,
-            "t": self.state.t,
-            "expert_action": np.array([expert_action(self.state)], np.float32),
-            "cruise_speed": self.state.cruise_speed,
-            "target_speed": expert_target_speed(self.state),
+            "speed": st.speed,
+            "car_y": st.car_y,
+            "t": st.t,
+            "gap": st.gap,
+            "lead_speed": st.lead.speed,
+            "closing_speed": st.closing_speed,
+            "lead_acceleration": st.lead.acceleration,
+            "traffic": st.traffic,
+            "red_light": float(st.red_light_ahead() is not None),
+            "red_lights_met": st.red_lights_met,
+            "red_lights_run": st.red_lights_run,
+            "dense": float(st.traffic == "dense"),
+            "expert_action": np.array([expert_action(st)], np.float32),
             "outcome": outcome,
         }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        cruise = float(self.np_random.uniform(*CRUISE_SPEED_RANGE))
-        patches = self.np_random.uniform(-1.0, 1.0, int(self.route_length + VIEW_AHEAD + 2 * CAR_LENGTH + 10))
-        self._texture_cumsum = np.concatenate([[0.0], np.cumsum(ROAD_TEXTURE_CONTRAST * patches)])
-        self.state = ToyState(cruise_speed=cruise, pedestrians=self._spawn_pedestrians())
+        rng = self.np_random
+        traffic = self.traffic if self.traffic != "mixed" else str(rng.choice(("regular", "dense")))
+        patches = rng.uniform(-1.0, 1.0, int(self.route_length + VIEW_AHEAD + 2 * CAR_LENGTH + 10))
+        self._texture_cumsum = np.concatenate([[0.0], np.cumsum(TOWNS[self.town]["texture_contrast"] * patches)])
+        self.state = ToyState(traffic=traffic, lead=self._spawn_lead(traffic), lights=self._spawn_lights(traffic))
         return self.render_frame(), self._info()
 
     def step(self, action):
@@ -300,40 +452,56 @@ class CopycatDrivingEnv(gym.Env):
         st = self.state
         gain = THROTTLE_GAIN if a > 0 else BRAKE_GAIN
         st.speed = float(np.clip(st.speed + gain * a - DRAG * st.speed, 0.0, MAX_SPEED))
+        before = st.car_y
         st.car_y += st.speed
         st.prev_action = a
         st.t += 1
-        self._move_pedestrians()
+        st.lead.step()
+        for light in st.lights:
+            was_red = light.red
+            if light.red and before < light.y <= st.car_y:
+                st.red_lights_run += 1
+            light.step(st.car_y)
+            if light.red and not was_red:
+                st.red_lights_met += 1
         outcome = None
         if self._collided():
             outcome = "collision"
+        elif st.red_lights_run:
+            outcome = "red_light"  # the crossing traffic's turn: the toy world ends the episode there
         elif st.car_y >= self.route_length:
             outcome = "success"
         elif st.t >= self.max_steps:
             outcome = "timeout"
         reward = st.speed - (10.0 if outcome == "collision" else 0.0)
-        terminated = outcome in ("collision", "success")
+        terminated = outcome in ("collision", "red_light", "success")
         truncated = outcome == "timeout"
         return self.render_frame(), reward, terminated, truncated, self._info(outcome)
 
 
-def expert_target_speed(state: ToyState) -> float:
-    """The speed the expert wants now: its cruise speed, capped by every crossing pedestrian ahead."""
-    target = state.cruise_speed
-    for ped in state.pedestrians:
-        if ped.blocking(state.car_y):
-            room = max(ped.y - state.car_y - STOP_GAP, 0.0)
-            target = min(target, float(np.sqrt(2.0 * EXPERT_DECELERATION * room)))
-    return target
+def idm_acceleration(speed: float, gap: float, closing_speed: float) -> float:
+    """The Intelligent Driver Model's wished acceleration (m/step^2) behind an obstacle ``gap`` metres ahead."""
+    gap = max(gap, 1e-3)
+    wished_gap = IDM_MIN_GAP + max(0.0, speed * IDM_HEADWAY
+                                   + speed * closing_speed / (2.0 * np.sqrt(IDM_ACCELERATION * IDM_COMFORT_BRAKING)))
+    return IDM_ACCELERATION * (1.0 - (speed / IDM_DESIRED_SPEED) ** 4 - (wished_gap / gap) ** 2)
+
+
+def expert_acceleration(state: ToyState) -> float:
+    """The expert's wished acceleration: the IDM behind the lead car, and behind a red light's stop line."""
+    wished = idm_acceleration(state.speed, state.gap, state.closing_speed)
+    light = state.red_light_ahead()
+    if light is not None:
+        wished = min(wished, idm_acceleration(state.speed, light.y - state.car_y, state.speed))
+    return wished
 
 
 def expert_action(state: ToyState) -> float:
-    """The scripted expert's action: track the target speed, hold the brake when it is (nearly) zero."""
-    target = expert_target_speed(state)
-    if target < 0.05:
+    """The scripted expert's action: the pedal that gives the IDM's acceleration; the brake held while waiting."""
+    wished = expert_acceleration(state)
+    if state.speed < HOLD_BRAKE_BELOW and wished < 0.1 * IDM_ACCELERATION:
         return -1.0
-    wanted_acceleration = EXPERT_SPEED_GAIN * (target - state.speed)
-    force = wanted_acceleration + DRAG * state.speed  # what the engine or the brake must supply
+    force = wished + DRAG * state.speed  # what the engine or the brake must supply
     action = force / THROTTLE_GAIN if force > 0 else force / BRAKE_GAIN
     return float(np.clip(action, -1.0, 1.0))
 

@@ -1,0 +1,38 @@
+"""The toy world's first claim at a size CI affords: one frame is not enough (BCSO crashes, BCOH follows).
+
+Seeded and deterministic (one thread). The full claims (all seven methods, 5 + 5 seeds)
+are the recorded lite runs under data/results/lite/toy/, read by notebook 01.
+"""
+
+import numpy as np
+import pytest
+import torch
+
+from copycat_lite.experiments import runner
+from copycat_lite.experiments.worlds import make_world
+
+SMALL = {"train_episodes": 12, "val_episodes": 2, "iterations": 600, "eval_every": 200, "eval_episodes": 12,
+         "heldout_episodes": 0}
+
+
+@pytest.fixture(scope="module")
+def small_runs(tmp_path_factory):
+    torch.set_num_threads(1)
+    world = make_world("toy", "lite", SMALL)
+    data = world.demonstrations(progress=False, verbose=False)
+    return {name: runner.run_one(world, name, 0, data, progress=False) for name in ("BCSO", "BCOH")}
+
+
+def test_a_single_frame_crashes_into_the_lead_car_and_a_history_does_not(small_runs):
+    bcso, bcoh = small_runs["BCSO"].metrics, small_runs["BCOH"].metrics
+    assert bcso["collision_rate"] >= bcoh["collision_rate"] + 0.4, (bcso, bcoh)
+    # offline, history explains the expert far better: the closing speed is in it
+    assert bcoh["val_action_mse"] < 0.5 * bcso["val_action_mse"]
+
+
+def test_bcso_collides_after_the_lead_car_brakes(small_runs):
+    """BCSO's failure is the missing motion: most of its crashes follow a braking lead car."""
+    collisions = [r for r in small_runs["BCSO"].evaluation.rollouts if r.outcome == "collision"]
+    assert collisions
+    braked = [r.info_traces["lead_speed"][-20:].max() - r.info_traces["lead_speed"][-1] > 0.1 for r in collisions]
+    assert np.mean(braked) >= 0.5
