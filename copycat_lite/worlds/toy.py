@@ -75,6 +75,8 @@ LIGHT_TRIGGER_RANGE = (22.0, 28.0)  # m: a light turns red when the ego is this 
 LIGHT_MIN_DISTANCE = 15.0  # m: an ego already nearer when it would turn red drives through on green
 LIGHT_RED_RANGE = (50, 80)  # steps a light stays red, then green for good
 LIGHT_SIZE = 2.0  # m, the lamp's side, on the right kerb just before the stop line
+LIGHT_STOP_GAP = 4.0  # m: the expert stops this far before a red light's line (4 m of room for a learner's error)
+LIGHT_HOLD_BELOW = 0.2  # m/step: slower than this at a red light, the expert holds the brake
 STOP_LINE_WIDTH = 1.0  # m, across the road; drawn red while its light is red
 
 # --- the expert: the Intelligent Driver Model on the hidden state ---------------
@@ -488,18 +490,29 @@ def idm_acceleration(speed: float, gap: float, closing_speed: float) -> float:
 
 
 def expert_acceleration(state: ToyState) -> float:
-    """The expert's wished acceleration: the IDM behind the lead car, and behind a red light's stop line."""
+    """The expert's wished acceleration: the IDM behind the lead car, and behind a red light's stop line.
+
+    It treats the stop line as a car standing :data:`LIGHT_STOP_GAP` - :data:`IDM_MIN_GAP` metres
+    past it, so it stops ``LIGHT_STOP_GAP`` metres before the line.
+    """
     wished = idm_acceleration(state.speed, state.gap, state.closing_speed)
     light = state.red_light_ahead()
     if light is not None:
-        wished = min(wished, idm_acceleration(state.speed, light.y - state.car_y, state.speed))
+        to_line = light.y - state.car_y - (LIGHT_STOP_GAP - IDM_MIN_GAP)
+        wished = min(wished, idm_acceleration(state.speed, to_line, state.speed))
     return wished
 
 
 def expert_action(state: ToyState) -> float:
-    """The scripted expert's action: the pedal that gives the IDM's acceleration; the brake held while waiting."""
+    """The scripted expert's action: the pedal that gives the IDM's acceleration; the brake held while waiting.
+
+    It holds the brake when (nearly) standing and not wishing to go, and at a red light
+    as soon as it is slower than :data:`LIGHT_HOLD_BELOW`: it never creeps towards a red light's line.
+    """
     wished = expert_acceleration(state)
     if state.speed < HOLD_BRAKE_BELOW and wished < 0.1 * IDM_ACCELERATION:
+        return -1.0
+    if state.speed < LIGHT_HOLD_BELOW and state.red_light_ahead() is not None:
         return -1.0
     force = wished + DRAG * state.speed  # what the engine or the brake must supply
     action = force / THROTTLE_GAIN if force > 0 else force / BRAKE_GAIN
