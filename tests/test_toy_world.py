@@ -28,7 +28,7 @@ def test_passes_gymnasium_env_checker():
 
 def test_registered_and_observation_is_an_image():
     env = gym.make(TOY_ENV_ID)
-    obs, info = env.reset(seed=0)
+    obs, _ = env.reset(seed=0)
     assert obs.shape == (32, 32, 3) and obs.dtype == np.uint8
     assert env.action_space.shape == (1,)
 
@@ -52,7 +52,7 @@ def test_expert_meets_red_lights_and_obeys_them():
     env = CopycatDrivingEnv(traffic="dense")
     met = 0
     for seed in range(20):
-        outcome, _, _, infos = run_policy(env, seed)
+        _, _, _, infos = run_policy(env, seed)
         met += infos[-1]["red_lights_met"]
         assert infos[-1]["red_lights_run"] == 0
     assert met >= 20  # most dense routes make it stop at both of their lights
@@ -119,7 +119,7 @@ def test_collision_timeout_and_red_light_outcomes():
     env = CopycatDrivingEnv(max_steps=30)
     env.reset(seed=0)
     for _ in range(30):
-        *_, terminated, truncated, info = env.step(np.array([-1.0], np.float32))
+        *_, truncated, info = env.step(np.array([-1.0], np.float32))
     assert truncated and info["outcome"] == "timeout"
     # drive as the expert, but never brake once the lead car has turned off: the first red light is run
     env = CopycatDrivingEnv(traffic="regular")

@@ -9,7 +9,6 @@ shortcut of the copycat problem. Taught in ``notebooks/01_copycat_toy.ipynb``.
 from __future__ import annotations
 
 import torch
-from torch import nn
 
 from .base import Method, mse
 from .networks import make_encoder, make_head, stack_frames
