@@ -5,8 +5,7 @@ At each exercise, before its solution runs, the solution region is replaced by e
 wrong answer listed below in turn (the stub, trivially wrong values, the most likely
 mistakes: an off-by-one in the history, a_t for a_{t-1}, a copied frame, ...), and the
 exercise's check cell must fail; then the real solution and its check must pass, and
-the lesson goes on. Lesson 01 is rebuilt by the toy-NoCrash issue; its exercises join
-this list then.
+the lesson goes on. Every lesson with exercises, 01 to 06, is listed.
 """
 
 from __future__ import annotations
@@ -23,6 +22,48 @@ STUB = 'raise NotImplementedError("the stub")'
 
 # notebook -> exercise number (1-based, in order) -> wrong answers (code replacing the solution region)
 WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
+    "01_copycat_toy": {
+        1: [STUB,
+            "return prev_action - action",  # the sign the wrong way round
+            "return action"],  # a_t itself, not its change
+        2: [STUB,
+            "return history[:, -1:].repeat(1, history.shape[1], 1, 1, 1)",  # the oldest frame, not the current one
+            "return history",  # the input unchanged
+            "return history.clone()",  # an unchanged copy
+            # in place: the input's history overwritten
+            "history[:, 1:] = history[:, :1]\n"
+            "return history",
+            "return history[:, :1].expand_as(history)"],  # a view of the input, not a new tensor
+        3: [STUB,
+            # every row, not only those at or after takeover
+            "copycat_mse = float(np.mean((val_demos.actions - val_demos.prev_actions) ** 2))",
+            # the mean absolute difference
+            "rows = val_demos.timesteps >= settings.takeover_step\n"
+            "copycat_mse = float(np.mean(np.abs(val_demos.actions[rows] - val_demos.prev_actions[rows])))",
+            # a_t squared alone
+            "rows = val_demos.timesteps >= settings.takeover_step\n"
+            "copycat_mse = float(np.mean(val_demos.actions[rows] ** 2))"],
+        4: [STUB,
+            # the missing stop-gradient: the action loss reaches the memory encoder
+            "memory = model.memory_feature(batch.history)\n"
+            "residual_loss = torch.mean((model.residual_head(memory) - (batch.action - batch.prev_action)) ** 2)\n"
+            "action = model.policy_head(torch.cat([model.policy_encoder(batch.history[:, 0]), memory], dim=1))\n"
+            "return residual_loss + torch.mean((action - batch.action) ** 2)",
+            # the residual head regressed on a_t instead of a_t - a_(t-1)
+            "memory = model.memory_feature(batch.history)\n"
+            "residual_loss = torch.mean((model.residual_head(memory) - batch.action) ** 2)\n"
+            "action = model.policy_head(torch.cat([model.policy_encoder(batch.history[:, 0]), memory.detach()], dim=1))\n"
+            "return residual_loss + torch.mean((action - batch.action) ** 2)",
+            # the residual loss alone
+            "memory = model.memory_feature(batch.history)\n"
+            "return torch.mean((model.residual_head(memory) - (batch.action - batch.prev_action)) ** 2)",
+            # the policy head fed zeros instead of m_t
+            "memory = model.memory_feature(batch.history)\n"
+            "residual_loss = torch.mean((model.residual_head(memory) - (batch.action - batch.prev_action)) ** 2)\n"
+            "policy_feature = model.policy_encoder(batch.history[:, 0])\n"
+            "action = model.policy_head(torch.cat([policy_feature, torch.zeros_like(memory)], dim=1))\n"
+            "return residual_loss + torch.mean((action - batch.action) ** 2)"],
+    },
     "02_mutual_information_bound": {
         1: [STUB,
             "return [info.entropy(p, (0,)), info.entropy(p, (1,)), info.entropy(p, (2,))]",  # marginals
