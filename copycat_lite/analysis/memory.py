@@ -56,16 +56,8 @@ def memory_transform(mode: str, bank: torch.Tensor | None = None, seed: int = 0)
 
 
 def ablated_policy(model, transform: Callable[[torch.Tensor], torch.Tensor]) -> Callable[[torch.Tensor], np.ndarray]:
-    """``model.act`` with ``m_t`` replaced by ``transform(m_t)`` (clipped to the action bounds, as ``act`` is)."""
-
-    @torch.no_grad()
-    def act(history: torch.Tensor) -> np.ndarray:
-        model.eval()
-        history = history.to(model.action_low.device)
-        action = model(history, memory_transform=transform)
-        return torch.clamp(action, min=model.action_low, max=model.action_high).float().cpu().numpy()
-
-    return act
+    """``model.act`` with ``m_t`` replaced by ``transform(m_t)``."""
+    return lambda history: model.act(history, memory_transform=transform)
 
 
 @torch.no_grad()

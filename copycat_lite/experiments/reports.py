@@ -18,6 +18,7 @@ from ..paper import paper_table
 from ..paths import RESULTS_DIR
 from ..presets import get_preset, preset_name
 from ..records import load_records, markdown_table, summarise, summary_table
+from ..worlds.toy import DENSITIES
 from .worlds import CONDITIONS, TOY, method_order, world_class
 
 MUJOCO_METHODS = tuple(METHODS)  # all seven: BCSO, BCOH, OURS, HD, FCA, Keyframe, DAgger
@@ -28,7 +29,7 @@ TOY_COLUMNS = ("success_rate", "collision_rate", "timeout_rate", "red_light_rate
 TOY_LABELS = {"success_rate": "success %", "collision_rate": "collision %", "timeout_rate": "timeout %",
               "red_light_rate": "ran a red light %", "stalled_share": "stalled while the expert drives %",
               "red_light_compliance": "red lights obeyed %", "intervention_change_rate": "intervention change %"}
-TOY_TRAFFICS = ("regular", "dense")  # the traffic columns of NoCrash's grid (``mixed`` draws one per episode)
+TOY_TRAFFICS = DENSITIES  # the traffic columns of NoCrash's grid (``mixed`` draws one per episode)
 CONDITION_LABELS = {"training": "training", "new_weather": "new weather", "new_town": "new town",
                     "new_town_weather": "new town & weather"}
 

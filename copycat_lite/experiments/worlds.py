@@ -47,6 +47,7 @@ from ..evaluate import Evaluation, rollout_policy
 from ..methods import METHODS, Method, make_method
 from ..presets import ALL_TASKS, MujocoSettings, ToySettings, get_preset, preset_name
 from ..seeding import DAGGER_ENV_SEED, DEMO_SEED, EVAL_SEED
+from ..worlds.toy import CONDITIONS, DENSITIES, HELDOUT_CONDITIONS, HOLD_BRAKE_BELOW
 
 TOY = "toy"
 WORLD_NAMES = (TOY,) + ALL_TASKS
@@ -141,10 +142,13 @@ class World:
     outcomes: ClassVar[tuple[str, ...]] = ()  # how the world's episodes can end
 
     def evaluate(self, policy, episodes: int | None = None, keep_frames: bool = False, progress: bool = True,
-                 desc: str = "evaluating") -> Evaluation:
-        """``episodes`` closed-loop episodes of ``policy`` (a method's ``act``; ``None``: the expert drives)."""
+                 desc: str = "evaluating", make_env=None) -> Evaluation:
+        """``episodes`` closed-loop episodes of ``policy`` (a method's ``act``; ``None``: the expert drives).
+
+        ``make_env``: another env factory than :meth:`make_env` (a toy world's held-out condition).
+        """
         episodes = self.settings.eval_episodes if episodes is None else episodes
-        return rollout_policy(policy, self.make_env, seeds=[EVAL_SEED + i for i in range(episodes)],
+        return rollout_policy(policy, make_env or self.make_env, seeds=[EVAL_SEED + i for i in range(episodes)],
                               history_frames=self.settings.history_frames, keep_frames=keep_frames,
                               progress=progress, desc=desc, takeover_step=self.takeover_step,
                               record_info=self.record_info, outcomes=self.outcomes)
@@ -221,11 +225,8 @@ class ToyWorld(World):
                            keep_frames: bool = False, progress: bool = True) -> Evaluation:
         """Like :meth:`evaluate`, in a held-out condition: the same evaluation seeds, so the same routes and traffic."""
         episodes = self.settings.heldout_episodes if episodes is None else episodes
-        return rollout_policy(policy, lambda: self.make_env(condition, traffic),
-                              seeds=[EVAL_SEED + i for i in range(episodes)],
-                              history_frames=self.settings.history_frames, keep_frames=keep_frames,
-                              progress=progress, desc=f"evaluating ({condition})", takeover_step=self.takeover_step,
-                              record_info=self.record_info, outcomes=self.outcomes)
+        return self.evaluate(policy, episodes, keep_frames, progress, desc=f"evaluating ({condition})",
+                             make_env=lambda: self.make_env(condition, traffic))
 
     def expert_action(self, env, info: dict) -> np.ndarray:
         from ..methods.dagger import expert_from_info
@@ -241,7 +242,8 @@ class ToyWorld(World):
         from ..analysis.memory import has_memory, memory_ablation_metrics
 
         val_demos = data[1]
-        intervention = toy_intervention_change(model, self.batches(val_demos), val_demos.state["speed"])
+        val_batches = self.batches(val_demos)
+        intervention = toy_intervention_change(model, val_batches, val_demos.state["speed"])
         metrics = {
             **{f"{k}_rate": v for k, v in evaluation.rates().items()},
             **rates_by_traffic(evaluation),
@@ -258,19 +260,13 @@ class ToyWorld(World):
             metrics.update({f"{condition}_{k}": v for k, v in rates_by_traffic(held).items()})
         metrics["heldout_episodes"] = self.settings.heldout_episodes
         if has_memory(model):  # OURS: does its policy use m_t? (the same evaluation seeds, m_t taken away)
-            metrics.update(memory_ablation_metrics(self, model, self.batches(val_demos)))
+            metrics.update(memory_ablation_metrics(self, model, val_batches))
         return metrics
 
     def fingerprint(self) -> dict:
         from ..worlds.toy import world_constants
 
         return {**super().fingerprint(), "world_constants": world_constants()}
-
-
-# NoCrash's conditions (its Table 2): the training town and weather, a new weather, a new town, both new
-CONDITIONS = {"training": {"town": "A", "weather": "clear"}, "new_weather": {"town": "A", "weather": "dusk"},
-              "new_town": {"town": "B", "weather": "clear"}, "new_town_weather": {"town": "B", "weather": "dusk"}}
-HELDOUT_CONDITIONS = ("new_weather", "new_town", "new_town_weather")
 
 
 def red_light_compliance(evaluation: Evaluation) -> float | None:
@@ -286,8 +282,6 @@ def stalled_share(evaluation: Evaluation, takeover_step: int) -> float:
     "Stands": speed below the expert's own hold-brake speed. "Would drive": the expert's
     action in that very state is throttle (the lead has driven off). Mean over episodes.
     """
-    from ..worlds.toy import HOLD_BRAKE_BELOW
-
     shares = []
     for roll in evaluation.rollouts:
         speed = roll.info_traces["speed"][:-1][takeover_step:]
@@ -298,13 +292,12 @@ def stalled_share(evaluation: Evaluation, takeover_step: int) -> float:
 
 
 def rates_by_traffic(evaluation: Evaluation) -> dict[str, float]:
-    """Success / collision / timeout rates of the regular and the dense episodes of a mixed evaluation."""
+    """The outcome rates of the regular and the dense episodes of a mixed evaluation (None for a density not drawn)."""
     found = {}
-    for traffic, dense in (("regular", 0.0), ("dense", 1.0)):
-        rolls = [r for r in evaluation.rollouts if r.info_traces["dense"][0] == dense]
-        for outcome in ToyWorld.outcomes:
-            found[f"{traffic}_{outcome}_rate"] = (sum(r.outcome == outcome for r in rolls) / len(rolls)
-                                                  if rolls else None)
+    for traffic in DENSITIES:
+        dense = float(traffic == "dense")
+        part = Evaluation([r for r in evaluation.rollouts if r.info_traces["dense"][0] == dense], evaluation.outcomes)
+        found.update({f"{traffic}_{k}_rate": (v if part.rollouts else None) for k, v in part.rates().items()})
     return found
 
 
@@ -474,5 +467,6 @@ def method_order(name: str) -> tuple[int, str]:
 
 
 __all__ = ["World", "ToyWorld", "MujocoWorld", "make_world", "parse_overrides", "variant_world", "world_class",
-           "UnknownWorldError", "WORLD_NAMES", "TOY", "rates_by_traffic", "stalled_share", "red_light_compliance", "CONDITIONS", "HELDOUT_CONDITIONS", "method_order",
+           "UnknownWorldError", "WORLD_NAMES", "TOY", "rates_by_traffic", "stalled_share", "red_light_compliance",
+           "CONDITIONS", "HELDOUT_CONDITIONS", "method_order",
            "MujocoSettings", "ToySettings"]

@@ -81,12 +81,16 @@ class Method(nn.Module):
         return logs
 
     @torch.no_grad()
-    def act(self, history: torch.Tensor) -> np.ndarray:
-        """Actions for a batch of histories, clipped to the action bounds, as a numpy array (on any device)."""
+    def act(self, history: torch.Tensor, **forward_options) -> np.ndarray:
+        """Actions for a batch of histories, clipped to the action bounds, as a numpy array (on any device).
+
+        ``forward_options`` go to ``forward`` (OURS's ``memory_transform``, for the analyses).
+        """
         was_training = self.training
         self.eval()
         history = history.to(self.action_low.device)
-        action = torch.clamp(self(history), min=self.action_low, max=self.action_high).float().cpu().numpy()
+        action = self(history, **forward_options)
+        action = torch.clamp(action, min=self.action_low, max=self.action_high).float().cpu().numpy()
         self.train(was_training)
         return action
 

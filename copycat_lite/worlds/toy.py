@@ -64,7 +64,8 @@ LEAD_STOPS = {"regular": 2, "dense": 3}  # full stops per route
 LEAD_CHANGES = {"regular": 1, "dense": 2}  # changes of cruise speed per route
 LEAD_BRAKING_RANGE = {"regular": (0.03, 0.08), "dense": (0.06, 0.12)}  # m/step^2 of a stop
 LEAD_WAIT_RANGE = (15, 40)  # steps the lead stands at each stop
-TRAFFICS = ("regular", "dense", "mixed")
+DENSITIES = ("regular", "dense")  # NoCrash's traffic columns
+TRAFFICS = DENSITIES + ("mixed",)  # "mixed": one density drawn per episode
 JUNCTION_AT = {"regular": 95.0, "dense": 80.0}  # m along the route: the lead car turns off here, the lights follow
 LEAD_TURN_RATE = 0.5  # m/step sideways while it turns off
 FREE_GAP = 200.0  # m: the "gap" once no car is ahead in the lane
@@ -108,7 +109,10 @@ WEATHERS = {
     "dusk": {"grass": (45, 70, 60), "sidewalk": (115, 110, 120), "road": (42, 40, 52), "dash": (190, 185, 150),
              "car": (40, 110, 230), "lead": (235, 170, 30), "red": (165, 80, 75), "green": (95, 145, 90)},
 }
-TRAINING_CONDITIONS = {"town": "A", "weather": "clear"}
+# NoCrash's conditions (its Table 2): the training town and weather, a new weather, a new town, both new
+CONDITIONS = {"training": {"town": "A", "weather": "clear"}, "new_weather": {"town": "A", "weather": "dusk"},
+              "new_town": {"town": "B", "weather": "clear"}, "new_town_weather": {"town": "B", "weather": "dusk"}}
+HELDOUT_CONDITIONS = ("new_weather", "new_town", "new_town_weather")
 COLORS = WEATHERS["clear"]
 
 
