@@ -5,12 +5,11 @@ Seeded and deterministic (one thread). The full claims (all seven methods, 5 + 5
 are the recorded lite runs under data/results/lite/toy/, read by notebook 01.
 """
 
-import numpy as np
 import pytest
 import torch
 
 from copycat_lite.experiments import runner
-from copycat_lite.experiments.worlds import make_world
+from copycat_lite.experiments.worlds import collisions_after_braking, make_world
 
 SMALL = {"train_episodes": 12, "val_episodes": 2, "iterations": 600, "eval_episodes": 12,
          "heldout_episodes": 0}
@@ -33,10 +32,9 @@ def test_a_single_frame_crashes_into_the_lead_car_and_a_history_does_not(small_r
 
 def test_bcso_collides_after_the_lead_car_brakes(small_runs):
     """BCSO's failure is the missing motion: most of its crashes follow a braking lead car."""
-    collisions = [r for r in small_runs["BCSO"].evaluation.rollouts if r.outcome == "collision"]
+    collisions, braked = collisions_after_braking(small_runs["BCSO"].evaluation)
     assert collisions
-    braked = [r.info_traces["lead_speed"][-20:].max() - r.info_traces["lead_speed"][-1] > 0.1 for r in collisions]
-    assert np.mean(braked) >= 0.5
+    assert braked / collisions >= 0.5
 
 
 def test_ours_policy_relies_on_its_memory(small_runs):

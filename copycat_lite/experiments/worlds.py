@@ -291,6 +291,17 @@ def stalled_share(evaluation: Evaluation, takeover_step: int) -> float:
     return float(np.mean(shares)) if shares else 0.0
 
 
+def collisions_after_braking(evaluation: Evaluation, window: int = 20, drop: float = 0.1) -> tuple[int, int]:
+    """(collisions, those within ``window`` steps of the lead car braking): its speed fell by more than ``drop``.
+
+    BCSO's failure in one number: a driver without motion cannot tell a braking lead car from one driving on.
+    """
+    collisions = [r for r in evaluation.rollouts if r.outcome == "collision"]
+    braked = sum(bool(r.info_traces["lead_speed"][-window:].max() - r.info_traces["lead_speed"][-1] > drop)
+                 for r in collisions)
+    return len(collisions), braked
+
+
 def rates_by_traffic(evaluation: Evaluation) -> dict[str, float]:
     """The outcome rates of the regular and the dense episodes of a mixed evaluation (None for a density not drawn)."""
     found = {}
@@ -468,5 +479,6 @@ def method_order(name: str) -> tuple[int, str]:
 
 __all__ = ["World", "ToyWorld", "MujocoWorld", "make_world", "parse_overrides", "variant_world", "world_class",
            "UnknownWorldError", "WORLD_NAMES", "TOY", "rates_by_traffic", "stalled_share", "red_light_compliance",
+           "collisions_after_braking",
            "CONDITIONS", "HELDOUT_CONDITIONS", "method_order",
            "MujocoSettings", "ToySettings"]
