@@ -52,6 +52,7 @@ class ToySettings:
     # training iterations after each DAgger round (continuing from the weights; round 0 trains `iterations`):
     # a third of the budget, as MuJoCo-Image lite's 1000 of 3000
     dagger_round_iterations: int = 400
+    curve_budgets: tuple[int, ...] = ()  # budgets whose runs are also evaluated (runner.learning_curve; none here)
 
 
 # The three tasks of the paper's Table 3, then the appendix's Table 10.
@@ -109,6 +110,9 @@ class MujocoSettings:
     dagger_rounds: int = 4
     dagger_queries: int = 1000  # the paper's expert-query budget on MuJoCo
     dagger_round_iterations: int = 1000  # training iterations after each DAgger round (continuing from the weights)
+    # budgets (< iterations, multiples of eval_every) whose runs are evaluated too, from the same run's
+    # snapshots (runner.learning_curve): return against training budget, notebook 04's learning curve
+    curve_budgets: tuple[int, ...] = ()
 
     def transitions(self, task: str) -> int:
         if task not in self.demo_transitions:

@@ -1,5 +1,11 @@
 """One training loop for every method: Adam, plateau LR decay, early stopping, seeds, progress bar.
 
+With ``snapshot_at`` one run also gives the runs of shorter budgets: the weights a run
+of budget ``B`` would keep (its best validation up to ``B``) are copied when the loop
+passes ``B``. The LR schedule and early stopping read only the validations so far, never
+the budget, so a run of budget ``B`` is exactly this run's first ``B`` iterations; the
+copy is that run's result (tested), and a learning curve costs evaluations, not training.
+
 With ``checkpoint_path`` a run is resumable: the whole training state (weights,
 optimiser, LR schedule, best weights so far, logs, and the random generators) is
 saved at every validation and when the run is interrupted, and a later call with
@@ -34,6 +40,9 @@ class TrainResult:
     best_iteration: int
     train_log: list[dict] = field(default_factory=list)  # one row per logged iteration
     val_log: list[dict] = field(default_factory=list)  # one row per validation
+    # budget -> what a run of that budget keeps: {"best_iteration", "best_val_loss", "state_dict"}
+    # (train(snapshot_at=...); only budgets the loop reached before it stopped)
+    snapshots: dict[int, dict] = field(default_factory=dict)
 
     @property
     def ms_per_iteration(self) -> float:
@@ -89,6 +98,7 @@ def train(
     desc: str | None = None,
     select_on: str = "loss",
     precision: str = "fp32",
+    snapshot_at: tuple[int, ...] = (),
 ) -> TrainResult:
     """Train ``method`` and leave it holding its best-validation weights.
 
@@ -104,6 +114,10 @@ def train(
     ``"bf16"`` runs every training step and validation under bfloat16 autocast on the
     batches' device (:mod:`copycat_lite.devices`); the weights stay fp32.
 
+    ``snapshot_at``: budgets below ``iterations`` (multiples of ``eval_every``, so that a
+    validation falls on each, as it does on a run's last iteration) at which the best weights
+    so far are kept in ``result.snapshots``: what a run with ``iterations=B`` returns.
+
     ``checkpoint_path``: where the training state is kept. If a checkpoint is there,
     training continues from it (a finished one just restores the result); it must
     come from the same method and settings, else :class:`CheckpointError`. The file
@@ -111,6 +125,11 @@ def train(
     """
     if iterations < 1 or batch_size < 1 or eval_every < 1:
         raise ValueError("iterations, batch_size and eval_every must be positive")
+    snapshot_at = tuple(sorted(set(int(b) for b in snapshot_at)))
+    off = [b for b in snapshot_at if b < 1 or b >= iterations or b % eval_every]
+    if off:
+        raise ValueError(f"snapshot budgets {off} must lie below iterations={iterations} and be multiples of "
+                         f"eval_every={eval_every} (a run of budget B validates at B)")
     optimizer = method.configure_optimizer(learning_rate, weight_decay)
     scheduler = torch.optim.lr_scheduler.ReduceLROnPlateau(
         optimizer, mode="min", factor=lr_factor, patience=lr_patience, min_lr=min_lr
@@ -123,6 +142,8 @@ def train(
         settings["select_on"] = select_on
     if precision != "fp32":  # the same
         settings["precision"] = precision
+    if snapshot_at:  # the same
+        settings["snapshot_at"] = list(snapshot_at)
     device = train_batches.device
     best = (float("inf"), 0, copy.deepcopy(method.state_dict()))
     stale, finished, wall_before = 0, False, 0.0
@@ -187,6 +208,9 @@ def train(
                 else:
                     stale += 1
                 bar.set_postfix(val_loss=f"{val['loss']:.4f}", lr=f"{optimizer.param_groups[0]['lr']:.0e}")
+                if iteration in snapshot_at:  # what a run of this budget keeps (its last iteration validates too)
+                    result.snapshots[iteration] = {"best_iteration": best[1], "best_val_loss": best[0],
+                                                   "state_dict": copy.deepcopy(best[2])}
                 if stale >= early_stop_patience:
                     break
                 checkpoint(done=False)

@@ -119,3 +119,18 @@ def test_a_sweep_can_leave_the_models_on_disk(results):
     (bcso,) = run(results, methods=("BCSO",), keep_models=False)
     assert bcso.model is None and bcso.record is not None
     assert trained_model(WORLD, "BCSO", 0).metrics == bcso.metrics  # the kept weights stand for it
+
+
+def test_the_learning_curve_point_at_a_budget_is_the_run_of_that_budget(results, tmp_path):
+    curve_world = ToyWorld(name="toy", preset="smoke", settings=dataclasses.replace(TINY, curve_budgets=(10,)))
+    (bcso,) = run(results, world=curve_world, methods=("BCSO",), write_records=False)
+    short_world = ToyWorld(name="toy", preset="smoke", settings=dataclasses.replace(TINY, iterations=10))
+    (short,) = run(tmp_path / "short", world=short_world, methods=("BCSO",), write_records=False)
+    first, last = bcso.metrics["learning_curve"]
+    assert [first["budget"], last["budget"]] == [10, 20]
+    assert first["best_iteration"] == short.metrics["best_iteration"]
+    assert first["mean_return"] == short.metrics["mean_return"]
+    assert first["success_rate"] == short.metrics["success_rate"]
+    assert (last["mean_return"], last["best_iteration"]) == (bcso.metrics["mean_return"], bcso.metrics["best_iteration"])
+    assert bcso.metrics["val_curve"][0][0] == 10  # every validation: the curve the recipe is chosen on
+    assert "learning_curve" not in short.metrics  # no budgets, no curve

@@ -144,3 +144,33 @@ def test_select_on_picks_the_validation_term_that_keeps_the_weights(synthetic_de
     with pytest.raises(ValueError, match="residual_mse.*not a validation term of BCOH"):
         train(method, HistoryBatches(demos, 2), val_b, generator=generator, progress=False, select_on="residual_mse",
               **SETTINGS)
+
+
+@pytest.mark.parametrize("name", ["BCOH", "OURS"])
+def test_a_snapshot_at_budget_b_is_the_run_of_budget_b(synthetic_demos, name):
+    """The learning curve's premise: nothing in the loop reads the budget, so a longer run's snapshot at B is
+    exactly what a run with iterations=B keeps (weights and best iteration)."""
+    demos = synthetic_demos((30, 20))
+    val_b = HistoryBatches(demos, 2)
+    settings = {**SETTINGS, "lr_patience": 0}  # the LR decays during the run: the schedule must not see the budget
+    method, generator = fresh(name)
+    short = train(method, HistoryBatches(demos, 2), val_b, generator=generator, progress=False,
+                  **{**settings, "iterations": 20})
+    expected = {k: v.clone() for k, v in method.state_dict().items()}
+    method, generator = fresh(name)
+    long = train(method, HistoryBatches(demos, 2), val_b, generator=generator, progress=False, snapshot_at=(20,),
+                 **settings)
+    snap = long.snapshots[20]
+    assert (snap["best_iteration"], snap["best_val_loss"]) == (short.best_iteration, short.best_val_loss)
+    assert all(torch.equal(expected[k], v) for k, v in snap["state_dict"].items())
+    assert not all(torch.equal(expected[k], v) for k, v in method.state_dict().items())  # the long run went on
+    assert long.val_log[:2] == short.val_log
+
+
+def test_snapshot_budgets_must_fall_on_a_validation_below_the_budget(synthetic_demos):
+    demos = synthetic_demos((30, 20))
+    for bad in [(15,), (40,), (0,)]:
+        method, generator = fresh("BCSO")
+        with pytest.raises(ValueError, match="multiples of eval_every"):
+            train(method, HistoryBatches(demos, 2), HistoryBatches(demos, 2), generator=generator, progress=False,
+                  snapshot_at=bad, **SETTINGS)

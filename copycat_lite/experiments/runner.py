@@ -53,7 +53,7 @@ from ..train import TrainResult, train
 from .executors import Executor, LocalExecutor
 from .worlds import World
 
-TIMING_KEYS = ("train_s", "ms_per_iteration", "dagger_train_s", "eval_s")  # differ between machines, not models
+TIMING_KEYS = ("train_s", "ms_per_iteration", "dagger_train_s", "eval_s", "curve_eval_s")  # differ between machines, not models
 
 
 class UnknownMethodError(ValueError):
@@ -78,14 +78,14 @@ def check_seeds(seeds: Sequence[int]) -> tuple[int, ...]:
 
 def _fit(world: World, method: Method, batches: HistoryBatches, val_batches: HistoryBatches,
          generator: torch.Generator, iterations: int, checkpoint: Path | None, progress: bool,
-         desc: str) -> TrainResult:
+         desc: str, snapshot_at: tuple[int, ...] = ()) -> TrainResult:
     s = world.settings
     return train(
         method, batches, val_batches, iterations=iterations, batch_size=s.batch_size,
         learning_rate=s.learning_rate, weight_decay=s.weight_decay, generator=generator,
         eval_every=s.eval_every, lr_patience=s.lr_patience, early_stop_patience=s.early_stop_patience,
         augment=shift_augmentation(s.shift_pad), checkpoint_path=checkpoint, progress=progress, desc=desc,
-        select_on=s.select_on, precision=world.precision,
+        select_on=s.select_on, precision=world.precision, snapshot_at=snapshot_at,
     )
 
 
@@ -106,7 +106,7 @@ def train_method(world: World, name: str, seed: int, data: tuple[Demonstrations,
         batches = world.batches(train_demos)
         method.prepare(batches.demos, batches.rows.cpu().numpy())  # Keyframe's sample weights; a no-op for most
         result = _fit(world, method, batches, val_batches, generator, world.settings.iterations, checkpoint,
-                      progress, desc)
+                      progress, desc, snapshot_at=curve_budgets(world))
         return method, result, {}
     rounds_fitted: list[Path | None] = []
 
@@ -143,6 +143,34 @@ class Run:
     record: Path | None = None  # where its record was written, if it was
 
 
+def curve_budgets(world: World) -> tuple[int, ...]:
+    """The world's learning-curve budgets a run of its settings can snapshot (those below its iterations)."""
+    return tuple(b for b in world.settings.curve_budgets if b < world.settings.iterations)
+
+
+def learning_curve(world: World, model: Method, result: TrainResult, final: dict, progress: bool = False) -> list[dict]:
+    """The run's result at each curve budget: what a run of that budget keeps, evaluated in closed loop.
+
+    One point per budget of ``world.settings.curve_budgets`` and the run's own budget last.
+    A budget the run stopped before has the run's own result (a run of that budget stops at
+    the same iteration); ``final`` is the run's headline metrics, so those cost nothing.
+    """
+    points = []
+    for budget in (*curve_budgets(world), world.settings.iterations):
+        snapshot = result.snapshots.get(budget)
+        if snapshot is None:  # the run's own budget, or one it stopped before
+            point = {"best_iteration": result.best_iteration, "best_val_loss": result.best_val_loss, **final}
+        else:
+            state = {k: v.clone() for k, v in model.state_dict().items()}
+            model.load_state_dict(snapshot["state_dict"])
+            evaluation = world.evaluate(model.act, progress=progress, desc=f"evaluating the {budget}-iteration run")
+            model.load_state_dict(state)
+            point = {"best_iteration": snapshot["best_iteration"], "best_val_loss": snapshot["best_val_loss"],
+                     **world.headline_metrics(evaluation)}
+        points.append({"budget": budget, **point})
+    return points
+
+
 def training_metrics(result: TrainResult) -> dict:
     best_val = next(r for r in result.val_log if r["iteration"] == result.best_iteration)
     return {
@@ -152,6 +180,8 @@ def training_metrics(result: TrainResult) -> dict:
         "iterations_run": result.iterations,
         "train_s": round(result.wall_s, 2),
         "ms_per_iteration": round(result.ms_per_iteration, 3),
+        # the validation curve the recipe is chosen on (every validation: iteration, selected term, LR)
+        "val_curve": [[r["iteration"], round(r["loss"], 6), r["lr"]] for r in result.val_log],
     }
 
 
@@ -164,6 +194,10 @@ def run_one(world: World, name: str, seed: int, data: tuple[Demonstrations, Demo
     evaluation = world.evaluate(model.act, progress=progress, desc=f"evaluating {name} on {world.record_world}")
     metrics = {**world.evaluation_metrics(model, evaluation, data), "eval_s": round(time.perf_counter() - started, 2),
                **training_metrics(result), **extra}
+    if curve_budgets(world) and name != "DAgger":  # DAgger's budget is its rounds, not one run's iterations
+        started = time.perf_counter()
+        metrics["learning_curve"] = learning_curve(world, model, result, world.headline_metrics(evaluation))
+        metrics["curve_eval_s"] = round(time.perf_counter() - started, 2)
     return Run(world.record_world, name, seed, model, result, evaluation, metrics, device=describe(world.device),
                precision=world.precision)
 
@@ -351,4 +385,4 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
 
 __all__ = ["Run", "Job", "TrainedModel", "MissingModelError", "UnknownMethodError", "train_method", "run_one",
            "run_job", "keep_record", "sweep", "trained_model", "save_trained", "checkpoint_path", "model_path", "model_key",
-           "training_code_hash", "training_metrics", "check_methods", "check_seeds", "TIMING_KEYS"]
+           "training_code_hash", "training_metrics", "learning_curve", "curve_budgets", "check_methods", "check_seeds", "TIMING_KEYS"]

@@ -68,7 +68,7 @@ class World:
 
     settings_key: ClassVar[str]  # the record config's key of the settings ("toy", "mujoco")
     # settings a variant may not change: they name the grid, size the machine, or only feed a notebook
-    fixed_settings: ClassVar[tuple[str, ...]] = ("name", "seeds", "workers", "device")
+    fixed_settings: ClassVar[tuple[str, ...]] = ("name", "seeds", "workers", "device", "curve_budgets")
     # settings that change the demonstrations or their split: a variant of these is validated on other rows
     demonstration_settings: ClassVar[tuple[str, ...]] = ()
 
@@ -158,6 +158,10 @@ class World:
         """The world's own metrics of a trained model (beside the runner's training metrics)."""
         raise NotImplementedError
 
+    def headline_metrics(self, evaluation: Evaluation) -> dict:
+        """The few numbers a learning curve plots for one evaluation (the world's table's)."""
+        raise NotImplementedError
+
     # -- records ----------------------------------------------------------------
     def record_config(self) -> dict:
         return {self.settings_key: asdict(self.settings), "overrides": dict(self.overrides),
@@ -176,7 +180,9 @@ class World:
 
     def fingerprint(self) -> dict:
         """What shapes a trained model besides the code (part of the model cache's key; the device is not)."""
-        return {"world": self.name, "settings": {k: v for k, v in asdict(self.settings).items() if k != "device"}}
+        # the learning curve's budgets only choose which of a run's weights get evaluated too
+        return {"world": self.name, "settings": {k: v for k, v in asdict(self.settings).items()
+                                                 if k not in ("device", "curve_budgets")}}
 
     # -- variants -----------------------------------------------------------------
     @classmethod
@@ -235,6 +241,9 @@ class ToyWorld(World):
 
     def action_bounds(self):
         return np.array([-1.0], np.float32), np.array([1.0], np.float32)
+
+    def headline_metrics(self, evaluation: Evaluation) -> dict:
+        return {"success_rate": evaluation.rates()["success"], "mean_return": evaluation.mean_return()}
 
     def evaluation_metrics(self, model, evaluation, data) -> dict:
         """NoCrash's grid: outcome rates per condition and traffic, red lights obeyed, the copycat's signatures."""
@@ -339,7 +348,7 @@ class MujocoWorld(World):
     def preset_settings(cls, preset: str | None) -> MujocoSettings:
         return get_preset(preset).mujoco
     fixed_settings: ClassVar[tuple[str, ...]] = ("name", "tasks", "seeds", "workers", "device", "demo_transitions",
-                                                 "expert_eval_episodes", "rollout_steps")
+                                                 "expert_eval_episodes", "rollout_steps", "curve_budgets")
     demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "deterministic_expert", "stochastic_driver",
                                                          "driver_noise", "demo_episode_steps", "demo_seed",
                                                          "val_fraction")
@@ -375,11 +384,14 @@ class MujocoWorld(World):
     def action_bounds(self):
         return _task_action_bounds(self.task)
 
+    def headline_metrics(self, evaluation: Evaluation) -> dict:
+        returns = np.array([r.total_reward for r in evaluation.rollouts])
+        return {"mean_return": float(returns.mean()), "std_return": float(returns.std())}
+
     def evaluation_metrics(self, model, evaluation, data) -> dict:
         returns = np.array([r.total_reward for r in evaluation.rollouts])
         return {
-            "mean_return": float(returns.mean()),
-            "std_return": float(returns.std()),
+            **self.headline_metrics(evaluation),
             "episode_returns": [round(float(r), 2) for r in returns],
             "episode_lengths": [r.steps for r in evaluation.rollouts],
             "eval_episodes": len(evaluation.rollouts),
