@@ -24,9 +24,57 @@ STUB = 'raise NotImplementedError("the stub")'
 WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
     "01_copycat_toy": {
         1: [STUB,
+            "return history[:, 0]",  # the current frame alone: BCSO's input
+            "return history.flip(1).flatten(1, 2)",  # the oldest frame first
+            "return history.transpose(1, 2).flatten(1, 2)",  # channels interleaved across frames
+            "return torch.cat(list(history.unbind(1)), dim=0)"],  # frames stacked on the batch, not the channels
+        2: [STUB,
+            # the missing stop-gradient: the action loss would reach m_t
+            "memory = model.memory_encoder(my_stack(history))\n"
+            "action = model.policy_head(torch.cat([model.policy_encoder(history[:, 0]), memory], dim=1))\n"
+            "return action, model.residual_head(memory)",
+            # the two features concatenated the other way round
+            "memory = model.memory_encoder(my_stack(history))\n"
+            "action = model.policy_head(torch.cat([memory.detach(), model.policy_encoder(history[:, 0])], dim=1))\n"
+            "return action, model.residual_head(memory)",
+            # the policy stream reads the oldest frame
+            "memory = model.memory_encoder(my_stack(history))\n"
+            "action = model.policy_head(torch.cat([model.policy_encoder(history[:, -1]), memory.detach()], dim=1))\n"
+            "return action, model.residual_head(memory)",
+            # the residual predicted from the policy feature
+            "memory = model.memory_encoder(my_stack(history))\n"
+            "policy_feature = model.policy_encoder(history[:, 0])\n"
+            "action = model.policy_head(torch.cat([policy_feature, memory.detach()], dim=1))\n"
+            "return action, model.residual_head(policy_feature)",
+            # the pair the other way round
+            "memory = model.memory_encoder(my_stack(history))\n"
+            "action = model.policy_head(torch.cat([model.policy_encoder(history[:, 0]), memory.detach()], dim=1))\n"
+            "return model.residual_head(memory), action"],
+        3: [STUB,
             "return prev_action - action",  # the sign the wrong way round
             "return action"],  # a_t itself, not its change
-        2: [STUB,
+        4: [STUB,
+            # the missing stop-gradient: the action loss reaches the memory encoder
+            "memory = model.memory_feature(batch.history)\n"
+            "residual_loss = torch.mean((model.residual_head(memory) - (batch.action - batch.prev_action)) ** 2)\n"
+            "action = model.policy_head(torch.cat([model.policy_encoder(batch.history[:, 0]), memory], dim=1))\n"
+            "return residual_loss + torch.mean((action - batch.action) ** 2)",
+            # the residual regressed on a_t instead of a_t - a_(t-1)
+            "action, residual = my_ours_forward(model, batch.history)\n"
+            "return torch.mean((residual - batch.action) ** 2) + torch.mean((action - batch.action) ** 2)",
+            # the residual loss alone
+            "action, residual = my_ours_forward(model, batch.history)\n"
+            "return torch.mean((residual - my_residual_target(batch.action, batch.prev_action)) ** 2)",
+            # the action loss alone
+            "action, residual = my_ours_forward(model, batch.history)\n"
+            "return torch.mean((action - batch.action) ** 2)",
+            # the policy head fed zeros instead of m_t
+            "memory = model.memory_feature(batch.history)\n"
+            "residual_loss = torch.mean((model.residual_head(memory) - (batch.action - batch.prev_action)) ** 2)\n"
+            "policy_feature = model.policy_encoder(batch.history[:, 0])\n"
+            "action = model.policy_head(torch.cat([policy_feature, torch.zeros_like(memory)], dim=1))\n"
+            "return residual_loss + torch.mean((action - batch.action) ** 2)"],
+        5: [STUB,
             "return history[:, -1:].repeat(1, history.shape[1], 1, 1, 1)",  # the oldest frame, not the current one
             "return history",  # the input unchanged
             "return history.clone()",  # an unchanged copy
@@ -34,7 +82,7 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "history[:, 1:] = history[:, :1]\n"
             "return history",
             "return history[:, :1].expand_as(history)"],  # a view of the input, not a new tensor
-        3: [STUB,
+        6: [STUB,
             # every row, not only those at or after takeover
             "copycat_mse = float(np.mean((val_demos.actions - val_demos.prev_actions) ** 2))",
             # the mean absolute difference
@@ -43,26 +91,6 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             # a_t squared alone
             "rows = val_demos.timesteps >= settings.takeover_step\n"
             "copycat_mse = float(np.mean(val_demos.actions[rows] ** 2))"],
-        4: [STUB,
-            # the missing stop-gradient: the action loss reaches the memory encoder
-            "memory = model.memory_feature(batch.history)\n"
-            "residual_loss = torch.mean((model.residual_head(memory) - (batch.action - batch.prev_action)) ** 2)\n"
-            "action = model.policy_head(torch.cat([model.policy_encoder(batch.history[:, 0]), memory], dim=1))\n"
-            "return residual_loss + torch.mean((action - batch.action) ** 2)",
-            # the residual head regressed on a_t instead of a_t - a_(t-1)
-            "memory = model.memory_feature(batch.history)\n"
-            "residual_loss = torch.mean((model.residual_head(memory) - batch.action) ** 2)\n"
-            "action = model.policy_head(torch.cat([model.policy_encoder(batch.history[:, 0]), memory.detach()], dim=1))\n"
-            "return residual_loss + torch.mean((action - batch.action) ** 2)",
-            # the residual loss alone
-            "memory = model.memory_feature(batch.history)\n"
-            "return torch.mean((model.residual_head(memory) - (batch.action - batch.prev_action)) ** 2)",
-            # the policy head fed zeros instead of m_t
-            "memory = model.memory_feature(batch.history)\n"
-            "residual_loss = torch.mean((model.residual_head(memory) - (batch.action - batch.prev_action)) ** 2)\n"
-            "policy_feature = model.policy_encoder(batch.history[:, 0])\n"
-            "action = model.policy_head(torch.cat([policy_feature, torch.zeros_like(memory)], dim=1))\n"
-            "return residual_loss + torch.mean((action - batch.action) ** 2)"],
     },
     "02_mutual_information_bound": {
         1: [STUB,
@@ -131,12 +159,37 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
     },
     "04_train_all_methods": {
         1: [STUB,
+            "return history",  # nothing dropped
+            # in place: the input overwritten
+            "history[dropped, 1:] = history[dropped, :1]\n"
+            "return history",
+            # the mask the wrong way round
+            "out = history.clone()\n"
+            "out[~dropped, 1:] = history[~dropped, :1]\n"
+            "return out",
+            # every sample dropped
+            "out = history.clone()\n"
+            "out[:, 1:] = history[:, :1]\n"
+            "return out",
+            # black frames instead of copies of the current one
+            "out = history.clone()\n"
+            "out[dropped, 1:] = 0\n"
+            "return out",
+            # the previous frame only: right for two frames, wrong for three
+            "out = history.clone()\n"
+            "out[dropped, 1] = history[dropped, 0]\n"
+            "return out",
+            # the current frame replaced by the past one
+            "out = history.clone()\n"
+            "out[dropped, :1] = history[dropped, 1:2]\n"
+            "return out"],
+        2: [STUB,
             # the population std (ddof=0) instead of the table's sample std
             "values = np.array([r['metrics']['mean_return'] for r in records])\n"
             "cell_mean = float(values.mean()) if len(values) else None\n"
             "cell_std = float(values.std()) if len(values) else None",
             "cell_mean, cell_std = 0.0, 0.0"],
-        2: [STUB,
+        3: [STUB,
             "loss_paper_lr, loss_our_lr = 1, 0",
             # the same learning rate twice
             "_, paper_run, _ = runner.train_method(short.with_settings(learning_rate=1e-3), 'BCSO', SEED, progress=False)\n"
