@@ -4,9 +4,10 @@
   ``"cuda:N"`` name one. Asking for CUDA on a machine without it is one clear error.
 * ``precision``: ``"fp32"``, ``"bf16"`` (bfloat16 autocast around the forward and backward
   passes, the convolutions' weights in channels-last memory format; weights and optimiser
-  state stay fp32), or ``"auto"``: bf16 on CUDA, fp32 on a CPU. bf16 on a CPU with native
-  bf16 arithmetic (AMX-BF16 or AVX512-BF16, :func:`cpu_has_bf16`) is a measured option
-  (``--set precision=bf16``), not yet the default: the lite grid's records are fp32.
+  state stay fp32), or ``"auto"``: bf16 on CUDA and on a CPU with native bf16 arithmetic
+  (AMX-BF16 or AVX512-BF16, :func:`cpu_has_bf16`), fp32 on other CPUs. Measured on this
+  project's CPU: a lite training step 1.9-2.1x faster, validation MSE within seed spread of
+  fp32 (``data/results/lite-recipe1/*+precision=bf16``).
 
 Records name the device and precision a run resolved to, on the machine that ran it.
 """
@@ -47,11 +48,11 @@ def resolve_device(name: str = "auto", available: bool = True) -> torch.device:
 
 
 def resolve_precision(precision: str, device: torch.device) -> str:
-    """``"auto"`` -> ``"bf16"`` on CUDA, ``"fp32"`` on a CPU; ``"fp32"`` and ``"bf16"`` as they are."""
+    """``"auto"`` -> ``"bf16"`` on CUDA and on a CPU with native bf16, else ``"fp32"``; the others as they are."""
     if precision not in PRECISIONS:
         raise DeviceError(f"unknown precision {precision!r}; use one of {', '.join(PRECISIONS)}")
     if precision == "auto":
-        return "bf16" if device.type == "cuda" else "fp32"
+        return "bf16" if device.type == "cuda" or (device.type == "cpu" and cpu_has_bf16()) else "fp32"
     return precision
 
 

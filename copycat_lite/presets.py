@@ -36,7 +36,8 @@ class ToySettings:
     # the gap (collisions 77%), with 128 hidden units it can (0%, and success falls to 7% with m_t zeroed)
     head_hidden: int = 128
     device: str = "auto"  # where runs train and evaluate: "auto" (CUDA if present, else CPU), "cpu", "cuda", "cuda:1"
-    precision: str = "auto"  # "fp32", "bf16" (autocast), or "auto" (bf16 on CUDA, fp32 on a CPU)
+    # the toy's small networks gain little from bf16, and its records were made in fp32
+    precision: str = "fp32"  # "fp32", "bf16" (autocast), or "auto" (bf16 on CUDA and on CPUs with native bf16)
     weight_decay: float = 0.0
     eval_every: int = 200
     lr_patience: int = 2  # validations without improvement before the LR is multiplied by 0.1
@@ -92,7 +93,7 @@ class MujocoSettings:
     backbone: str = "cnn"  # every stream's encoder: "cnn" (small, for CPUs) or "resnet18" (the paper's; see networks.py)
     head_hidden: int = 0  # the appendix's "one-layer MLP" heads: linear (see networks.make_head)
     device: str = "auto"  # where runs train and evaluate: "auto" (CUDA if present, else CPU), "cpu", "cuda", "cuda:1"
-    precision: str = "auto"  # "fp32", "bf16" (autocast), or "auto" (bf16 on CUDA, fp32 on a CPU)
+    precision: str = "auto"  # "fp32", "bf16" (autocast), or "auto" (bf16 on CUDA and on CPUs with native bf16)
     iterations: int = 3000
     batch_size: int = 64
     learning_rate: float = 1e-3  # Adam; the paper's table says 0.1, see copycat_lite/experiments/worlds.py
@@ -171,8 +172,24 @@ PRESETS: dict[str, Preset] = {
         description="the default: minutes per notebook on a 2-core CPU",
         toy=ToySettings(),
         # the paper's dataset sizes at a quarter of its pixels: about 4 minutes of collection
-        # for the three tasks on a 2-core CPU, 0.5 GB on disk
-        mujoco=MujocoSettings(name="lite", image_size=64, expert_eval_episodes=5),
+        # for the three tasks on a 2-core CPU, 0.5 GB on disk.
+        # The training recipe (issue 14), chosen from validation losses on design seeds 0 and 1 only, never
+        # from returns (data/results/lite-recipe1/ holds the probes; the notebook 04 section "The recipe"):
+        # * iterations 40k, validation every 500, LR x0.1 after 3 stale validations, stop after 6: with the
+        #   first recipe (3k, every 250, 2, 4) 33 of 36 Hopper/Walker2d runs had their best validation in the
+        #   last 250 iterations; at 20k Hopper stops by itself (best at 2k-6.5k), Walker2d does not (best at
+        #   16.5k-20k of 20k, validation MSE 0.0122-0.0149 against 0.020-0.025 at 3k), so its budget doubles;
+        # * weight decay 0: Adam's L2 penalty at the paper's 0.03 collapses BCSO and BCOH to the mean action
+        #   (Hopper validation MSE 0.364 for both against 0.048-0.051 without; 0.03 is the paper's CARLA and
+        #   MuJoCo table value, for ResNets with batch norm, which an L2 penalty does not shrink to constants);
+        # * no augmentation: a 4-pixel random shift doubled BCSO's Hopper validation MSE (0.096 vs 0.053);
+        # * batch 64, Adam 1e-3 (the first recipe's; lr 0.1, the paper's MuJoCo table, learns the mean action);
+        # * precision auto: bf16 autocast here (AMX-BF16), within seed spread of fp32 on validation MSE;
+        # * 20 evaluation episodes, 5 seeds (0-1 chose the recipe, 2-4 confirm it), the learning curve at the
+        #   budgets below (one run's snapshots, runner.learning_curve).
+        mujoco=MujocoSettings(name="lite", image_size=64, expert_eval_episodes=5, iterations=40_000, eval_every=500,
+                              lr_patience=3, early_stop_patience=6, eval_episodes=20, seeds=(0, 1, 2, 3, 4),
+                              curve_budgets=(1000, 3000, 5000, 10_000, 20_000, 30_000)),
     ),
     "paper": Preset(
         name="paper",

@@ -6,7 +6,7 @@ import pytest
 import torch
 from torch import nn
 
-from copycat_lite.devices import DeviceError, autocast, resolve_device, resolve_precision
+from copycat_lite.devices import DeviceError, autocast, cpu_has_bf16, resolve_device, resolve_precision
 from copycat_lite.experiments.executors import LocalExecutor
 from copycat_lite.experiments.runner import TIMING_KEYS, sweep
 from copycat_lite.experiments.worlds import ToyWorld, make_world
@@ -84,7 +84,7 @@ def test_devices_resolve_or_fail_with_one_clear_error():
         with pytest.raises(DeviceError, match="no CUDA GPU"):
             resolve_device("cuda")
         assert resolve_device("cuda", available=False).type == "cuda"  # a cluster's head may lack the GPUs
-    assert resolve_precision("auto", torch.device("cpu")) == "fp32"
+    assert resolve_precision("auto", torch.device("cpu")) == ("bf16" if cpu_has_bf16() else "fp32")
     assert resolve_precision("auto", torch.device("cuda")) == "bf16"
     with pytest.raises(DeviceError, match="unknown precision"):
         resolve_precision("fp8", torch.device("cpu"))
