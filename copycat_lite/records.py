@@ -21,7 +21,7 @@ from typing import Any, Iterable, Mapping
 
 from . import __version__
 from .paths import REPO_ROOT, RESULTS_DIR
-from .presets import preset_name
+from .presets import UnknownPresetError, preset_name
 
 REQUIRED_KEYS = ("world", "method", "preset", "seed", "metrics", "config", "provenance")
 PROVENANCE_KEYS = ("command", "git_commit", "package_version", "started", "wall_s", "machine")
@@ -29,6 +29,30 @@ PROVENANCE_KEYS = ("command", "git_commit", "package_version", "started", "wall_
 
 class RecordError(ValueError):
     """A record file that is missing, malformed, or does not match what was asked for."""
+
+
+# Records of a preset's earlier recipes, kept read-only beside the preset's own under
+# ``data/results/<name>/`` (nothing writes there): name -> (its preset, what it holds).
+ARCHIVES: dict[str, tuple[str, str]] = {
+    "lite-recipe1": ("lite", "MuJoCo-Image with the first lite recipe (3000 iterations, fp32, 10 evaluation "
+                             "episodes, seeds 0-2), its tuning variants, analyses and the recipe probes of issue 14"),
+}
+
+
+def record_set(name: str | None) -> str:
+    """The records to read: a preset's (``smoke``, ``lite``, ``paper``; default ``$COPYCAT_PRESET``) or an archive's."""
+    if isinstance(name, str) and name.strip().lower() in ARCHIVES:
+        return name.strip().lower()
+    try:
+        return preset_name(name)
+    except UnknownPresetError as err:
+        raise UnknownPresetError(f"{err} Archived record sets (read-only): {', '.join(ARCHIVES)}.") from None
+
+
+def record_set_preset(name: str | None) -> str:
+    """The preset whose runs a record set holds (an archive's is the preset it was made with)."""
+    name = record_set(name)
+    return ARCHIVES[name][0] if name in ARCHIVES else name
 
 
 def _safe_name(value: str, what: str) -> str:
@@ -162,9 +186,9 @@ def read_record(path: Path) -> dict[str, Any]:
 
 
 def load_records(preset: str, world: str, method: str | None = None, root: Path | None = None) -> list[dict]:
-    """All records of one preset and world (optionally one method), sorted by method and seed."""
+    """All records of one preset (or archive, :data:`ARCHIVES`) and world (optionally one method), by method and seed."""
     root = RESULTS_DIR if root is None else Path(root)
-    base = root / preset_name(preset) / _safe_name(world, "world")
+    base = root / record_set(preset) / _safe_name(world, "world")
     if not base.exists():
         return []
     pattern = f"{_safe_name(method, 'method')}/seed*.json" if method else "*/seed*.json"

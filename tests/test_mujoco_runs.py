@@ -218,3 +218,46 @@ def _cmdline(pid):
             return cmd.read().decode(errors="replace")
     except OSError:
         return ""
+
+
+def _fake_record(root, method, seed, mean_return, best=1000, run=4000, budget=8000, curve=()):
+    from copycat_lite.records import write_record
+
+    write_record(world=TASK, method=method, preset="smoke", seed=seed, root=root, command="test", started="now",
+                 wall_s=0.0, config={"mujoco": {"iterations": budget, "dagger_round_iterations": 100}},
+                 metrics={"mean_return": mean_return, "best_iteration": best, "iterations_run": run,
+                          "learning_curve": [{"budget": b, "mean_return": r} for b, r in curve]})
+
+
+def test_claim_verdicts_need_two_standard_errors_and_say_when_seeds_are_missing(tmp_path):
+    for seed, (bcso, bcoh, ours) in enumerate([(100, 200, 300), (110, 240, 310), (90, 160, 290)]):
+        _fake_record(tmp_path, "BCSO", seed, bcso)
+        _fake_record(tmp_path, "BCOH", seed, bcoh)
+        _fake_record(tmp_path, "OURS", seed, ours)
+    rows = {(r["a"], r["b"]): r for r in reports.claim_verdicts("smoke", tasks=[TASK], root=tmp_path)}
+    assert rows[("OURS", "BCSO")]["verdict"] == "yes" and rows[("OURS", "BCSO")]["diff"] == pytest.approx(200)
+    assert rows[("BCOH", "BCSO")]["verdict"] == "yes"
+    # OURS - BCOH = 100, se = sqrt(40^2/3 + 10^2/3) = 23.8: yes at 2 SE, unclear at 5
+    assert rows[("OURS", "BCOH")]["se"] == pytest.approx(np.sqrt((40 ** 2 + 10 ** 2) / 3))
+    assert rows[("OURS", "BCOH")]["verdict"] == "yes"
+    strict = {(r["a"], r["b"]): r for r in reports.claim_verdicts("smoke", tasks=[TASK], root=tmp_path,
+                                                                   standard_errors=5)}
+    assert strict[("OURS", "BCOH")]["verdict"] == "unclear"
+    assert rows[("OURS", "Keyframe")]["verdict"] == "n/a" and rows[("OURS", "Keyframe")]["n_b"] == 0
+    assert rows[("OURS", "BCSO")]["paper_diff"] == 894 - 601
+    design = {(r["a"], r["b"]): r for r in reports.claim_verdicts("smoke", tasks=[TASK], root=tmp_path, seeds=[0])}
+    assert design[("OURS", "BCSO")]["verdict"] == "n/a"  # one seed is not enough
+
+
+def test_convergence_rows_and_learning_curves_come_from_the_records(tmp_path):
+    _fake_record(tmp_path, "BCSO", 0, 100, best=6000, run=8000, curve=[(1000, 50), (3000, 80), (8000, 100)])
+    _fake_record(tmp_path, "BCSO", 1, 120, best=7000, run=7500, curve=[(1000, 70), (3000, 90), (8000, 120)])
+    _fake_record(tmp_path, "OURS", 0, 300, best=500, run=3500, curve=[(1000, 200), (3000, 300), (8000, 300)])
+    conv = {(r["method"], r["seed"]): r for r in reports.convergence_rows("smoke", tasks=[TASK], root=tmp_path)}
+    assert not conv[("BCSO", 0)]["converged"]  # ran its whole budget
+    assert not conv[("BCSO", 1)]["converged"]  # stopped, but its best is at 87.5% of the budget
+    assert conv[("OURS", 0)]["converged"] and conv[("OURS", 0)]["best_share"] == pytest.approx(500 / 8000)
+    curve = {(r["method"], r["budget"]): r for r in reports.learning_curve_rows("smoke", TASK, root=tmp_path)}
+    assert curve[("BCSO", 1000)]["mean"] == 60 and curve[("BCSO", 1000)]["n"] == 2
+    assert curve[("BCSO", 1000)]["std"] == pytest.approx(np.std([50, 70], ddof=1))
+    assert curve[("OURS", 8000)]["values"] == [300]

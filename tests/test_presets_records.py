@@ -117,3 +117,19 @@ def test_paper_tables_load_with_their_source():
     assert "ECCV 2022" in paper_source()
     with pytest.raises(KeyError, match="known"):
         paper_table("table99")
+
+
+def test_an_archived_record_set_is_read_like_a_preset_and_names_its_preset():
+    from copycat_lite.presets import UnknownPresetError
+    from copycat_lite.records import ARCHIVES, load_records, record_set, record_set_preset, write_record
+
+    assert record_set("lite-recipe1") == "lite-recipe1" and record_set_preset("lite-recipe1") == "lite"
+    assert record_set_preset("smoke") == "smoke"
+    (old,) = [r for r in load_records("lite-recipe1", "Hopper-v5", "BCOH") if r["seed"] == 0]
+    assert old["config"]["mujoco"]["iterations"] == 3000  # the first recipe's, not the preset's now
+    with pytest.raises(UnknownPresetError, match="lite-recipe1"):
+        load_records("lite-recipe9", "toy")
+    with pytest.raises(UnknownPresetError):  # nothing writes into an archive
+        write_record(world="toy", method="BCSO", preset="lite-recipe1", seed=0, metrics={}, config={},
+                     command="test", started="now", wall_s=0.0)
+    assert set(ARCHIVES) == {"lite-recipe1"}

@@ -17,7 +17,7 @@ from ..methods import METHODS
 from ..paper import paper_table
 from ..paths import RESULTS_DIR
 from ..presets import get_preset, preset_name
-from ..records import load_records, markdown_table, summarise, summary_table
+from ..records import load_records, markdown_table, record_set, record_set_preset, summarise, summary_table
 from ..worlds.toy import DENSITIES
 from .worlds import CONDITIONS, TOY, method_order, world_class
 
@@ -125,8 +125,8 @@ def toy_conditions_table(preset: str | None = None, world: str = TOY, methods=No
 
 def reward_table(preset: str | None = None, tasks=None, root: Path | None = None) -> list[dict]:
     """Table 3 rows: per (task, method), our mean ± std over seeds beside the paper's, from the records."""
-    name = preset_name(preset)
-    tasks = tuple(get_preset(name).mujoco.tasks if tasks is None else tasks)
+    name = record_set(preset)
+    tasks = tuple(get_preset(record_set_preset(name)).mujoco.tasks if tasks is None else tasks)
     paper = paper_table("table3_mujoco_image_reward")
     rows = []
     for task in tasks:
@@ -169,6 +169,99 @@ def format_reward_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+# the paper's ordering claims of Table 3 (Sec. 5.2): (a, b, what it says) with a scoring higher than b
+TABLE3_CLAIMS = (
+    ("BCOH", "BCSO", "a history helps: BCOH > BCSO"),
+    ("OURS", "BCSO", "residual prediction keeps history's benefit: OURS > BCSO"),
+    ("OURS", "BCOH", "residual prediction fixes the copycat: OURS > BCOH"),
+    ("OURS", "Keyframe", "OURS > Keyframe (the paper: comparable on Hopper)"),
+    ("BCOH", "FCA", "adversarial removal struggles with images: FCA < BCOH"),
+    ("BCOH", "HD", "historical dropout does not help: HD < BCOH"),
+    ("DAgger", "BCOH", "the oracle DAgger > BCOH"),
+)
+
+
+def claim_verdicts(preset: str | None = None, tasks=None, claims=TABLE3_CLAIMS, standard_errors: float = 2.0,
+                   seeds=None, root: Path | None = None) -> list[dict]:
+    """Each of the paper's ordering claims, per task, checked on the records.
+
+    For claim "a > b": the difference of the mean returns over seeds and its standard error
+    ``sqrt(s_a^2/n_a + s_b^2/n_b)`` (sample stds). ``verdict``: ``"yes"`` where the difference
+    has the paper's sign and exceeds ``standard_errors`` standard errors, ``"no"`` where it has
+    the opposite sign by as much, ``"unclear"`` in between, ``"n/a"`` with fewer than 2 seeds of
+    either. ``seeds``: only records of these seeds (the design or the confirmation seeds).
+    """
+    name = record_set(preset)
+    tasks = tuple(get_preset(record_set_preset(name)).mujoco.tasks if tasks is None else tasks)
+    paper = paper_table("table3_mujoco_image_reward")
+    rows = []
+    for task in tasks:
+        returns: dict[str, np.ndarray] = {}
+        for record in load_records(name, task, root=root):
+            if seeds is None or record["seed"] in set(seeds):
+                returns.setdefault(record["method"], []).append(record["metrics"]["mean_return"])
+        paper_task = paper.get(PAPER_TASK_NAMES.get(task, task))
+        for a, b, claim in claims:
+            va, vb = np.array(returns.get(a, [])), np.array(returns.get(b, []))
+            row = {"claim": claim, "a": a, "b": b, "task": task, "n_a": len(va), "n_b": len(vb), "diff": None,
+                   "se": None, "verdict": "n/a", "paper_diff": None}
+            if paper_task is not None and a in paper["methods"] and b in paper["methods"]:
+                row["paper_diff"] = paper_task["mean"][paper["methods"].index(a)] - paper_task["mean"][paper["methods"].index(b)]
+            if len(va) >= 2 and len(vb) >= 2:
+                diff = float(va.mean() - vb.mean())
+                se = float(np.sqrt(va.var(ddof=1) / len(va) + vb.var(ddof=1) / len(vb)))
+                verdict = "yes" if diff > standard_errors * se else "no" if diff < -standard_errors * se else "unclear"
+                row.update(diff=diff, se=se, verdict=verdict)
+            rows.append(row)
+    return rows
+
+
+def convergence_rows(preset: str | None = None, tasks=None, methods=MUJOCO_METHODS, share: float = 0.8,
+                     root: Path | None = None) -> list[dict]:
+    """Did each run stop by its own early stopping? One row per record (DAgger: its first round's budget).
+
+    ``budget`` is the iterations the run was allowed, ``best_share`` its best validation
+    iteration over that budget, ``converged`` whether that share is at most ``share`` (the
+    issue's 80%) and the run stopped before its budget.
+    """
+    name = record_set(preset)
+    tasks = tuple(get_preset(record_set_preset(name)).mujoco.tasks if tasks is None else tasks)
+    rows = []
+    for task in tasks:
+        for record in load_records(name, task, root=root):
+            if record["method"] not in methods:
+                continue
+            m, budget = record["metrics"], record["config"]["mujoco"]["iterations"]
+            if record["method"] == "DAgger":  # its metrics are the last round's; its rounds have their own budget
+                budget = record["config"]["mujoco"]["dagger_round_iterations"]
+            rows.append({"task": task, "method": record["method"], "seed": record["seed"], "budget": budget,
+                         "best_iteration": m["best_iteration"], "iterations_run": m["iterations_run"],
+                         "best_share": m["best_iteration"] / budget,
+                         "converged": m["best_iteration"] <= share * budget and m["iterations_run"] < budget})
+    return rows
+
+
+def learning_curve_rows(preset: str | None = None, task: str = "Hopper-v5", methods=("BCSO", "BCOH", "OURS"),
+                        key: str = "mean_return", root: Path | None = None) -> list[dict]:
+    """Return against training budget: per (method, budget), mean and sample std over the seeds that recorded it.
+
+    From each record's ``learning_curve`` (runner.learning_curve: what a run of each budget
+    keeps, evaluated in closed loop). Rows: ``method``, ``budget``, ``mean``, ``std``, ``n``, ``values``.
+    """
+    name = record_set(preset)
+    points: dict[tuple[str, int], list[float]] = {}
+    for record in load_records(name, task, root=root):
+        if record["method"] in methods:
+            for point in record["metrics"].get("learning_curve", ()):
+                points.setdefault((record["method"], point["budget"]), []).append(point[key])
+    rows = []
+    for (method, budget), values in sorted(points.items(), key=lambda kv: (method_order(kv[0][0]), kv[0][1])):
+        stats = summarise(values)
+        rows.append({"method": method, "budget": budget, "mean": stats.mean, "std": stats.std, "n": stats.n,
+                     "values": values})
+    return rows
+
+
 def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Path | None = None) -> list[dict]:
     """The preset's grid on ``task`` and every recorded variant of it (a tuning study), from the records.
 
@@ -179,7 +272,7 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
     demonstrations (its world's ``demonstration_settings``): its validation MSE is measured on
     other rows and is not comparable with the preset's.
     """
-    name = preset_name(preset)
+    name = record_set(preset)
     base = (RESULTS_DIR if root is None else Path(root)) / name
     worlds = [task] + sorted(p.name for p in base.glob(glob.escape(task) + "+*")
                              if p.is_dir() and not p.name.endswith("-analysis"))
