@@ -24,3 +24,13 @@ def test_a_live_session_gets_sliders_and_drop_downs(monkeypatch):
     assert isinstance(drop, Dropdown) and drop.value == "b"
     with pytest.raises(ValueError, match="control 'x'"):
         widgets.explore(lambda x: None, x=(1, 2, 3))
+
+
+def test_every_lesson_has_one_interactive_control():
+    from pathlib import Path
+
+    import nbformat
+
+    for path in sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("0*.ipynb")):
+        nb = nbformat.read(path, as_version=4)
+        assert any(c.cell_type == "code" and "explore(" in c.source for c in nb.cells), f"{path.name} has no control"
