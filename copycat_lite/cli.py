@@ -26,9 +26,12 @@ from pathlib import Path
 
 from .data import DemonstrationFileError
 from .presets import ALL_TASKS, UnknownPresetError, get_preset
+from .records import record_set, record_set_preset
 
 WORLD_HELP = f"toy or a MuJoCo-Image task ({', '.join(ALL_TASKS)})"
 PRESET_HELP = "smoke, lite or paper (default: $COPYCAT_PRESET, else lite)"
+RECORDS_HELP = PRESET_HELP[:-1] + "; or an archived record set: lite-recipe1)"
+READS_RECORDS = ("table", "variants")  # commands that only read records: an archived set is a valid --preset
 
 
 def _seed(text: str) -> int:
@@ -78,12 +81,12 @@ def build_parser() -> argparse.ArgumentParser:
                                                        "default: a local Ray instance")
 
     table = sub.add_parser("table", help="print the recorded tables (mean ± std over seeds) beside the paper's")
-    table.add_argument("--preset", default=None, help=PRESET_HELP)
+    table.add_argument("--preset", default=None, help=RECORDS_HELP)
     table.add_argument("--worlds", nargs="+", default=None, help="worlds (default: toy and the preset's tasks)")
 
     variants = sub.add_parser("variants", help="print every recorded variant of a world (sweep --set) beside the "
                                                "preset's runs on the same seeds")
-    variants.add_argument("--preset", default=None, help=PRESET_HELP)
+    variants.add_argument("--preset", default=None, help=RECORDS_HELP)
     variants.add_argument("--world", default="Hopper-v5", help="the world (default: Hopper-v5)")
 
     collect = sub.add_parser("collect", help="collect the preset's demonstrations into the cache")
@@ -137,7 +140,10 @@ def main(argv: list[str] | None = None) -> int:
     from .worlds.experts import ExpertFileError
 
     try:
-        get_preset(getattr(args, "preset", None))  # an unknown preset: one line before anything starts
+        if args.cmd in READS_RECORDS:  # a preset's records or an archived set's (read-only)
+            record_set(getattr(args, "preset", None))
+        else:
+            get_preset(getattr(args, "preset", None))  # an unknown preset: one line before anything starts
         return COMMANDS[args.cmd](args, parser)
     except (UnknownPresetError, UnknownWorldError, UnknownMethodError, MissingModelError, ExpertFileError,
             DemonstrationFileError, ImportError) as err:
@@ -186,26 +192,26 @@ def _table(args, parser) -> int:
     from .experiments import reports
     from .experiments.worlds import TOY, world_class
 
-    preset = get_preset(args.preset)
-    worlds = args.worlds or [TOY, *preset.mujoco.tasks]
-    for name in worlds:
-        world_class(name)  # an unknown world: one line
+    name = record_set(args.preset)
+    worlds = args.worlds or [TOY, *get_preset(record_set_preset(name)).mujoco.tasks]
+    for world in worlds:
+        world_class(world)  # an unknown world: one line
     found = False
     if TOY in worlds:
-        table = reports.toy_table(preset.name)
+        table = reports.toy_table(name)
         found = found or table != "_no records_"
-        print(f"{preset.name} toy world, mean ± std over seeds (percentages), from data/results/{preset.name}/toy/")
+        print(f"{name} toy world, mean ± std over seeds (percentages), from data/results/{name}/toy/")
         print(table, end="\n\n")
     tasks = [w for w in worlds if w != TOY]
     if tasks:
-        rows = reports.reward_table(preset.name, tasks=tasks)
+        rows = reports.reward_table(name, tasks=tasks)
         found = found or any(r["seeds"] for r in rows)
         print("MuJoCo-Image average return, mean ± std over seeds (ours: data/results; paper: Table 3, 5 seeds). "
               "DAgger is an oracle.")
         print(reports.format_reward_table(rows))
     if not found:
-        print(f"no {preset.name} records under data/results/{preset.name}/: run the sweep first "
-              f"(python -m copycat_lite sweep --preset {preset.name} --worlds {' '.join(worlds)})")
+        print(f"no {name} records under data/results/{name}/: run the sweep first "
+              f"(python -m copycat_lite sweep --preset {record_set_preset(name)} --worlds {' '.join(worlds)})")
         return 1
     return 0
 

@@ -51,7 +51,7 @@ class ToySettings:
     dagger_rounds: int = 4
     dagger_queries: int = 1000  # the paper's MuJoCo budget, not rescaled for the toy world
     # training iterations after each DAgger round (continuing from the weights; round 0 trains `iterations`):
-    # a third of the budget, as MuJoCo-Image lite's 1000 of 3000
+    # a third of the budget, as MuJoCo-Image lite's first recipe had it (1000 of 3000)
     dagger_round_iterations: int = 400
     curve_budgets: tuple[int, ...] = ()  # budgets whose runs are also evaluated (runner.learning_curve; none here)
 

@@ -180,13 +180,43 @@ def train(
                 "result": asdict(result),
             })
 
+    def validate(iteration: int) -> bool:
+        """The validation of ``iteration``: the LR schedule, the kept weights, a snapshot; True to stop early."""
+        nonlocal best, stale
+        with autocast(precision, device):
+            val = validation_losses(method, val_batches)
+        if select_on not in val:
+            raise ValueError(f"select_on={select_on!r} is not a validation term of {method.name}; "
+                             f"its terms are {', '.join(val)}")
+        result.val_log.append({"iteration": iteration, "lr": optimizer.param_groups[0]["lr"], **val})
+        scheduler.step(val[select_on])
+        if val[select_on] < best[0]:
+            best, stale = (val[select_on], iteration, copy.deepcopy(method.state_dict())), 0
+        else:
+            stale += 1
+        bar.set_postfix(val_loss=f"{val['loss']:.4f}", lr=f"{optimizer.param_groups[0]['lr']:.0e}")
+        if iteration in snapshot_at:  # what a run of this budget keeps (its last iteration validates too)
+            result.snapshots[iteration] = {"best_iteration": best[1], "best_val_loss": best[0],
+                                           "state_dict": copy.deepcopy(best[2])}
+        return stale >= early_stop_patience
+
+    def validates(iteration: int) -> bool:
+        return iteration % eval_every == 0 or iteration == iterations
+
     start = time.perf_counter()
     method.train()
     first = result.iterations + 1
     bar = tqdm(range(first, iterations + 1), desc=desc or f"training {method.name}",
                disable=not progress or finished, leave=False)
+    # interrupted after a training step of a validation iteration but before its validation was kept:
+    # that validation is done first, so the resumed run is the uninterrupted one
+    pending = (not finished and result.iterations > 0 and validates(result.iterations)
+               and (not result.val_log or result.val_log[-1]["iteration"] != result.iterations))
     try:
-        for iteration in ([] if finished else bar):
+        stop = pending and validate(result.iterations)
+        if pending:
+            checkpoint(done=False)
+        for iteration in ([] if finished or stop else bar):
             batch = train_batches.sample(batch_size, generator)
             if augment is not None:
                 batch = batch._replace(history=augment(batch.history, generator))
@@ -195,23 +225,8 @@ def train(
             result.iterations = iteration
             if iteration % min(25, eval_every) == 0:  # a training-loss point at least every validation
                 result.train_log.append({"iteration": iteration, **logs})
-            if iteration % eval_every == 0 or iteration == iterations:
-                with autocast(precision, device):
-                    val = validation_losses(method, val_batches)
-                if select_on not in val:
-                    raise ValueError(f"select_on={select_on!r} is not a validation term of {method.name}; "
-                                     f"its terms are {', '.join(val)}")
-                result.val_log.append({"iteration": iteration, "lr": optimizer.param_groups[0]["lr"], **val})
-                scheduler.step(val[select_on])
-                if val[select_on] < best[0]:
-                    best, stale = (val[select_on], iteration, copy.deepcopy(method.state_dict())), 0
-                else:
-                    stale += 1
-                bar.set_postfix(val_loss=f"{val['loss']:.4f}", lr=f"{optimizer.param_groups[0]['lr']:.0e}")
-                if iteration in snapshot_at:  # what a run of this budget keeps (its last iteration validates too)
-                    result.snapshots[iteration] = {"best_iteration": best[1], "best_val_loss": best[0],
-                                                   "state_dict": copy.deepcopy(best[2])}
-                if stale >= early_stop_patience:
+            if validates(iteration):
+                if validate(iteration):
                     break
                 checkpoint(done=False)
     except BaseException:  # interrupted (Ctrl-C, a killed notebook cell): keep every finished iteration

@@ -17,6 +17,8 @@ BAD = [
     (["analyse", "--world", "Hopper-v5", "--preset", "smoke"], "python -m copycat_lite sweep --preset smoke"),
     (["variants", "--world", "moon"], "unknown world 'moon'"),
     (["table", "--worlds", "moon"], "unknown world 'moon'"),
+    (["table", "--preset", "lite-recipe9"], "Archived record sets (read-only): lite-recipe1"),
+    (["sweep", "--worlds", "toy", "--preset", "lite-recipe1"], "Valid presets are"),  # nothing trains into an archive
 ]
 
 
@@ -34,3 +36,10 @@ def test_the_toy_table_reads_the_committed_records(capsys):
     assert main(["table", "--preset", "lite", "--worlds", "toy"]) == 0
     out = capsys.readouterr().out
     assert "| OURS |" in out and "success %" in out
+
+
+def test_an_archived_record_set_is_a_table_and_variants_preset(capsys):
+    assert main(["table", "--preset", "lite-recipe1", "--worlds", "Hopper-v5"]) == 0
+    assert "| BCSO | 194 ± 50 (n=3) |" in capsys.readouterr().out  # the first recipe's Hopper grid
+    assert main(["variants", "--preset", "lite-recipe1", "--world", "Hopper-v5"]) == 0
+    assert "iterations=12000" in capsys.readouterr().out

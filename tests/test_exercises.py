@@ -52,6 +52,7 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "return model.residual_head(memory), action"],
         3: [STUB,
             "return prev_action - action",  # the sign the wrong way round
+            "return (action - prev_action).abs()",  # the size of the change, not the change
             "return action"],  # a_t itself, not its change
         4: [STUB,
             # the missing stop-gradient: the action loss reaches the memory encoder

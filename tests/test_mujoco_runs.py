@@ -244,6 +244,11 @@ def test_claim_verdicts_need_two_standard_errors_and_say_when_seeds_are_missing(
                                                                    standard_errors=5)}
     assert strict[("OURS", "BCOH")]["verdict"] == "unclear"
     assert rows[("OURS", "Keyframe")]["verdict"] == "n/a" and rows[("OURS", "Keyframe")]["n_b"] == 0
+    for seed, keyframe in enumerate([400, 410, 390]):  # above OURS, as the paper has Keyframe on Hopper (951 vs 894)
+        _fake_record(tmp_path, "Keyframe", seed, keyframe)
+    keyframe_row = next(r for r in reports.claim_verdicts("smoke", tasks=[TASK], root=tmp_path) if r["b"] == "Keyframe")
+    assert keyframe_row["paper_diff"] == 894 - 951 and keyframe_row["diff"] == pytest.approx(-100)
+    assert keyframe_row["verdict"] == "yes"  # the paper's ordering on this task holds
     assert rows[("OURS", "BCSO")]["paper_diff"] == 894 - 601
     design = {(r["a"], r["b"]): r for r in reports.claim_verdicts("smoke", tasks=[TASK], root=tmp_path, seeds=[0])}
     assert design[("OURS", "BCSO")]["verdict"] == "n/a"  # one seed is not enough
@@ -253,7 +258,9 @@ def test_convergence_rows_and_learning_curves_come_from_the_records(tmp_path):
     _fake_record(tmp_path, "BCSO", 0, 100, best=6000, run=8000, curve=[(1000, 50), (3000, 80), (8000, 100)])
     _fake_record(tmp_path, "BCSO", 1, 120, best=7000, run=7500, curve=[(1000, 70), (3000, 90), (8000, 120)])
     _fake_record(tmp_path, "OURS", 0, 300, best=500, run=3500, curve=[(1000, 200), (3000, 300), (8000, 300)])
+    _fake_record(tmp_path, "DAgger", 0, 400, best=100, run=100)
     conv = {(r["method"], r["seed"]): r for r in reports.convergence_rows("smoke", tasks=[TASK], root=tmp_path)}
+    assert ("DAgger", 0) not in conv  # its metrics are a fixed-length round's
     assert not conv[("BCSO", 0)]["converged"]  # ran its whole budget
     assert not conv[("BCSO", 1)]["converged"]  # stopped, but its best is at 87.5% of the budget
     assert conv[("OURS", 0)]["converged"] and conv[("OURS", 0)]["best_share"] == pytest.approx(500 / 8000)

@@ -134,3 +134,10 @@ def test_the_learning_curve_point_at_a_budget_is_the_run_of_that_budget(results,
     assert (last["mean_return"], last["best_iteration"]) == (bcso.metrics["mean_return"], bcso.metrics["best_iteration"])
     assert bcso.metrics["val_curve"][0][0] == 10  # every validation: the curve the recipe is chosen on
     assert "learning_curve" not in short.metrics  # no budgets, no curve
+
+
+def test_curve_budgets_keep_only_those_a_variant_can_snapshot():
+    from copycat_lite.experiments.runner import curve_budgets
+
+    world = ToyWorld(name="toy", preset="smoke", settings=dataclasses.replace(TINY, curve_budgets=(5, 10, 15, 20, 30)))
+    assert curve_budgets(world) == (10,)  # below 20 iterations, on a validation every 10

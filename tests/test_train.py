@@ -174,3 +174,38 @@ def test_snapshot_budgets_must_fall_on_a_validation_below_the_budget(synthetic_d
         with pytest.raises(ValueError, match="multiples of eval_every"):
             train(method, HistoryBatches(demos, 2), HistoryBatches(demos, 2), generator=generator, progress=False,
                   snapshot_at=bad, **SETTINGS)
+
+
+class InterruptedValidation(HistoryBatches):
+    """Validation batches that raise the ``fail_at``-th time a validation reads them (1-based)."""
+
+    def __init__(self, *args, fail_at=None, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.calls, self.fail_at = 0, fail_at
+
+    def iterate(self, batch_size):
+        self.calls += 1
+        if self.calls == self.fail_at:
+            raise Interrupted
+        return super().iterate(batch_size)
+
+
+def test_a_run_interrupted_during_a_validation_redoes_it_and_keeps_its_snapshot(synthetic_demos, tmp_path):
+    demos = synthetic_demos((30, 20))
+    settings = {**SETTINGS, "lr_patience": 0}
+    method, generator = fresh("OURS")
+    straight = train(method, HistoryBatches(demos, 2), HistoryBatches(demos, 2), generator=generator, progress=False,
+                     snapshot_at=(20,), **settings)
+    expected = {k: v.clone() for k, v in method.state_dict().items()}
+    path = tmp_path / "run.ckpt"
+    method, generator = fresh("OURS")
+    with pytest.raises(Interrupted):  # the second validation is iteration 20's, the snapshot budget
+        train(method, HistoryBatches(demos, 2), InterruptedValidation(demos, 2, fail_at=2), generator=generator,
+              progress=False, snapshot_at=(20,), checkpoint_path=path, **settings)
+    method, generator = fresh("OURS", seed=5)
+    resumed = train(method, HistoryBatches(demos, 2), HistoryBatches(demos, 2), generator=generator, progress=False,
+                    snapshot_at=(20,), checkpoint_path=path, **settings)
+    assert resumed.val_log == straight.val_log
+    assert resumed.snapshots[20]["best_iteration"] == straight.snapshots[20]["best_iteration"]
+    assert all(torch.equal(straight.snapshots[20]["state_dict"][k], v) for k, v in resumed.snapshots[20]["state_dict"].items())
+    assert all(torch.equal(expected[k], v) for k, v in method.state_dict().items())

@@ -62,12 +62,17 @@ from .worlds import ToyWorld, World, make_world
 MAX_ATTENTION_FRAMES = 2000  # validation frames Grad-CAM reads per model (evenly spaced if there are more)
 
 
+# metrics runs record since issue 14 (records made before lack them; their other metrics still compare)
+LATER_KEYS = ("val_curve", "learning_curve", "curve_eval_s")
+
+
 def compare_with_record(metrics: dict, record: dict | None) -> list[str]:
     """The metric names where a model's run differs from its training record (timings aside)."""
     if record is None:
         return ["<no training record>"]
     recorded = record["metrics"]
-    return sorted(k for k in set(metrics) | set(recorded) if k not in TIMING_KEYS and metrics.get(k) != recorded.get(k))
+    keys = (set(metrics) - set(LATER_KEYS)) | set(recorded)  # a record older than a key is judged without it
+    return sorted(k for k in keys if k not in TIMING_KEYS and metrics.get(k) != recorded.get(k))
 
 
 def toy_model(name: str, seed: int, preset: str | None = None, data=None, progress: bool = True) -> TrainedModel:

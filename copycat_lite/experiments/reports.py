@@ -174,7 +174,7 @@ TABLE3_CLAIMS = (
     ("BCOH", "BCSO", "a history helps: BCOH > BCSO"),
     ("OURS", "BCSO", "residual prediction keeps history's benefit: OURS > BCSO"),
     ("OURS", "BCOH", "residual prediction fixes the copycat: OURS > BCOH"),
-    ("OURS", "Keyframe", "OURS > Keyframe (the paper: comparable on Hopper)"),
+    ("OURS", "Keyframe", "OURS > Keyframe (on Hopper the paper: Keyframe > OURS)"),
     ("BCOH", "FCA", "adversarial removal struggles with images: FCA < BCOH"),
     ("BCOH", "HD", "historical dropout does not help: HD < BCOH"),
     ("DAgger", "BCOH", "the oracle DAgger > BCOH"),
@@ -187,9 +187,12 @@ def claim_verdicts(preset: str | None = None, tasks=None, claims=TABLE3_CLAIMS, 
 
     For claim "a > b": the difference of the mean returns over seeds and its standard error
     ``sqrt(s_a^2/n_a + s_b^2/n_b)`` (sample stds). ``verdict``: ``"yes"`` where the difference
-    has the paper's sign and exceeds ``standard_errors`` standard errors, ``"no"`` where it has
-    the opposite sign by as much, ``"unclear"`` in between, ``"n/a"`` with fewer than 2 seeds of
-    either. ``seeds``: only records of these seeds (the design or the confirmation seeds).
+    has the paper's sign on that task (its Table 3's a - b; "a > b" where the paper has no
+    number, e.g. OURS > BCSO is the sign of its table too) and exceeds ``standard_errors``
+    standard errors, ``"no"`` where it has the opposite sign by as much, ``"unclear"`` in between,
+    ``"n/a"`` with fewer than 2 seeds of either. (On Hopper the paper has Keyframe above OURS,
+    951 vs 894: there the claim checked is the paper's ordering, Keyframe > OURS.)
+    ``seeds``: only records of these seeds (the design or the confirmation seeds).
     """
     name = record_set(preset)
     tasks = tuple(get_preset(record_set_preset(name)).mujoco.tasks if tasks is None else tasks)
@@ -210,7 +213,9 @@ def claim_verdicts(preset: str | None = None, tasks=None, claims=TABLE3_CLAIMS, 
             if len(va) >= 2 and len(vb) >= 2:
                 diff = float(va.mean() - vb.mean())
                 se = float(np.sqrt(va.var(ddof=1) / len(va) + vb.var(ddof=1) / len(vb)))
-                verdict = "yes" if diff > standard_errors * se else "no" if diff < -standard_errors * se else "unclear"
+                sign = -1.0 if row["paper_diff"] is not None and row["paper_diff"] < 0 else 1.0
+                agree = sign * diff
+                verdict = "yes" if agree > standard_errors * se else "no" if agree < -standard_errors * se else "unclear"
                 row.update(diff=diff, se=se, verdict=verdict)
             rows.append(row)
     return rows
@@ -218,7 +223,10 @@ def claim_verdicts(preset: str | None = None, tasks=None, claims=TABLE3_CLAIMS, 
 
 def convergence_rows(preset: str | None = None, tasks=None, methods=MUJOCO_METHODS, share: float = 0.8,
                      root: Path | None = None) -> list[dict]:
-    """Did each run stop by its own early stopping? One row per record (DAgger: its first round's budget).
+    """Did each run stop by its own early stopping? One row per record, DAgger's aside.
+
+    DAgger's metrics are its last round's, a fixed ``dagger_round_iterations`` continuation
+    that early stopping cannot end; its round 0 is BCOH's run on the same demonstrations.
 
     ``budget`` is the iterations the run was allowed, ``best_share`` its best validation
     iteration over that budget, ``converged`` whether that share is at most ``share`` (the
@@ -229,11 +237,9 @@ def convergence_rows(preset: str | None = None, tasks=None, methods=MUJOCO_METHO
     rows = []
     for task in tasks:
         for record in load_records(name, task, root=root):
-            if record["method"] not in methods:
+            if record["method"] not in methods or record["method"] == "DAgger":
                 continue
             m, budget = record["metrics"], record["config"]["mujoco"]["iterations"]
-            if record["method"] == "DAgger":  # its metrics are the last round's; its rounds have their own budget
-                budget = record["config"]["mujoco"]["dagger_round_iterations"]
             rows.append({"task": task, "method": record["method"], "seed": record["seed"], "budget": budget,
                          "best_iteration": m["best_iteration"], "iterations_run": m["iterations_run"],
                          "best_share": m["best_iteration"] / budget,

@@ -144,8 +144,13 @@ class Run:
 
 
 def curve_budgets(world: World) -> tuple[int, ...]:
-    """The world's learning-curve budgets a run of its settings can snapshot (those below its iterations)."""
-    return tuple(b for b in world.settings.curve_budgets if b < world.settings.iterations)
+    """The world's learning-curve budgets a run of its settings can snapshot.
+
+    Those below its iterations that fall on a validation (multiples of ``eval_every``): a variant
+    with another budget or validation interval keeps the budgets that still fit.
+    """
+    s = world.settings
+    return tuple(b for b in s.curve_budgets if b < s.iterations and b % s.eval_every == 0)
 
 
 def learning_curve(world: World, model: Method, result: TrainResult, final: dict, progress: bool = False) -> list[dict]:
@@ -158,6 +163,9 @@ def learning_curve(world: World, model: Method, result: TrainResult, final: dict
     points = []
     for budget in (*curve_budgets(world), world.settings.iterations):
         snapshot = result.snapshots.get(budget)
+        if snapshot is None and budget < world.settings.iterations and budget <= result.iterations:
+            raise RuntimeError(f"the run passed budget {budget} without keeping its snapshot; train it again "
+                               "(delete its checkpoint)")
         if snapshot is None:  # the run's own budget, or one it stopped before
             point = {"best_iteration": result.best_iteration, "best_val_loss": result.best_val_loss, **final}
         else:
@@ -180,7 +188,7 @@ def training_metrics(result: TrainResult) -> dict:
         "iterations_run": result.iterations,
         "train_s": round(result.wall_s, 2),
         "ms_per_iteration": round(result.ms_per_iteration, 3),
-        # the validation curve the recipe is chosen on (every validation: iteration, selected term, LR)
+        # the validation curve the recipe is chosen on (every validation: iteration, the method's loss, LR)
         "val_curve": [[r["iteration"], round(r["loss"], 6), r["lr"]] for r in result.val_log],
     }
 
@@ -198,6 +206,7 @@ def run_one(world: World, name: str, seed: int, data: tuple[Demonstrations, Demo
         started = time.perf_counter()
         metrics["learning_curve"] = learning_curve(world, model, result, world.headline_metrics(evaluation))
         metrics["curve_eval_s"] = round(time.perf_counter() - started, 2)
+    result.snapshots.clear()  # evaluated: their weights need not travel back with the run (GBs over a grid)
     return Run(world.record_world, name, seed, model, result, evaluation, metrics, device=describe(world.device),
                precision=world.precision)
 
