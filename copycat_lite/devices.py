@@ -6,7 +6,7 @@
   passes, the convolutions' weights in channels-last memory format; weights and optimiser
   state stay fp32), or ``"auto"``: bf16 on CUDA and on a CPU with native bf16 arithmetic
   (AMX-BF16 or AVX512-BF16, :func:`cpu_has_bf16`), fp32 on other CPUs. Measured on this
-  project's CPU: a lite training step 1.9-2.1x faster, validation MSE within seed spread of
+  project's CPU: a lite training step 1.4-2.1x faster (benchmarks/train_speed.py, two runs), validation MSE within seed spread of
   fp32 (``data/results/lite-recipe1/*+precision=bf16``).
 
 Records name the device and precision a run resolved to, on the machine that ran it.
