@@ -123,10 +123,15 @@ def toy_conditions_table(preset: str | None = None, world: str = TOY, methods=No
 
 # -- Table 3 ----------------------------------------------------------------------------
 
+def _record_tasks(preset: str | None, tasks) -> tuple[str, tuple[str, ...]]:
+    """The record set to read (a preset's or an archive's) and the tasks: ``tasks``, else its preset's."""
+    name = record_set(preset)
+    return name, tuple(get_preset(record_set_preset(name)).mujoco.tasks if tasks is None else tasks)
+
+
 def reward_table(preset: str | None = None, tasks=None, root: Path | None = None) -> list[dict]:
     """Table 3 rows: per (task, method), our mean ± std over seeds beside the paper's, from the records."""
-    name = record_set(preset)
-    tasks = tuple(get_preset(record_set_preset(name)).mujoco.tasks if tasks is None else tasks)
+    name, tasks = _record_tasks(preset, tasks)
     paper = paper_table("table3_mujoco_image_reward")
     rows = []
     for task in tasks:
@@ -194,8 +199,7 @@ def claim_verdicts(preset: str | None = None, tasks=None, claims=TABLE3_CLAIMS, 
     951 vs 894: there the claim checked is the paper's ordering, Keyframe > OURS.)
     ``seeds``: only records of these seeds (the design or the confirmation seeds).
     """
-    name = record_set(preset)
-    tasks = tuple(get_preset(record_set_preset(name)).mujoco.tasks if tasks is None else tasks)
+    name, tasks = _record_tasks(preset, tasks)
     paper = paper_table("table3_mujoco_image_reward")
     rows = []
     for task in tasks:
@@ -232,8 +236,7 @@ def convergence_rows(preset: str | None = None, tasks=None, methods=MUJOCO_METHO
     iteration over that budget, ``converged`` whether that share is at most ``share`` (the
     issue's 80%) and the run stopped before its budget.
     """
-    name = record_set(preset)
-    tasks = tuple(get_preset(record_set_preset(name)).mujoco.tasks if tasks is None else tasks)
+    name, tasks = _record_tasks(preset, tasks)
     rows = []
     for task in tasks:
         for record in load_records(name, task, root=root):
