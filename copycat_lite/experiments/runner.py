@@ -160,6 +160,9 @@ def learning_curve(world: World, model: Method, result: TrainResult, final: dict
     A budget the run stopped before has the run's own result (a run of that budget stops at
     the same iteration); ``final`` is the run's headline metrics, so those cost nothing.
     """
+    # weights are named by their best iteration: a snapshot whose best is the run's own (or an earlier
+    # snapshot's) holds the same weights, so its evaluation (same seeds, deterministic) is not driven again
+    driven = {result.best_iteration: final}
     points = []
     for budget in (*curve_budgets(world), world.settings.iterations):
         snapshot = result.snapshots.get(budget)
@@ -167,15 +170,15 @@ def learning_curve(world: World, model: Method, result: TrainResult, final: dict
             raise RuntimeError(f"the run passed budget {budget} without keeping its snapshot; train it again "
                                "(delete its checkpoint)")
         if snapshot is None:  # the run's own budget, or one it stopped before
-            point = {"best_iteration": result.best_iteration, "best_val_loss": result.best_val_loss, **final}
-        else:
+            snapshot = {"best_iteration": result.best_iteration, "best_val_loss": result.best_val_loss}
+        if snapshot["best_iteration"] not in driven:
             state = {k: v.clone() for k, v in model.state_dict().items()}
             model.load_state_dict(snapshot["state_dict"])
             evaluation = world.evaluate(model.act, progress=progress, desc=f"evaluating the {budget}-iteration run")
             model.load_state_dict(state)
-            point = {"best_iteration": snapshot["best_iteration"], "best_val_loss": snapshot["best_val_loss"],
-                     **world.headline_metrics(evaluation)}
-        points.append({"budget": budget, **point})
+            driven[snapshot["best_iteration"]] = world.headline_metrics(evaluation)
+        points.append({"budget": budget, "best_iteration": snapshot["best_iteration"],
+                       "best_val_loss": snapshot["best_val_loss"], **driven[snapshot["best_iteration"]]})
     return points
 
 
