@@ -9,9 +9,12 @@ import pytest
 
 from copycat_lite.worlds.experts import (
     EXPERTS_DIR,
+    PITCH_QPOS_INDEX,
     MIN_EVAL_EPISODES,
     ExpertFileError,
+    add_upright_share,
     evaluate_expert,
+    is_upright,
     expert_paths,
     load_expert,
     read_expert_info,
@@ -90,3 +93,49 @@ def test_committed_experts_load_and_report_a_measured_return(task):
     state, _ = gym.make(task).reset(seed=0)
     assert expert.act(state).shape == gym.make(task).action_space.shape
     assert expert_paths(task)["model"].parent == EXPERTS_DIR
+
+
+def test_is_upright_wraps_whole_turns():
+    pitches = np.array([0.0, 1.4, -1.4, np.pi, -3 * np.pi / 4, 2 * np.pi, 2 * np.pi + 3.0, -2 * np.pi + 0.1])
+    assert is_upright(pitches).tolist() == [True, True, True, False, False, True, False, True]
+
+
+def test_pitch_index_is_the_torso_pitch():
+    # A HalfCheetah laid on its back stays on its back for a few idle steps; one set level stays level.
+    for pitch, upright in ((np.pi, False), (0.0, True)):
+        env = gym.make("HalfCheetah-v5")
+        env.reset(seed=0)
+        data = env.unwrapped.data
+        qpos, qvel = data.qpos.copy(), np.zeros_like(data.qvel)
+        qpos[PITCH_QPOS_INDEX["HalfCheetah-v5"]] = pitch
+        qpos[1] = 0.5  # above the floor
+        env.unwrapped.set_state(qpos, qvel)
+        for _ in range(10):
+            env.step(np.zeros(env.action_space.shape))
+        assert bool(is_upright(data.qpos[PITCH_QPOS_INDEX["HalfCheetah-v5"]])) is upright
+        env.close()
+
+
+def test_evaluation_measures_upright_share(tiny_expert_dir):
+    result = evaluate_expert(load_expert("Hopper-v5", tiny_expert_dir), episodes=2, progress=False)
+    assert len(result["upright_share"]) == 2 and all(0.0 <= s <= 1.0 for s in result["upright_share"])
+
+
+def test_add_upright_share_checks_the_recorded_return(tmp_path, tiny_expert_dir):
+    for kind, path in expert_paths("Hopper-v5", tiny_expert_dir).items():
+        shutil.copyfile(path, expert_paths("Hopper-v5", tmp_path)[kind])
+    info_path = expert_paths("Hopper-v5", tmp_path)["info"]
+    info = json.loads(info_path.read_text())
+    info["evaluation"].pop("upright_share", None)
+    info["evaluation"]["mean_return"] += 1000.0  # not what these files do
+    info_path.write_text(json.dumps(info))
+    before = info_path.read_text()
+    with pytest.raises(ExpertFileError, match="not the files it describes; nothing was written"):
+        add_upright_share("Hopper-v5", tmp_path)
+    assert info_path.read_text() == before
+    info["evaluation"]["mean_return"] -= 1000.0
+    info_path.write_text(json.dumps(info))
+    share = add_upright_share("Hopper-v5", tmp_path)
+    assert 0.0 <= share <= 1.0 and read_expert_info("Hopper-v5", tmp_path)["evaluation"]["upright_share"] == share
+    with pytest.raises(ValueError, match="planar tasks only"):
+        add_upright_share("Ant-v5", tmp_path)

@@ -187,24 +187,49 @@ def load_expert(task: str, root: Path | None = None) -> Expert:
     return Expert(task=task, model=model, normalizer=normalizer, info=info)
 
 
+# The planar tasks' torso pitch is qpos[2] (the "rooty" hinge). Hopper and Walker2d end an episode
+# once the torso tilts too far, but HalfCheetah never ends early, and TRPO often finds a gait on its
+# back there (a known local optimum): how much of the time the torso is upright says which gait an
+# expert learned, where the return alone does not.
+PITCH_QPOS_INDEX = {"Hopper-v5": 2, "Walker2d-v5": 2, "HalfCheetah-v5": 2}
+
+
+def is_upright(pitch: np.ndarray | float) -> np.ndarray:
+    """True where a torso pitch (radians, any number of turns) is within a quarter turn of level."""
+    wrapped = (np.asarray(pitch, np.float64) + np.pi) % (2 * np.pi) - np.pi
+    return np.abs(wrapped) < np.pi / 2
+
+
 def evaluate_expert(expert: Expert, episodes: int, seed: int = EXPERT_EVAL_SEED, deterministic: bool = True,
                     progress: bool = True) -> dict[str, list]:
-    """Run ``expert`` on the state env for ``episodes`` episodes (env seeds ``seed, seed+1, ...``)."""
+    """Run ``expert`` on the state env for ``episodes`` episodes (env seeds ``seed, seed+1, ...``).
+
+    For the planar tasks the result also holds ``upright_share``: per episode, the share of
+    steps whose torso is within a quarter turn of level (see :func:`is_upright`).
+    """
     import gymnasium as gym
     from tqdm.auto import tqdm
 
     env = gym.make(expert.task)
-    returns, lengths = [], []
+    pitch_index = PITCH_QPOS_INDEX.get(expert.task)
+    returns, lengths, upright = [], [], []
     for k in tqdm(range(episodes), desc=f"evaluating {expert.task} expert", disable=not progress):
         state, _ = env.reset(seed=seed + k)
-        total, steps, done = 0.0, 0, False
+        total, steps, done, pitches = 0.0, 0, False, []
         while not done:
             state, reward, terminated, truncated, _ = env.step(expert.act(state, deterministic))
             total, steps, done = total + float(reward), steps + 1, terminated or truncated
+            if pitch_index is not None:
+                pitches.append(float(env.unwrapped.data.qpos[pitch_index]))
         returns.append(total)
         lengths.append(steps)
+        if pitch_index is not None:
+            upright.append(float(is_upright(np.asarray(pitches)).mean()))
     env.close()
-    return {"returns": returns, "lengths": lengths, "seeds": [seed + k for k in range(episodes)]}
+    result = {"returns": returns, "lengths": lengths, "seeds": [seed + k for k in range(episodes)]}
+    if pitch_index is not None:
+        result["upright_share"] = upright
+    return result
 
 
 # -- training -----------------------------------------------------------------
@@ -369,6 +394,8 @@ def publish_expert(task: str, work_dir: Path, out_dir: Path | None, *, seed: int
         "seeds": f"{EXPERT_EVAL_SEED}..{EXPERT_EVAL_SEED + final_eval_episodes - 1}",
         "wall_s": round(time.perf_counter() - t_eval, 1),
     }
+    if "upright_share" in result:
+        info["evaluation"]["upright_share"] = round(float(np.mean(result["upright_share"])), 3)
     info["provenance"] = {
         "command": command or train_command(task),
         "git_commit": git_commit(),
@@ -384,6 +411,42 @@ def publish_expert(task: str, work_dir: Path, out_dir: Path | None, *, seed: int
     info_tmp.write_text(json.dumps(info, indent=2) + "\n")
     os.replace(info_tmp, paths["info"])
     return info
+
+
+def add_upright_share(task: str, root: Path | None = None) -> float:
+    """Measure a published expert's ``upright_share`` on its recorded evaluation and add it to its JSON.
+
+    For experts published before the share was measured. The recorded episodes are re-run
+    (same seeds, deterministic). They are not bit-identical on another machine (measured: the
+    HalfCheetah expert's first three episodes 1536/1498/1577 here against 1591/1513/1553 recorded,
+    same package versions), so the check is on the mean: it must lie within three standard errors
+    of the recorded mean, else the files are left untouched and :class:`ExpertFileError` says so.
+    The re-run's mean return is written beside the share.
+    """
+    from ..records import git_commit, now_iso
+
+    if task not in PITCH_QPOS_INDEX:
+        raise ValueError(f"upright_share is measured for the planar tasks only ({', '.join(PITCH_QPOS_INDEX)}), not {task}")
+    expert = load_expert(task, root)
+    ev = expert.info["evaluation"]
+    first_seed = int(str(ev["seeds"]).split("..")[0])
+    result = evaluate_expert(expert, ev["episodes"], seed=first_seed, progress=False)
+    rerun_mean = float(np.mean(result["returns"]))
+    tolerance = 3 * ev["std_return"] / np.sqrt(ev["episodes"])
+    if abs(rerun_mean - ev["mean_return"]) > tolerance:
+        raise ExpertFileError(f"re-running {task}'s recorded evaluation gave mean return {rerun_mean:.1f}, not "
+                              f"{ev['mean_return']} (± {tolerance:.1f}) as its JSON records: these are not the files it "
+                              f"describes; nothing was written. Re-make the expert with: {train_command(task)}")
+    share = round(float(np.mean(result["upright_share"])), 3)
+    path = expert_paths(task, root)["info"]
+    info = json.loads(path.read_text())
+    info["evaluation"]["upright_share"] = share
+    info["evaluation"]["upright_share_measured"] = {"on": now_iso(), "git_commit": git_commit(),
+                                                    "mean_return_of_rerun": round(rerun_mean, 1)}
+    tmp = path.with_suffix(".json.partial")
+    tmp.write_text(json.dumps(info, indent=2) + "\n")
+    os.replace(tmp, path)
+    return share
 
 
 def _load_unchecked(task: str, root: Path, info: dict) -> Expert:
@@ -417,5 +480,6 @@ def expert_table(tasks=ALL_TASKS, root: Path | None = None) -> list[dict]:
             "best_step": info["selection"]["best_step"],
             "steps_trained": info["selection"]["steps_trained"],
             "train_wall_s": prov["train_wall_s"],
+            "upright_share": ev.get("upright_share"),  # None for non-planar tasks and experts published before it was measured
         })
     return rows
