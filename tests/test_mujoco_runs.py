@@ -268,3 +268,28 @@ def test_convergence_rows_and_learning_curves_come_from_the_records(tmp_path):
     assert curve[("BCSO", 1000)]["mean"] == 60 and curve[("BCSO", 1000)]["n"] == 2
     assert curve[("BCSO", 1000)]["std"] == pytest.approx(np.std([50, 70], ddof=1))
     assert curve[("OURS", 8000)]["values"] == [300]
+
+
+def test_grid_cost_sums_the_records_and_estimates_missing_runs(tmp_path):
+    from copycat_lite.records import write_record
+
+    def run(method, seed, wall, train, evaluation, curve):
+        write_record(world=TASK, method=method, preset="smoke", seed=seed, root=tmp_path, command="test",
+                     started="now", wall_s=wall, config={"mujoco": {"iterations": 8000, "workers": 2}},
+                     metrics={"train_s": train, "eval_s": evaluation, "curve_eval_s": curve, "ms_per_iteration": 1.0,
+                              "iterations_run": 100})
+
+    run("BCSO", 0, 100.0, 80.0, 10.0, 5.0)
+    run("BCSO", 1, 300.0, 270.0, 20.0, 5.0)
+    run("OURS", 0, 600.0, 500.0, 50.0, 40.0)
+    rows = {(r["method"], r["seed"]): r for r in reports.cost_rows("smoke", tasks=[TASK], root=tmp_path)}
+    assert rows[("BCSO", 0)]["other_s"] == pytest.approx(5.0) and rows[("OURS", 0)]["workers"] == 2
+    cost = reports.grid_cost("smoke", tasks=[TASK], methods=("BCSO", "OURS", "HD"), seeds=(0, 1, 2), workers=2,
+                             root=tmp_path)
+    task = cost["tasks"][0]
+    assert task["runs_recorded"] == 3 and task["runs_missing"] == 6
+    assert task["share"]["train_s"] == pytest.approx(850 / 1000)
+    # BCSO seed 2: BCSO's median (200 s); OURS 1, 2: OURS's (600 s each); HD 0-2: the task's median of any method (300 s)
+    assert task["estimated_missing_core_h"] == pytest.approx((200 + 2 * 600 + 3 * 300) / 3600)
+    assert task["estimated_by_task_median"] == 3
+    assert cost["estimated_total_wall_h"] == pytest.approx((1000 + 2300) / 3600 / 2)
