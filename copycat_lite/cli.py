@@ -72,6 +72,9 @@ def build_parser() -> argparse.ArgumentParser:
                             "data/results/<preset>/<world>+KEY=VALUE/, never into the preset's grid")
     sweep.add_argument("--overwrite", action="store_true", help="replace existing records (and start those runs anew)")
     sweep.add_argument("--no-records", action="store_true", help="train and evaluate, write nothing")
+    sweep.add_argument("--no-analyses", action="store_true",
+                       help="MuJoCo-Image: do not analyse each model right after training (intervention, probes; "
+                            "`analyse` can do it later from the kept weights)")
     sweep.add_argument("--device", default=None, help="auto (CUDA if present, else CPU), cpu, cuda or cuda:N "
                                                       "(default: the preset's, auto)")
     sweep.add_argument("--executor", choices=("local", "ray"), default="local",
@@ -176,14 +179,15 @@ def _sweep(args, parser) -> int:
     interrupt_on_sigterm()  # `kill <pid>` stops the workers too, each saving its checkpoint
     t0 = time.perf_counter()
     runs = sweep(worlds, methods, args.seeds, executor=executor, write_records=not args.no_records,
-                 overwrite=args.overwrite, keep_models=False)
+                 overwrite=args.overwrite, keep_models=False, analyses=not args.no_analyses)
     for run in runs:
         m = run.metrics
         outcome = (f"success {m['success_rate']:.2f} collision {m['collision_rate']:.2f} timeout {m['timeout_rate']:.2f}"
                    if "success_rate" in m else f"return {m['mean_return']:.1f}")
         print(f"{run.world:16s} {run.method:8s} seed {run.seed}: {outcome}, val mse {m['val_action_mse']:.4f} "
               f"(best at {m['best_iteration']}, {m['ms_per_iteration']:.1f} ms/it)"
-              + (f" -> {run.record}" if run.record else ""))
+              + (f" -> {run.record}" if run.record else "") + (f" (and {run.analysis_record.name} of its analyses)"
+                                                                 if run.analysis_record else ""))
     print(f"{len(runs)} runs in {time.perf_counter() - t0:.0f} s")
     return 0
 

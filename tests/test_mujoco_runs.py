@@ -293,3 +293,26 @@ def test_grid_cost_sums_the_records_and_estimates_missing_runs(tmp_path):
     assert task["estimated_missing_core_h"] == pytest.approx((200 + 2 * 600 + 3 * 300) / 3600)
     assert task["estimated_by_task_median"] == 3
     assert cost["estimated_total_wall_h"] == pytest.approx((1000 + 2300) / 3600 / 2)
+
+
+def test_the_sweep_analyses_each_model_as_analyse_would_from_its_kept_weights(smoke, tmp_path):
+    from copycat_lite.experiments.analyses import analyse
+    from copycat_lite.experiments.reports import analysis_world
+    from copycat_lite.records import read_record
+
+    runs = run(tmp_path, ("BCOH", "OURS"))
+    for made in runs:
+        path = record_path("smoke", analysis_world(TASK), made.method, 0, tmp_path)
+        assert made.analysis_record == path
+        record = read_record(path)
+        assert record["config"]["model"]["training_record"].endswith(f"{TASK}/{made.method}/seed0.json")
+        assert record["metrics"]["mean_return"] == made.metrics["mean_return"]
+        later = analyse(hopper(), methods=(made.method,), seeds=(0,), write=False, progress=False)[0]["metrics"]
+        later.pop("mean_return", None)  # analyse reads it from the default records folder, not tmp_path
+        assert {k: record["metrics"][k] for k in later} == later
+    # a second sweep finds both records: nothing is trained or analysed again
+    assert run(tmp_path, ("BCOH", "OURS")) == []
+    # without analyses, none is written
+    other = tmp_path / "other"
+    sweep([hopper()], ("BCSO",), seeds=[0], workers=1, results_root=other, progress=False, analyses=False)
+    assert not record_path("smoke", analysis_world(TASK), "BCSO", 0, other).exists()

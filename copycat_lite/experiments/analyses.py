@@ -139,19 +139,54 @@ def mujoco_analysis(model: Method, data, settings, seed: int, threshold: float |
 
 # -- the records ------------------------------------------------------------------
 
-def _training_record(world: World, method: str, seed: int) -> dict | None:
-    path = record_path(world.preset, world.record_world, method, seed)
+def _training_record(world: World, method: str, seed: int, root=None) -> dict | None:
+    path = record_path(world.preset, world.record_world, method, seed, root)
     return read_record(path) if path.exists() else None
 
 
-def _provenance_of(record: dict | None, world: World, method: str, seed: int) -> dict:
+def _provenance_of(record: dict | None, world: World, method: str, seed: int, root=None) -> dict:
     """Where the model's training record is, and the command and commit that made it."""
     if record is None:
         return {"training_record": None}
-    path = record_path(world.preset, world.record_world, method, seed)
+    path = record_path(world.preset, world.record_world, method, seed, root)
     return {"training_record": str(path.relative_to(REPO_ROOT)) if path.is_relative_to(REPO_ROOT) else str(path),
             "training_command": record["provenance"]["command"],
             "training_git_commit": record["provenance"]["git_commit"]}
+
+
+def mujoco_analysis_config(world: World, name: str, seed: int, threshold: float, current_code: bool,
+                           record: dict | None, root=None) -> dict:
+    """What a MuJoCo-Image analysis record says about how it was made (without the probe's settings)."""
+    return {"mujoco": asdict(world.settings), "task": world.name, "device": describe(world.device),
+            "precision": world.precision,
+            "intervention": {"threshold": "median ||a_t - a_(t-1)|| of the expert, training split", "value": threshold},
+            "model": {"weights": model_path(world.preset, world.record_world, name, seed).name,
+                      "current_code": current_code, **_provenance_of(record, world, name, seed, root)}}
+
+
+def analyse_run(world: World, model: Method, data, seed: int) -> dict:
+    """Table 4's rows for a model the sweep has just trained, on the worker that trained it.
+
+    The sweep runs this for MuJoCo-Image runs so that their analyses do not depend on the
+    kept weights surviving in the cache (they are lost with it, and training again costs
+    the whole run); :func:`keep_analysis_record` writes the result where the sweep runs.
+    """
+    started, t0 = now_iso(), time.perf_counter()
+    metrics = mujoco_analysis(model, data, world.settings, seed)
+    return {"metrics": metrics, "started": started, "wall_s": time.perf_counter() - t0}
+
+
+def keep_analysis_record(world: World, name: str, seed: int, analysis: dict, mean_return: float, command: str,
+                         commit: str, root=None, overwrite: bool = False):
+    """Write the analysis :func:`analyse_run` made, beside the run's training record (written first)."""
+    record = _training_record(world, name, seed, root)
+    metrics = {**analysis["metrics"], "mean_return": mean_return}
+    config = {**mujoco_analysis_config(world, name, seed, metrics["intervention_threshold"], True, record, root),
+              "probe": {"hidden": PROBE_HIDDEN, "max_iter": PROBE_MAX_ITER, "seed": seed},
+              "made_by": "the sweep, on the model it had just trained"}
+    return write_record(world=analysis_world(world.record_world), method=name, preset=world.preset, seed=seed,
+                        metrics=metrics, config=config, command=command, started=analysis["started"],
+                        wall_s=analysis["wall_s"], overwrite=overwrite, commit=commit, root=root)
 
 
 def priority_order(methods, seeds) -> list[tuple[str, int]]:
@@ -215,12 +250,7 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
             metrics = mujoco_analysis(trained.model, data, world.settings, seed, threshold)
             if record is not None:
                 metrics["mean_return"] = record["metrics"]["mean_return"]
-            config = {"mujoco": asdict(world.settings), "task": world.name, "device": describe(world.device),
-                      "precision": world.precision,
-                      "intervention": {"threshold": "median ||a_t - a_(t-1)|| of the expert, training split",
-                                       "value": threshold},
-                      "model": {"weights": model_path(world.preset, world.record_world, name, seed).name,
-                                "current_code": trained.current, **_provenance_of(record, world, name, seed)}}
+            config = mujoco_analysis_config(world, name, seed, threshold, trained.current, record)
         config["probe"] = {"hidden": PROBE_HIDDEN, "max_iter": PROBE_MAX_ITER, "seed": seed}
         results.append({"method": name, "seed": seed, "metrics": metrics, "missing": False})
         if write:

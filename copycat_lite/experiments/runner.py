@@ -51,7 +51,8 @@ from ..records import git_commit, machine_description, now_iso, record_path, wri
 from ..seeding import DAGGER_ENV_SEED, seed_everything
 from ..train import TrainResult, train
 from .executors import Executor, LocalExecutor
-from .worlds import World
+from .reports import analysis_world
+from .worlds import ToyWorld, World
 
 TIMING_KEYS = ("train_s", "ms_per_iteration", "dagger_train_s", "eval_s", "curve_eval_s")  # differ between machines, not models
 
@@ -141,6 +142,8 @@ class Run:
     wall_s: float = 0.0
     machine: dict | None = None  # the machine that ran it (its record says so, wherever the record is written)
     record: Path | None = None  # where its record was written, if it was
+    analysis: dict | None = None  # Job.analyse: the analyses of its model (analyses.analyse_run)
+    analysis_record: Path | None = None
 
 
 def curve_budgets(world: World) -> tuple[int, ...]:
@@ -306,6 +309,7 @@ class Job:
     write: bool = True
     overwrite: bool = False
     keep_model: bool = True  # send the trained model back (a paper-preset ResNet pair is ~90 MB)
+    analyse: bool = False  # run the MuJoCo-Image analyses on the model right after training (analyses.analyse_run)
 
 
 def run_job(job: Job) -> Run:
@@ -319,8 +323,13 @@ def run_job(job: Job) -> Run:
     checkpoint = checkpoint_path(world.preset, world.record_world, job.method, job.seed) if job.write else None
     if checkpoint is not None and job.overwrite:  # a run asked for anew starts anew
         _drop_checkpoints(checkpoint)
-    run = run_one(world, job.method, job.seed, checkpoint=checkpoint, progress=False)
+    data = world.demonstrations(progress=False, verbose=False)
+    run = run_one(world, job.method, job.seed, data, checkpoint=checkpoint, progress=False)
     run.started, run.wall_s, run.machine = started, time.perf_counter() - t0, machine_description()
+    if job.analyse:  # after the run's wall time is taken: the analysis record keeps its own
+        from .analyses import analyse_run  # analyses builds on this module
+
+        run.analysis = analyse_run(world, run.model, data, job.seed)
     if job.write:
         save_trained(world, run)
         _drop_checkpoints(checkpoint)  # on the disk that ran it: the kept weights and the metrics stand for it now
@@ -348,8 +357,14 @@ def keep_record(job: Job, run: Run) -> Path:
 def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seeds: Sequence[int] | None = None,
           executor: Executor | None = None, workers: int | None = None, write_records: bool = True,
           overwrite: bool = False, results_root: Path | None = None, progress: bool = True,
-          command: str | None = None, keep_models: bool = True) -> list[Run]:
+          command: str | None = None, keep_models: bool = True, analyses: bool = True) -> list[Run]:
     """Every (world, method, seed) of a grid whose record does not exist yet; returns the runs made.
+
+    With ``analyses`` (and records written), each MuJoCo-Image run's model is analysed where it
+    trained, right after training (intervention and probes, Table 4's rows), and the analysis
+    record is written beside the training record: the analyses then need neither the kept
+    weights nor a second training. Its wall time is part of the run's but not of its record's
+    timing keys (``analysis_s`` in the analysis record).
 
     ``seeds`` default to each world's preset seeds; ``executor`` to a :class:`LocalExecutor`
     with ``workers`` processes (default: the first world's preset ``workers``). Runs come
@@ -378,8 +393,11 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
                 if write_records and path.exists() and not overwrite:
                     skipped += 1
                     continue
+                analyse = (analyses and write_records and not isinstance(world, ToyWorld)
+                           and (overwrite or not record_path(world.preset, analysis_world(world.record_world), method,
+                                                             seed, results_root).exists()))
                 jobs.append(Job(world, method, seed, command, commit, results_root, write_records, overwrite,
-                                keep_models))
+                                keep_models, analyse))
     if skipped and progress:
         print(f"{skipped} runs already have records and are skipped (overwrite=True / --overwrite replaces them)")
     names = ", ".join(dict.fromkeys(w.record_world for w in worlds))
@@ -390,6 +408,12 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
             job = jobs[position[(run.world, run.seed, run.method)]]
             if job.write:  # as soon as the run is back, so an interrupted sweep loses only runs in flight
                 run.record = keep_record(job, run)
+                if run.analysis is not None:
+                    from .analyses import keep_analysis_record
+
+                    run.analysis_record = keep_analysis_record(
+                        job.world, job.method, job.seed, run.analysis, run.metrics.get("mean_return"), job.command,
+                        job.commit, job.results_root, job.overwrite)
             runs.append(run)
             bar.update()
     return sorted(runs, key=lambda run: position[(run.world, run.seed, run.method)])
