@@ -104,6 +104,10 @@ def build_parser() -> argparse.ArgumentParser:
     analyse.add_argument("--seeds", nargs="+", type=_seed, default=None, help="seeds (default: the preset's)")
     analyse.add_argument("--overwrite", action="store_true", help="replace existing analysis records")
     analyse.add_argument("--no-records", action="store_true", help="compute and print, write nothing")
+    analyse.add_argument("--retrain", action="store_true",
+                         help="MuJoCo-Image: train again the recorded runs whose weights are not in the cache (each "
+                              "costs its run's training time; the record says whether the retrained model reproduces "
+                              "its training record)")
     analyse.add_argument("--table", action="store_true", help="print the recorded analysis table and exit")
 
     experts = sub.add_parser("experts", help="the TRPO experts on state that drive MuJoCo-Image")
@@ -269,7 +273,7 @@ def _analyse(args, parser) -> int:
         return 0
     t0 = time.perf_counter()
     results = analyse(world, tuple(args.methods or METHODS), args.seeds, write=not args.no_records,
-                      overwrite=args.overwrite)
+                      overwrite=args.overwrite, retrain=args.retrain)
     if any(r["missing"] for r in results):
         print(f"total {time.perf_counter() - t0:.1f} s; some runs had no weights yet (see above)")
         return 3

@@ -316,3 +316,17 @@ def test_the_sweep_analyses_each_model_as_analyse_would_from_its_kept_weights(sm
     other = tmp_path / "other"
     sweep([hopper()], ("BCSO",), seeds=[0], workers=1, results_root=other, progress=False, analyses=False)
     assert not record_path("smoke", analysis_world(TASK), "BCSO", 0, other).exists()
+
+
+def test_analyse_retrain_trains_a_lost_model_again_and_says_it_reproduces_its_record(smoke, tmp_path, monkeypatch):
+    import copycat_lite.records as records_module
+    from copycat_lite.experiments.analyses import analyse
+
+    monkeypatch.setattr(records_module, "RESULTS_DIR", tmp_path)  # the records folder analyse reads
+    sweep([hopper()], ("BCOH",), seeds=[0], workers=1, progress=False, analyses=False)
+    model_path("smoke", TASK, "BCOH", 0).unlink()  # a fresh checkout's cache: the weights are gone
+    with pytest.raises(MissingModelError, match="sweep"):
+        analyse(hopper(), methods=("BCOH",), seeds=(0,), write=False, progress=False)
+    result = analyse(hopper(), methods=("BCOH",), seeds=(0,), write=False, progress=False, retrain=True)[0]
+    assert result["metrics"]["reproduces_training_record"], result["metrics"]["differs_from_training_record"]
+    assert model_path("smoke", TASK, "BCOH", 0).exists()  # kept for the next analysis

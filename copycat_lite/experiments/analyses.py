@@ -203,11 +203,14 @@ def _show(value) -> str:
 
 
 def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True, overwrite: bool = False,
-            command: str | None = None, progress: bool = True) -> list[dict]:
+            command: str | None = None, progress: bool = True, retrain: bool = False) -> list[dict]:
     """The analyses of every (method, seed) of one world; returns their metrics (and writes records).
 
     A MuJoCo run whose weights are not kept yet is skipped and listed (``"missing": True``);
     with none kept at all it raises :class:`~copycat_lite.experiments.runner.MissingModelError`.
+    With ``retrain`` such a run is trained again instead (as the toy world's always are: the
+    runs are seeded and deterministic on one machine) and its record says whether the new
+    model reproduces the training record's metrics.
     """
     methods = check_methods(methods)
     seeds = world.settings.seeds if seeds is None else check_seeds(seeds)
@@ -219,8 +222,9 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
             if overwrite or not write or not record_path(world.preset, target, m, s).exists()]
     if write and progress and len(todo) < len(methods) * len(seeds):
         print(f"{len(methods) * len(seeds) - len(todo)} analyses already have records and are skipped")
-    missing = [] if toy else [(m, s) for m, s in todo
-                              if not model_path(world.preset, world.record_world, m, s).exists()]
+    retrain = toy or retrain
+    missing = [] if retrain else [(m, s) for m, s in todo
+                                  if not model_path(world.preset, world.record_world, m, s).exists()]
     hint = f"They come from the sweep: {world.sweep_command()}"
     if todo and len(missing) == len(todo):
         raise MissingModelError(f"no trained weights for {world.record_world} ({world.preset}) in the cache. {hint}")
@@ -234,7 +238,7 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
     results = [{"method": m, "seed": s, "missing": True} for m, s in missing]
     for name, seed in tqdm(todo, desc=f"{world.record_world} analyses ({world.preset})", disable=not progress):
         started, t0 = now_iso(), time.perf_counter()
-        trained = trained_model(world, name, seed, train_if_missing=toy, data=data, progress=False)
+        trained = trained_model(world, name, seed, train_if_missing=retrain, data=data, progress=False)
         record = _training_record(world, name, seed)
         if toy:
             metrics = toy_analysis(world, trained, data, frames)
@@ -250,7 +254,12 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
             metrics = mujoco_analysis(trained.model, data, world.settings, seed, threshold)
             if record is not None:
                 metrics["mean_return"] = record["metrics"]["mean_return"]
+            if not trained.cached:  # trained again here: does it reproduce the run that was recorded?
+                differs = compare_with_record(trained.metrics, record)
+                metrics.update(reproduces_training_record=not differs, differs_from_training_record=differs,
+                               retrained_mean_return=trained.metrics["mean_return"])
             config = mujoco_analysis_config(world, name, seed, threshold, trained.current, record)
+            config["model"]["from_cache"] = trained.cached
         config["probe"] = {"hidden": PROBE_HIDDEN, "max_iter": PROBE_MAX_ITER, "seed": seed}
         results.append({"method": name, "seed": seed, "metrics": metrics, "missing": False})
         if write:
