@@ -299,6 +299,7 @@ def test_the_sweep_analyses_each_model_as_analyse_would_from_its_kept_weights(sm
     from copycat_lite.experiments.analyses import analyse
     from copycat_lite.experiments.reports import analysis_world
     from copycat_lite.records import read_record
+    from copycat_lite.worlds.experts import read_expert_info
 
     runs = run(tmp_path, ("BCOH", "OURS"))
     for made in runs:
@@ -307,6 +308,8 @@ def test_the_sweep_analyses_each_model_as_analyse_would_from_its_kept_weights(sm
         record = read_record(path)
         assert record["config"]["model"]["training_record"].endswith(f"{TASK}/{made.method}/seed0.json")
         assert record["metrics"]["mean_return"] == made.metrics["mean_return"]
+        training = read_record(record_path("smoke", TASK, made.method, 0, tmp_path))
+        assert training["config"]["expert"]["model_sha256"] == read_expert_info(TASK)["files"]["model"]["sha256"]
         later = analyse(hopper(), methods=(made.method,), seeds=(0,), write=False, progress=False)[0]["metrics"]
         later.pop("mean_return", None)  # analyse reads it from the default records folder, not tmp_path
         assert {k: record["metrics"][k] for k in later} == later
@@ -330,3 +333,12 @@ def test_analyse_retrain_trains_a_lost_model_again_and_says_it_reproduces_its_re
     result = analyse(hopper(), methods=("BCOH",), seeds=(0,), write=False, progress=False, retrain=True)[0]
     assert result["metrics"]["reproduces_training_record"], result["metrics"]["differs_from_training_record"]
     assert model_path("smoke", TASK, "BCOH", 0).exists()  # kept for the next analysis
+
+
+def test_a_model_trained_on_another_experts_demonstrations_is_another_model(monkeypatch):
+    world = hopper()
+    key = runner.model_key(world, "BCSO", 0)
+    identity = world.expert_identity()
+    assert runner.model_key(world, "BCSO", 0) == key
+    monkeypatch.setattr(type(world), "expert_identity", lambda self: {**identity, "model_sha256": "0" * 64})
+    assert runner.model_key(world, "BCSO", 0) != key

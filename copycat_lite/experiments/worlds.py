@@ -397,8 +397,22 @@ class MujocoWorld(World):
             "eval_episodes": len(evaluation.rollouts),
         }
 
+    def expert_identity(self) -> dict:
+        """Which expert made this world's demonstrations: its policy file's sha256 and measured return."""
+        from ..worlds.experts import read_expert_info
+
+        info = read_expert_info(self.task)
+        evaluation = info["evaluation"]
+        return {"model_sha256": info["files"]["model"]["sha256"], "mean_return": evaluation["mean_return"],
+                "upright_share": evaluation.get("upright_share")}
+
+    def fingerprint(self) -> dict:
+        # the demonstrations come from the committed expert: a model trained on another expert's is another model
+        return {**super().fingerprint(), "expert_sha256": self.expert_identity()["model_sha256"]}
+
     def record_config(self) -> dict:
-        return {**super().record_config(), "task": self.task, "demo_seed": self.settings.demo_seed}
+        return {**super().record_config(), "task": self.task, "demo_seed": self.settings.demo_seed,
+                "expert": self.expert_identity()}
 
 
 # -- building worlds, and variants of them ---------------------------------------------
