@@ -116,7 +116,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("tasks", nargs="+", choices=ALL_TASKS)
     train.add_argument("--steps", type=_positive, default=None, help="training budget (default: per task, e.g. 1M "
                                                                      "for Hopper)")
-    train.add_argument("--seed", type=_seed, default=0)
+    train.add_argument("--seed", type=_seed, default=None, help="TRPO's seed (default: the committed expert's, "
+                                                               "0 except HalfCheetah's 2)")
     train.add_argument("--eval-every", type=_positive, default=50_000)
     train.add_argument("--patience", type=_positive, default=8, help="evaluations without improvement before stopping")
     train.add_argument("--final-episodes", type=_positive, default=30)
@@ -124,7 +125,7 @@ def build_parser() -> argparse.ArgumentParser:
     finalize = esub.add_parser("finalize", help="evaluate and publish the best checkpoint of a training run that was "
                                                 "stopped before it could (its work folder is in the cache)")
     finalize.add_argument("task", choices=ALL_TASKS)
-    finalize.add_argument("--seed", type=_seed, default=0)
+    finalize.add_argument("--seed", type=_seed, default=None, help="the run's seed (default: as for train)")
     finalize.add_argument("--steps", type=_positive, default=None, help="the budget the run was started with")
     finalize.add_argument("--started", default=None, help="ISO time the run started (default: from its started.json)")
     finalize.add_argument("--train-wall-s", type=float, default=None,
@@ -299,6 +300,7 @@ def _experts(args, parser) -> int:
     elif args.experts_cmd == "finalize":
         from datetime import datetime
 
+        args.seed = experts.default_seed(args.task) if args.seed is None else args.seed
         work_dir = cache_dir() / "experts" / f"{args.task}-seed{args.seed}"
         started_file = work_dir / "started.json"
         started = args.started or (json.loads(started_file.read_text())["started"] if started_file.exists() else None)
@@ -323,8 +325,9 @@ def _experts(args, parser) -> int:
     else:
         rows = experts.expert_table(args.tasks)
         for row in rows:
+            upright = "" if row["upright_share"] is None else f", upright {row['upright_share']:.0%} of its steps"
             print(f"{row['task']:16s} {row['return_mean']:8.1f} ± {row['return_std']:6.1f} ({row['episodes']} "
-                  f"episodes, best at {row['best_step']} steps, {row['train_wall_s']:.0f} s)")
+                  f"episodes, best at {row['best_step']} steps, {row['train_wall_s']:.0f} s{upright})")
         for task in sorted(set(args.tasks) - {r["task"] for r in rows}):
             print(f"{task:16s} no expert: {experts.train_command(task)}")
     return 0

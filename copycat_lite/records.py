@@ -36,6 +36,9 @@ class RecordError(ValueError):
 ARCHIVES: dict[str, tuple[str, str]] = {
     "lite-recipe1": ("lite", "MuJoCo-Image with the first lite recipe (3000 iterations, fp32, 10 evaluation "
                              "episodes, seeds 0-2), its tuning variants, analyses and the recipe probes of issue 14"),
+    "lite-expert1": ("lite", "HalfCheetah-v5 with the converged lite recipe on the demonstrations of the first TRPO "
+                             "expert (seed 0, 400k steps, return 1540, upright 1.7% of its steps: it ran on its back; "
+                             "data/experts/archive/HalfCheetah-v5-expert1/), BCSO, BCOH and OURS, seeds 0-4"),
 }
 
 

@@ -139,3 +139,18 @@ def test_add_upright_share_checks_the_recorded_return(tmp_path, tiny_expert_dir)
     assert 0.0 <= share <= 1.0 and read_expert_info("Hopper-v5", tmp_path)["evaluation"]["upright_share"] == share
     with pytest.raises(ValueError, match="planar tasks only"):
         add_upright_share("Ant-v5", tmp_path)
+
+
+def test_the_train_command_remakes_each_committed_expert_with_its_seed():
+    from copycat_lite.worlds.experts import default_seed, expert_table
+
+    for row in expert_table():
+        info = read_expert_info(row["task"])
+        assert info["hyperparameters"]["seed"] == default_seed(row["task"]), row["task"]
+
+
+def test_the_archived_first_halfcheetah_expert_still_loads_and_ran_on_its_back():
+    archived = EXPERTS_DIR / "archive" / "HalfCheetah-v5-expert1"
+    info = read_expert_info("HalfCheetah-v5", archived)
+    assert info["evaluation"]["upright_share"] < 0.5
+    assert load_expert("HalfCheetah-v5", archived).act(np.zeros(17)).shape == (6,)

@@ -66,6 +66,17 @@ DEFAULT_STEPS = {
     "Humanoid-v5": 5_000_000,
 }
 
+# The TRPO seed of each committed expert (0 where not named). On HalfCheetah the seed decides the
+# gait: seeds 0 (400k steps) and 1 (stopped at 150k) learned to run on their backs, a well-known
+# local optimum of this task, while seed 2 runs upright (notebook 03; data/experts/archive/ keeps
+# the first, on its back, for the records made with it).
+DEFAULT_SEEDS = {"HalfCheetah-v5": 2}
+
+
+def default_seed(task: str) -> int:
+    return DEFAULT_SEEDS.get(task, 0)
+
+
 PACKAGES = ("stable-baselines3", "sb3-contrib", "gymnasium", "mujoco", "torch", "numpy")
 
 
@@ -237,7 +248,7 @@ def evaluate_expert(expert: Expert, episodes: int, seed: int = EXPERT_EVAL_SEED,
 def train_expert(
     task: str,
     total_timesteps: int | None = None,
-    seed: int = 0,
+    seed: int | None = None,
     eval_every: int = 50_000,
     eval_episodes_during_training: int = 5,
     patience_evals: int = 8,
@@ -264,6 +275,7 @@ def train_expert(
     from ..records import now_iso
 
     _check_task(task)
+    seed = default_seed(task) if seed is None else seed
     if final_eval_episodes < MIN_EVAL_EPISODES:
         raise ValueError(f"final_eval_episodes must be at least {MIN_EVAL_EPISODES}, got {final_eval_episodes}")
     torch.set_num_threads(1)
