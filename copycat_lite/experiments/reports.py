@@ -261,6 +261,8 @@ def cost_rows(preset: str | None = None, tasks=None, methods=MUJOCO_METHODS, roo
     the learning curve's evaluations, ``other_s`` the rest of the run's wall time (loading the
     demonstrations, building the model, saving). ``overlapped`` is how many runs the sweep ran
     at once: timings of runs that shared the CPU with others are not a quiet machine's.
+    ``precision`` is what the run trained in (``auto`` resolves to bf16 only on CPUs with native
+    bf16) and ``cpu_model`` the CPU's name where the record has it (records since 2026-12-17).
     """
     name, tasks = _record_tasks(preset, tasks)
     rows = []
@@ -273,7 +275,9 @@ def cost_rows(preset: str | None = None, tasks=None, methods=MUJOCO_METHODS, roo
                      "curve_eval_s": m.get("curve_eval_s", 0.0)}
             rows.append({"task": task, "method": record["method"], "seed": record["seed"], "wall_s": wall, **parts,
                          "other_s": max(wall - sum(parts.values()), 0.0), "ms_per_iteration": m["ms_per_iteration"],
-                         "iterations_run": m["iterations_run"], "workers": record["config"]["mujoco"]["workers"]})
+                         "iterations_run": m["iterations_run"], "workers": record["config"]["mujoco"]["workers"],
+                         "precision": record["config"].get("precision"),
+                         "cpu_model": (record["provenance"].get("machine") or {}).get("cpu_model")})
     return rows
 
 
