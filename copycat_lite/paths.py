@@ -20,3 +20,13 @@ def cache_dir() -> Path:
     path = Path(os.environ.get("COPYCAT_CACHE", REPO_ROOT / ".cache"))
     path.mkdir(parents=True, exist_ok=True)
     return path
+
+
+def checkpoint_path(preset: str, world: str, method: str, seed: int) -> Path:
+    """Where a run's training state is kept until its record is written (git-ignored cache)."""
+    return cache_dir() / "checkpoints" / preset / world / method / f"seed{seed}.ckpt"
+
+
+def model_path(preset: str, world: str, method: str, seed: int) -> Path:
+    """Where a run's trained weights are kept for the analyses (git-ignored cache, not committed)."""
+    return cache_dir() / "models" / preset / world / method / f"seed{seed}.pt"

@@ -43,18 +43,16 @@ from tqdm.auto import tqdm
 
 from ..analysis.attention import gradcam_layers
 from ..analysis.intervention import (
-    continuous_intervention_change,
     expert_residual_scale,
     reads_history,
     toy_intervention_change,
 )
 from ..analysis.lead import LeadFrames, evenly, lead_attribution, lead_frames
-from ..analysis.probe import PROBE_HIDDEN, PROBE_MAX_ITER, probe_model
-from ..data import HistoryBatches
+from ..analysis.probe import PROBE_HIDDEN, PROBE_MAX_ITER
 from ..devices import describe
 from ..methods import METHODS, Method
-from ..paths import REPO_ROOT
-from ..records import git_commit, now_iso, read_record, record_path, write_record
+from ..records import git_commit, now_iso, record_path, write_record
+from .model_analysis import mujoco_analysis, mujoco_analysis_config, probe_metrics, training_provenance, training_record
 from .reports import PAPER_METHODS, analysis_world
 from .runner import TIMING_KEYS, MissingModelError, TrainedModel, check_methods, check_seeds, model_path, trained_model
 from .worlds import ToyWorld, World, make_world
@@ -82,17 +80,6 @@ def toy_model(name: str, seed: int, preset: str | None = None, data=None, progre
 
 # -- analyses of one model --------------------------------------------------------
 
-def probe_metrics(model: Method, train_b: HistoryBatches, val_b: HistoryBatches, seed: int) -> dict:
-    """The probe columns every analysis record shares (both Table 4 worlds), and what the probes read."""
-    probes = probe_model(model, train_b, val_b, seed=seed)
-    return {
-        **{k: v for score in probes.values() for k, v in score.as_metrics(f"probe_{score.target}").items()},
-        "probe_train_rows": probes["prev_action"].train_rows,
-        "probe_val_rows": probes["prev_action"].val_rows,
-        "feature_name": model.feature_name,
-    }
-
-
 def toy_analysis(world: ToyWorld, trained: TrainedModel, data, frames: LeadFrames) -> dict:
     """Table 4's rows and the lead-car attribution for one toy model."""
     train_demos, val_demos = data
@@ -116,77 +103,6 @@ def toy_analysis(world: ToyWorld, trained: TrainedModel, data, frames: LeadFrame
                        lead_neighbourhood_pixel_share=found["neighbourhood_pixel_share"],
                        lead_frames=found["frames"], gradcam_cell_pixels=found["cell_pixels"])
     return metrics
-
-
-def mujoco_analysis(model: Method, data, settings, seed: int, threshold: float | None = None) -> dict:
-    """Table 4's rows for one MuJoCo-Image model: the continuous intervention metric and the probes."""
-    train_demos, val_demos = data
-    device = next(model.parameters()).device
-    train_b = HistoryBatches(train_demos, settings.history_frames, device=device)
-    val_b = HistoryBatches(val_demos, settings.history_frames, device=device)
-    threshold = expert_residual_scale(train_demos) if threshold is None else threshold
-    intervention = continuous_intervention_change(model, val_b, threshold)
-    return {
-        "reads_history": reads_history(model),
-        "intervention_change_rate": intervention["change_rate"],
-        "intervention_relative_change": intervention["relative_change"],
-        "intervention_mean_change": intervention["mean_change"],
-        "intervention_threshold": intervention["threshold"],
-        "intervention_states": intervention["states"],
-        **probe_metrics(model, train_b, val_b, seed),
-    }
-
-
-# -- the records ------------------------------------------------------------------
-
-def _training_record(world: World, method: str, seed: int, root=None) -> dict | None:
-    path = record_path(world.preset, world.record_world, method, seed, root)
-    return read_record(path) if path.exists() else None
-
-
-def _provenance_of(record: dict | None, world: World, method: str, seed: int, root=None) -> dict:
-    """Where the model's training record is, and the command and commit that made it."""
-    if record is None:
-        return {"training_record": None}
-    path = record_path(world.preset, world.record_world, method, seed, root)
-    return {"training_record": str(path.relative_to(REPO_ROOT)) if path.is_relative_to(REPO_ROOT) else str(path),
-            "training_command": record["provenance"]["command"],
-            "training_git_commit": record["provenance"]["git_commit"]}
-
-
-def mujoco_analysis_config(world: World, name: str, seed: int, threshold: float, current_code: bool,
-                           record: dict | None, root=None) -> dict:
-    """What a MuJoCo-Image analysis record says about how it was made (without the probe's settings)."""
-    return {"mujoco": asdict(world.settings), "task": world.name, "device": describe(world.device),
-            "precision": world.precision,
-            "intervention": {"threshold": "median ||a_t - a_(t-1)|| of the expert, training split", "value": threshold},
-            "model": {"weights": model_path(world.preset, world.record_world, name, seed).name,
-                      "current_code": current_code, **_provenance_of(record, world, name, seed, root)}}
-
-
-def analyse_run(world: World, model: Method, data, seed: int) -> dict:
-    """Table 4's rows for a model the sweep has just trained, on the worker that trained it.
-
-    The sweep runs this for MuJoCo-Image runs so that their analyses do not depend on the
-    kept weights surviving in the cache (they are lost with it, and training again costs
-    the whole run); :func:`keep_analysis_record` writes the result where the sweep runs.
-    """
-    started, t0 = now_iso(), time.perf_counter()
-    metrics = mujoco_analysis(model, data, world.settings, seed)
-    return {"metrics": metrics, "started": started, "wall_s": time.perf_counter() - t0}
-
-
-def keep_analysis_record(world: World, name: str, seed: int, analysis: dict, mean_return: float, command: str,
-                         commit: str, root=None, overwrite: bool = False):
-    """Write the analysis :func:`analyse_run` made, beside the run's training record (written first)."""
-    record = _training_record(world, name, seed, root)
-    metrics = {**analysis["metrics"], "mean_return": mean_return}
-    config = {**mujoco_analysis_config(world, name, seed, metrics["intervention_threshold"], True, record, root),
-              "probe": {"hidden": PROBE_HIDDEN, "max_iter": PROBE_MAX_ITER, "seed": seed},
-              "made_by": "the sweep, on the model it had just trained"}
-    return write_record(world=analysis_world(world.record_world), method=name, preset=world.preset, seed=seed,
-                        metrics=metrics, config=config, command=command, started=analysis["started"],
-                        wall_s=analysis["wall_s"], overwrite=overwrite, commit=commit, root=root)
 
 
 def priority_order(methods, seeds) -> list[tuple[str, int]]:
@@ -239,7 +155,7 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
     for name, seed in tqdm(todo, desc=f"{world.record_world} analyses ({world.preset})", disable=not progress):
         started, t0 = now_iso(), time.perf_counter()
         trained = trained_model(world, name, seed, train_if_missing=retrain, data=data, progress=False)
-        record = _training_record(world, name, seed)
+        record = training_record(world, name, seed)
         if toy:
             metrics = toy_analysis(world, trained, data, frames)
             differs = compare_with_record(trained.metrics, record)
@@ -249,7 +165,7 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
                       "attention": {"score": "brake", "frames": "validation, the expert brakes for the lead car",
                                     "braking": "lead car in the lane, no red light ahead, expert action < 0",
                                     "max_frames": MAX_ATTENTION_FRAMES},
-                      "model": {"from_cache": trained.cached, **_provenance_of(record, world, name, seed)}}
+                      "model": {"from_cache": trained.cached, **training_provenance(record, world, name, seed)}}
         else:
             metrics = mujoco_analysis(trained.model, data, world.settings, seed, threshold)
             if record is not None:

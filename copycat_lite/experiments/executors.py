@@ -87,6 +87,28 @@ def _ray_task(fn: Callable[[Any], Any], job: Any) -> Any:
     return fn(job)
 
 
+RAY_START_TRIES = 3
+
+
+def _init_ray(**kwargs) -> None:
+    """``ray.init``, tried again when a local instance's node does not come up in time.
+
+    Ray 2.60 waits a fixed 30 s for a new node's raylet to register and then gives up ("The
+    current node timed out during startup"); on a 2-core machine whose cores are busy (measured:
+    two training runs beside it) that wait is exceeded, while a second try usually succeeds.
+    """
+    import ray
+
+    for attempt in range(1, RAY_START_TRIES + 1):
+        try:
+            ray.init(**kwargs)
+            return
+        except Exception as err:  # Ray raises a bare Exception for this
+            if "timed out during startup" not in str(err) or attempt == RAY_START_TRIES:
+                raise
+            ray.shutdown()
+
+
 class RayExecutor:
     """Runs each job as a Ray task: one CPU each, or one GPU each when ``gpus_per_run`` is 1.
 
@@ -115,8 +137,8 @@ class RayExecutor:
             env = {k: os.environ[k] for k in FORWARDED_ENV if k in os.environ}
             options = {"runtime_env": {"env_vars": env}} if self.address is None and env else {}
             # "local": a new instance here, never a cluster that RAY_ADDRESS or `ray start` left around
-            ray.init(address=self.address or "local", num_cpus=self.num_cpus if self.address is None else None,
-                     include_dashboard=False, log_to_driver=False, **options)
+            _init_ray(address=self.address or "local", num_cpus=self.num_cpus if self.address is None else None,
+                      include_dashboard=False, log_to_driver=False, **options)
         try:
             gpus = self.gpus_per_run
             if gpus == "auto":

@@ -46,11 +46,12 @@ from ..data import Demonstrations, HistoryBatches, config_hash
 from ..devices import describe
 from ..evaluate import Evaluation
 from ..methods import METHODS, Method, train_dagger
-from ..paths import cache_dir
+from ..paths import checkpoint_path, model_path
 from ..records import git_commit, machine_description, now_iso, record_path, write_record
 from ..seeding import DAGGER_ENV_SEED, seed_everything
 from ..train import TrainResult, train
 from .executors import Executor, LocalExecutor
+from .model_analysis import analyse_run, keep_analysis_record
 from .reports import analysis_world
 from .worlds import ToyWorld, World
 
@@ -142,7 +143,7 @@ class Run:
     wall_s: float = 0.0
     machine: dict | None = None  # the machine that ran it (its record says so, wherever the record is written)
     record: Path | None = None  # where its record was written, if it was
-    analysis: dict | None = None  # Job.analyse: the analyses of its model (analyses.analyse_run)
+    analysis: dict | None = None  # Job.analyse: the analyses of its model (model_analysis.analyse_run)
     analysis_record: Path | None = None
 
 
@@ -218,16 +219,6 @@ def run_one(world: World, name: str, seed: int, data: tuple[Demonstrations, Demo
 
 
 # -- where a run's state and weights live --------------------------------------------
-
-def checkpoint_path(preset: str, world: str, method: str, seed: int) -> Path:
-    """Where a run's training state is kept until its record is written (git-ignored cache)."""
-    return cache_dir() / "checkpoints" / preset / world / method / f"seed{seed}.ckpt"
-
-
-def model_path(preset: str, world: str, method: str, seed: int) -> Path:
-    """Where a run's trained weights are kept for the analyses (git-ignored cache, not committed)."""
-    return cache_dir() / "models" / preset / world / method / f"seed{seed}.pt"
-
 
 def training_code_hash(name: str) -> str:
     """A hash of the source that shapes a trained model: its method's module, the shared networks and the loop."""
@@ -309,7 +300,7 @@ class Job:
     write: bool = True
     overwrite: bool = False
     keep_model: bool = True  # send the trained model back (a paper-preset ResNet pair is ~90 MB)
-    analyse: bool = False  # run the MuJoCo-Image analyses on the model right after training (analyses.analyse_run)
+    analyse: bool = False  # run the MuJoCo-Image analyses on the model right after training (model_analysis.analyse_run)
 
 
 def run_job(job: Job) -> Run:
@@ -327,8 +318,6 @@ def run_job(job: Job) -> Run:
     run = run_one(world, job.method, job.seed, data, checkpoint=checkpoint, progress=False)
     run.started, run.wall_s, run.machine = started, time.perf_counter() - t0, machine_description()
     if job.analyse:  # after the run's wall time is taken: the analysis record keeps its own
-        from .analyses import analyse_run  # analyses builds on this module
-
         run.analysis = analyse_run(world, run.model, data, job.seed)
     if job.write:
         save_trained(world, run)
@@ -409,8 +398,6 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
             if job.write:  # as soon as the run is back, so an interrupted sweep loses only runs in flight
                 run.record = keep_record(job, run)
                 if run.analysis is not None:
-                    from .analyses import keep_analysis_record
-
                     run.analysis_record = keep_analysis_record(
                         job.world, job.method, job.seed, run.analysis, run.metrics.get("mean_return"), job.command,
                         job.commit, job.results_root, job.overwrite)
