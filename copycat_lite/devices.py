@@ -56,14 +56,34 @@ def resolve_precision(precision: str, device: torch.device) -> str:
     return precision
 
 
-def cpu_has_bf16() -> bool:
-    """Whether this CPU does bf16 arithmetic natively (AMX-BF16 or AVX512-BF16, from ``/proc/cpuinfo``)."""
+def _cpuinfo() -> str:
+    """``/proc/cpuinfo``, or "" where there is none (not Linux)."""
     try:
         with open("/proc/cpuinfo") as handle:
-            flags = handle.read()
+            return handle.read()
     except OSError:
-        return False
+        return ""
+
+
+def cpu_has_bf16() -> bool:
+    """Whether this CPU does bf16 arithmetic natively (AMX-BF16 or AVX512-BF16, from ``/proc/cpuinfo``)."""
+    flags = _cpuinfo()
     return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
+def cpu_model() -> str | None:
+    """The CPU's model name (``/proc/cpuinfo``), else ``platform.processor()``, else None.
+
+    Machines of one name differ: the project's 2-core VM has come with a CPU that has AMX-BF16
+    (the records made there train in bf16) and with an "AMD EPYC" with AVX2 only, where
+    ``precision="auto"`` resolves to fp32 and a lite training step took about 3x longer.
+    """
+    import platform
+
+    for line in _cpuinfo().splitlines():
+        if line.startswith("model name"):
+            return line.split(":", 1)[1].strip()
+    return platform.processor() or None
 
 
 def prepare_model(model: torch.nn.Module, precision: str) -> torch.nn.Module:

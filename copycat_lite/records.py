@@ -88,27 +88,10 @@ def git_commit() -> str:
         return "unknown"
 
 
-def cpu_model() -> str | None:
-    """The CPU's model name (``/proc/cpuinfo``), or None where it cannot be read.
-
-    Machines of one name differ: the project's 2-core VM has come with a CPU that has AMX-BF16
-    (the records made there train in bf16) and with an "AMD EPYC" with AVX2 only, where
-    ``precision="auto"`` resolves to fp32 and a lite training step took about 3x longer.
-    """
-    try:
-        with open("/proc/cpuinfo") as handle:
-            for line in handle:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or None
-
-
 def machine_description() -> dict[str, Any]:
     import torch
 
-    from .devices import cpu_has_bf16
+    from .devices import cpu_has_bf16, cpu_model
 
     return {
         "node": platform.node(),

@@ -48,11 +48,11 @@ from ..analysis.intervention import (
     toy_intervention_change,
 )
 from ..analysis.lead import LeadFrames, evenly, lead_attribution, lead_frames
-from ..analysis.probe import PROBE_HIDDEN, PROBE_MAX_ITER
 from ..devices import describe
 from ..methods import METHODS, Method
 from ..records import git_commit, now_iso, record_path, write_record
-from .model_analysis import mujoco_analysis, mujoco_analysis_config, probe_metrics, training_provenance, training_record
+from .model_analysis import (mujoco_analysis, mujoco_analysis_config, probe_config, probe_metrics, training_provenance,
+                             training_record)
 from .reports import PAPER_METHODS, analysis_world
 from .runner import TIMING_KEYS, MissingModelError, TrainedModel, check_methods, check_seeds, model_path, trained_model
 from .worlds import ToyWorld, World, make_world
@@ -176,7 +176,7 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
                                retrained_mean_return=trained.metrics["mean_return"])
             config = mujoco_analysis_config(world, name, seed, threshold, trained.current, record)
             config["model"]["from_cache"] = trained.cached
-        config["probe"] = {"hidden": PROBE_HIDDEN, "max_iter": PROBE_MAX_ITER, "seed": seed}
+        config["probe"] = probe_config(seed)
         results.append({"method": name, "seed": seed, "metrics": metrics, "missing": False})
         if write:
             write_record(world=target, method=name, preset=world.preset, seed=seed, metrics=metrics, config=config,

@@ -69,6 +69,11 @@ def training_provenance(record: dict | None, world: World, method: str, seed: in
             "training_git_commit": record["provenance"]["git_commit"]}
 
 
+def probe_config(seed: int) -> dict:
+    """The probe's settings, as every analysis record names them."""
+    return {"hidden": PROBE_HIDDEN, "max_iter": PROBE_MAX_ITER, "seed": seed}
+
+
 def mujoco_analysis_config(world: World, name: str, seed: int, threshold: float, current_code: bool,
                            record: dict | None, root=None) -> dict:
     """What a MuJoCo-Image analysis record says about how it was made (without the probe's settings)."""
@@ -97,7 +102,7 @@ def keep_analysis_record(world: World, name: str, seed: int, analysis: dict, mea
     record = training_record(world, name, seed, root)
     metrics = {**analysis["metrics"], "mean_return": mean_return}
     config = {**mujoco_analysis_config(world, name, seed, metrics["intervention_threshold"], True, record, root),
-              "probe": {"hidden": PROBE_HIDDEN, "max_iter": PROBE_MAX_ITER, "seed": seed},
+              "probe": probe_config(seed),
               "made_by": "the sweep, on the model it had just trained"}
     return write_record(world=analysis_world(world.record_world), method=name, preset=world.preset, seed=seed,
                         metrics=metrics, config=config, command=command, started=analysis["started"],

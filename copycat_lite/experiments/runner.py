@@ -352,8 +352,8 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
     With ``analyses`` (and records written), each MuJoCo-Image run's model is analysed where it
     trained, right after training (intervention and probes, Table 4's rows), and the analysis
     record is written beside the training record: the analyses then need neither the kept
-    weights nor a second training. Its wall time is part of the run's but not of its record's
-    timing keys (``analysis_s`` in the analysis record).
+    weights nor a second training. Its time is not in the training record's wall time; the
+    analysis record has its own.
 
     ``seeds`` default to each world's preset seeds; ``executor`` to a :class:`LocalExecutor`
     with ``workers`` processes (default: the first world's preset ``workers``). Runs come

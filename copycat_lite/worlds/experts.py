@@ -67,9 +67,9 @@ DEFAULT_STEPS = {
 }
 
 # The TRPO seed of each committed expert (0 where not named). On HalfCheetah the seed decides the
-# gait: seeds 0 (400k steps) and 1 (stopped at 150k) learned to run on their backs, a well-known
+# gait: seeds 0 (400k steps) and 1 (ended by hand after 200k) learned to run on their backs, a well-known
 # local optimum of this task, while seed 2 runs upright (notebook 03; data/experts/archive/ keeps
-# the first, on its back, for the records made with it).
+# both, the first for the records made with it).
 DEFAULT_SEEDS = {"HalfCheetah-v5": 2}
 
 
@@ -105,6 +105,13 @@ def package_versions() -> dict[str, str]:
 
 def file_digest(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _write_info(path: Path, info: dict) -> None:
+    """Write an expert's JSON atomically (a reader sees the old file or the new one, never half)."""
+    tmp = path.with_suffix(".json.partial")
+    tmp.write_text(json.dumps(info, indent=2) + "\n")
+    os.replace(tmp, path)
 
 
 def _check_task(task: str) -> str:
@@ -385,9 +392,7 @@ def publish_expert(task: str, work_dir: Path, out_dir: Path | None, *, seed: int
     }
     for kind, p in staged.items():
         shutil.copyfile(p, paths[kind])
-    info_tmp = paths["info"].with_suffix(".json.partial")
-    info_tmp.write_text(json.dumps({**info, "evaluation": None}, indent=2))
-    os.replace(info_tmp, paths["info"])  # until the evaluation is in, read_expert_info refuses this expert
+    _write_info(paths["info"], {**info, "evaluation": None})  # until the evaluation is in, read_expert_info refuses it
 
     expert = _load_unchecked(task, out_dir, info)
     t_eval = time.perf_counter()
@@ -420,8 +425,7 @@ def publish_expert(task: str, work_dir: Path, out_dir: Path | None, *, seed: int
         "niceness": os.nice(0) if hasattr(os, "nice") else None,
         "omp_num_threads": os.environ.get("OMP_NUM_THREADS"),
     }
-    info_tmp.write_text(json.dumps(info, indent=2) + "\n")
-    os.replace(info_tmp, paths["info"])
+    _write_info(paths["info"], info)
     return info
 
 
@@ -455,9 +459,7 @@ def add_upright_share(task: str, root: Path | None = None) -> float:
     info["evaluation"]["upright_share"] = share
     info["evaluation"]["upright_share_measured"] = {"on": now_iso(), "git_commit": git_commit(),
                                                     "mean_return_of_rerun": round(rerun_mean, 1)}
-    tmp = path.with_suffix(".json.partial")
-    tmp.write_text(json.dumps(info, indent=2) + "\n")
-    os.replace(tmp, path)
+    _write_info(path, info)
     return share
 
 
