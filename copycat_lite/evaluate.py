@@ -75,7 +75,12 @@ def rollout_policy(
     ``policy=None`` lets the expert drive throughout. ``record_info`` names
     ``info`` entries to keep per step (e.g. hidden state for plots and metrics);
     ``outcomes`` the world's episode outcomes (:meth:`Evaluation.rates` reports each).
+    A method's ``act`` whose method ``reads_previous_action`` is also given ``prev_action``:
+    each episode's action executed one step before (the expert's during its steps), zero
+    at the reset.
     """
+    owner = getattr(policy, "__self__", None)  # the method of a bound ``act``
+    reads_previous = bool(getattr(owner, "reads_previous_action", False))
     if policy is None:
         takeover_step = np.iinfo(np.int64).max
     envs = [make_env() for _ in seeds]
@@ -93,7 +98,13 @@ def rollout_policy(
         actions = {}
         if learner_live:
             history = frames_to_history(np.stack([np.stack(histories[i]) for i in learner_live]))
-            predicted = np.asarray(policy(history), np.float32).reshape(len(learner_live), -1)
+            if reads_previous:
+                previous = np.stack([traces[i]["actions"][-1] if traces[i]["actions"] else
+                                     np.zeros(owner.action_dim, np.float32) for i in learner_live])
+                predicted = policy(history, prev_action=torch.from_numpy(previous))
+            else:
+                predicted = policy(history)
+            predicted = np.asarray(predicted, np.float32).reshape(len(learner_live), -1)
             actions = dict(zip(learner_live, predicted))
         for i in live:
             env, trace = envs[i], traces[i]

@@ -68,6 +68,8 @@ def gradcam_layers(method: Method) -> dict[str, nn.Module]:
     if hasattr(method, "policy_encoder") and hasattr(method, "memory_encoder"):
         return {"policy": rectified_last_conv(method.policy_encoder),
                 "memory": rectified_last_conv(method.memory_encoder)}
+    if hasattr(method, "memory_encoder"):  # the memory-only ablation
+        return {"memory": rectified_last_conv(method.memory_encoder)}
     if hasattr(method, "encoder"):
         return {"encoder": rectified_last_conv(method.encoder)}
     raise ValueError(f"{type(method).__name__} has no encoder Grad-CAM knows about")
@@ -86,6 +88,8 @@ def attribution_forward(method: Method) -> Callable[[torch.Tensor], torch.Tensor
             return method.policy_head(fused)
 
         return forward
+    if getattr(method, "reads_previous_action", False):  # the memory-only residual controller, a_{t-1} + r_t:
+        return lambda history: method.heads(history)[0]  # a_{t-1} is no image's, so the gradient is r_t's
     return method
 
 

@@ -37,8 +37,8 @@ def toy_intervention_change(
     moving_driving, changed = 0, 0
     for batch in batches.iterate(batch_size):
         rows = batch.rows.cpu().numpy()
-        original = method.act(batch.history)[:, 0]
-        intervened = method.act(intervene_history(batch.history))[:, 0]
+        original = method.act(batch.history, prev_action=batch.prev_action)[:, 0]
+        intervened = method.act(intervene_history(batch.history), prev_action=batch.prev_action)[:, 0]
         eligible = (speed[rows] > min_speed) & (original > 0)
         moving_driving += int(eligible.sum())
         changed += int((eligible & (intervened <= 0)).sum())
@@ -111,8 +111,8 @@ def actions_before_and_after(method: Method, batches: HistoryBatches, batch_size
     """``(pi(o~_t), pi(do(o~_t)))`` for every state ``batches`` serves, in its order: ``(N, A)`` each."""
     original, intervened = [], []
     for batch in batches.iterate(batch_size):
-        original.append(method.act(batch.history))
-        intervened.append(method.act(intervene_history(batch.history)))
+        original.append(method.act(batch.history, prev_action=batch.prev_action))
+        intervened.append(method.act(intervene_history(batch.history), prev_action=batch.prev_action))
     return np.concatenate(original), np.concatenate(intervened)
 
 

@@ -45,7 +45,7 @@ from ..augment import shift_augmentation
 from ..data import Demonstrations, HistoryBatches, config_hash
 from ..devices import describe
 from ..evaluate import Evaluation
-from ..methods import METHODS, Method, train_dagger
+from ..methods import ABLATIONS, KNOWN_METHODS, METHODS, Method, method_class, train_dagger
 from ..paths import checkpoint_path, model_path
 from ..records import git_commit, machine_description, now_iso, record_path, write_record
 from ..seeding import DAGGER_ENV_SEED, seed_everything
@@ -59,13 +59,14 @@ TIMING_KEYS = ("train_s", "ms_per_iteration", "dagger_train_s", "eval_s", "curve
 
 
 class UnknownMethodError(ValueError):
-    """A method name that is not one of :data:`copycat_lite.methods.METHODS`."""
+    """A method name that is neither one of :data:`copycat_lite.methods.METHODS` nor an ablation."""
 
 
 def check_methods(methods: Sequence[str]) -> tuple[str, ...]:
-    unknown = [m for m in methods if m not in METHODS]
+    unknown = [m for m in methods if m not in KNOWN_METHODS]
     if unknown:
-        raise UnknownMethodError(f"unknown method(s) {', '.join(unknown)}; the methods are: {', '.join(METHODS)}")
+        raise UnknownMethodError(f"unknown method(s) {', '.join(unknown)}; the methods are: {', '.join(METHODS)}; "
+                                 f"the ablations (lesson 7): {', '.join(ABLATIONS)}")
     return tuple(methods)
 
 
@@ -225,7 +226,12 @@ def training_code_hash(name: str) -> str:
     from .. import train as train_module
     from ..methods import base, networks
 
-    modules = [sys.modules[METHODS[name].__module__], base, networks, train_module]
+    cls = method_class(name)
+    # the variant's class and every class it builds on (an ablation's OURS, Keyframe's weighting)
+    own = {sys.modules[c.__module__] for c in cls.__mro__ if c.__module__.startswith("copycat_lite.methods")}
+    if name in ABLATIONS:  # its options
+        own.add(sys.modules[ABLATIONS[name].__module__])
+    modules = sorted(own - {base}, key=lambda m: m.__name__) + [base, networks, train_module]
     return config_hash({m.__name__: inspect.getsource(m) for m in modules})
 
 

@@ -44,7 +44,7 @@ import numpy as np
 from ..data import Demonstrations, HistoryBatches
 from ..devices import prepare_model, resolve_device, resolve_precision
 from ..evaluate import Evaluation, rollout_policy
-from ..methods import METHODS, Method, make_method
+from ..methods import KNOWN_METHODS, Method, make_method
 from ..presets import ALL_TASKS, MujocoSettings, ToySettings, get_preset, preset_name
 from ..seeding import DAGGER_ENV_SEED, DEMO_SEED, EVAL_SEED
 from ..worlds.toy import CONDITIONS, DENSITIES, HELDOUT_CONDITIONS, HOLD_BRAKE_BELOW
@@ -498,8 +498,8 @@ def variant_world(name: str, overrides: dict | None = None) -> str:
 
 
 def method_order(name: str) -> tuple[int, str]:
-    """Sort key for tables: the registry's order (BCSO, BCOH, OURS, then the baselines), unknown names last."""
-    names = list(METHODS)
+    """Sort key for tables: the registry's order (BCSO, BCOH, OURS, the baselines, the ablations), unknown last."""
+    names = list(KNOWN_METHODS)
     return (names.index(name) if name in names else len(names), name)
 
 

@@ -21,14 +21,31 @@ METHODS: dict[str, type[Method]] = {
 }
 
 
+from .ablations import ABLATIONS, Ablation  # they build on the classes above
+
+KNOWN_METHODS: tuple[str, ...] = (*METHODS, *ABLATIONS)  # the seven, then the ablations (lesson 7)
+
+
+def method_class(name: str) -> type[Method]:
+    """The class that builds method ``name`` (one of the seven or an ablation)."""
+    if name in METHODS:
+        return METHODS[name]
+    if name in ABLATIONS:
+        return ABLATIONS[name].cls
+    raise ValueError(f"Unknown method {name!r}. The methods: {', '.join(METHODS)}; the ablations: "
+                     f"{', '.join(ABLATIONS)}")
+
+
 def make_method(name: str, **sizes) -> Method:
-    """Build a method by its table name (``BCSO``, ``BCOH``, ``OURS``, ``HD``, ``FCA``, ``Keyframe``, ``DAgger``)."""
-    if name not in METHODS:
-        raise ValueError(f"Unknown method {name!r}. Known methods: {', '.join(METHODS)}")
+    """Build a method by its table name (``BCSO``, ``BCOH``, ``OURS``, ``HD``, ``FCA``, ``Keyframe``, ``DAgger``)
+    or an ablation's (:data:`ABLATIONS`)."""
+    method_class(name)  # a clear error for an unknown name
+    if name in ABLATIONS:
+        return ABLATIONS[name].build(name, **sizes)
     return METHODS[name](**sizes)
 
 
 __all__ = [
-    "METHODS", "Method", "BCSO", "BCOH", "ResidualActionPrediction", "HistoricalDropout", "FightingCopycatAgents",
+    "METHODS", "ABLATIONS", "Ablation", "KNOWN_METHODS", "method_class", "Method", "BCSO", "BCOH", "ResidualActionPrediction", "HistoricalDropout", "FightingCopycatAgents",
     "KeyframeFocused", "DAgger", "DAggerResult", "make_method", "residual_target", "keyframe_weights", "train_dagger",
 ]

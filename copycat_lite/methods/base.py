@@ -11,7 +11,12 @@ A method is an ``nn.Module`` with
   FCA override it to alternate the updates of their parts);
 * ``prepare(demos, rows)`` - a look at the training demonstrations before training
   (per-row sample weights, for instance); a no-op unless a method needs it. The
-  caller calls it, not :func:`~copycat_lite.train.train`.
+  caller calls it, not :func:`~copycat_lite.train.train`;
+* ``reads_previous_action`` - False for every method of the paper's tables. A method
+  that acts on ``a_{t-1}`` as well (the ablation's memory-only residual controller,
+  ``a_t = a_{t-1} + r_t``) sets it, and its ``forward`` takes ``prev_action``: in a
+  rollout the action executed one step before (zero at the reset), in the offline
+  analyses the demonstration's ``a_{t-1}``. ``act`` passes it on only to such a method.
 
 Histories always carry ``history_frames`` frames, frame 0 the current one; a method
 that reads only ``o_t`` simply ignores the rest. ``act`` clips to the world's action
@@ -33,6 +38,7 @@ if TYPE_CHECKING:
 class Method(nn.Module):
     name: str = "method"
     feature_name: str = "feature"
+    reads_previous_action: bool = False
 
     def __init__(self, history_frames: int, action_dim: int):
         super().__init__()
@@ -81,14 +87,19 @@ class Method(nn.Module):
         return logs
 
     @torch.no_grad()
-    def act(self, history: torch.Tensor, **forward_options) -> np.ndarray:
+    def act(self, history: torch.Tensor, prev_action: torch.Tensor | None = None, **forward_options) -> np.ndarray:
         """Actions for a batch of histories, clipped to the action bounds, as a numpy array (on any device).
 
-        ``forward_options`` go to ``forward`` (OURS's ``memory_transform``, for the analyses).
+        ``prev_action`` ``(B, A)``: ``a_{t-1}``, read only by a method that ``reads_previous_action``
+        (which needs it); ``forward_options`` go to ``forward`` (OURS's ``memory_transform``, for the analyses).
         """
         was_training = self.training
         self.eval()
         history = history.to(self.action_low.device)
+        if self.reads_previous_action:
+            if prev_action is None:
+                raise ValueError(f"{self.name} acts on the previous action as well: pass prev_action (B, A)")
+            forward_options["prev_action"] = torch.as_tensor(prev_action, dtype=torch.float32).to(history.device)
         action = self(history, **forward_options)
         action = torch.clamp(action, min=self.action_low, max=self.action_high).float().cpu().numpy()
         self.train(was_training)

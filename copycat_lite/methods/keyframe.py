@@ -104,15 +104,15 @@ def keyframe_weights(ape: np.ndarray, top_fraction: float = 0.1, weight: float =
     return (1.0 + (weight - 1.0) * (np.asarray(ape) > tau)).astype(np.float32), tau
 
 
-class KeyframeFocused(BCOH):
-    name = "Keyframe"
+class KeyframeWeighting:
+    """Keyframe's sample weights and weighted loss, for any history-reading network (a mixin before it).
 
-    def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
-                 action_window: int = 9, key_weight: float = 5.0, top_fraction: float = 0.1,
-                 ape_epochs: int = 30, ape_batch_size: int = 256, ape_learning_rate: float = 1e-3,
-                 backbone: str = "cnn", head_hidden: int = 0):
-        super().__init__(history_frames, action_dim, image_size, feature_dim, backbone=backbone,
-                         head_hidden=head_hidden)
+    :class:`KeyframeFocused` puts them on BCOH's network; the two-stream ablation on OURS's
+    two streams (:mod:`copycat_lite.methods.two_stream`).
+    """
+
+    def init_keyframe(self, action_window: int = 9, key_weight: float = 5.0, top_fraction: float = 0.1,
+                      ape_epochs: int = 30, ape_batch_size: int = 256, ape_learning_rate: float = 1e-3) -> None:
         self.action_window, self.key_weight, self.top_fraction = action_window, key_weight, top_fraction
         self.ape_epochs, self.ape_batch_size, self.ape_learning_rate = ape_epochs, ape_batch_size, ape_learning_rate
         # Per training row; bookkeeping of the data, not of the model, so not in the state dict.
@@ -138,8 +138,20 @@ class KeyframeFocused(BCOH):
         if not self.training:
             return action_mse, {"action_mse": action_mse.item()}
         if len(self.row_weights) == 0:
-            raise RuntimeError("Keyframe needs its sample weights: call method.prepare(train_demos) before training")
+            raise RuntimeError(f"{self.name} needs its sample weights: call method.prepare(train_demos) before training")
         weights = self.row_weights[batch.rows]
         loss = torch.sum(weights * per_sample) / torch.sum(weights)
         return loss, {"action_mse": action_mse.item(), "weighted_mse": loss.item(),
                       "key_fraction": (weights > 1).float().mean().item()}
+
+
+class KeyframeFocused(KeyframeWeighting, BCOH):
+    name = "Keyframe"
+
+    def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
+                 action_window: int = 9, key_weight: float = 5.0, top_fraction: float = 0.1,
+                 ape_epochs: int = 30, ape_batch_size: int = 256, ape_learning_rate: float = 1e-3,
+                 backbone: str = "cnn", head_hidden: int = 0):
+        super().__init__(history_frames, action_dim, image_size, feature_dim, backbone=backbone,
+                         head_hidden=head_hidden)
+        self.init_keyframe(action_window, key_weight, top_fraction, ape_epochs, ape_batch_size, ape_learning_rate)

@@ -15,14 +15,32 @@ Two streams:
 Loss: ``L2(residual_head(m_t), a_t - a_{t-1}) + L2(policy_head([p_t, sg(m_t)]), a_t)``,
 both streams trained jointly (the MuJoCo appendix's sum of the two losses).
 Taught in ``notebooks/01_copycat_toy.ipynb``.
+
+Three options are the paper's ablations (Table 5 and its appendix; lesson 7), each the
+default's one-line change, registered by name in :mod:`copycat_lite.methods.ablations`:
+
+* ``memory_target``: what the memory stream predicts: ``"residual"`` (OURS),
+  ``"action"`` (``a_t``) or ``"previous_action"`` (``a_{t-1}``);
+* ``stop_gradient=False``: the policy head reads ``m_t`` itself, so the action loss
+  trains the memory stream too;
+* ``residual_branches=m``: ``m`` heads on ``m_t``, head ``i`` predicting
+  ``a_t - a_{t-i}`` (``a_{t-i} = 0`` before the episode's start, as ``a_{-1}``, while
+  the frames before it repeat ``o_0``). The earlier actions come from the training
+  demonstrations (:meth:`prepare`); validation rows belong to other demonstrations, so in
+  eval mode the loss keeps branch 1 only (OURS's loss), as Keyframe's validation keeps
+  the unweighted loss.
 """
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 
 from .base import Method, mse
+from .keyframe import previous_actions
 from .networks import make_encoder, make_head, stack_frames
+
+MEMORY_TARGETS = ("residual", "action", "previous_action")
 
 
 def residual_target(action: torch.Tensor, prev_action: torch.Tensor) -> torch.Tensor:
@@ -35,12 +53,21 @@ class ResidualActionPrediction(Method):
     feature_name = "memory feature m_t"
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int, channels: int = 3,
-                 backbone: str = "cnn", head_hidden: int = 0):
+                 backbone: str = "cnn", head_hidden: int = 0, memory_target: str = "residual",
+                 stop_gradient: bool = True, residual_branches: int = 1):
         super().__init__(history_frames, action_dim)
+        if memory_target not in MEMORY_TARGETS:
+            raise ValueError(f"memory_target must be one of {', '.join(MEMORY_TARGETS)}, got {memory_target!r}")
+        if residual_branches < 1 or (residual_branches > 1 and memory_target != "residual"):
+            raise ValueError(f"residual_branches must be >= 1, and > 1 only with memory_target='residual', "
+                             f"got {residual_branches} with {memory_target!r}")
+        self.memory_target, self.stop_gradient, self.residual_branches = memory_target, stop_gradient, residual_branches
         self.memory_encoder = make_encoder(backbone, channels * history_frames, image_size, feature_dim)
-        self.residual_head = make_head(feature_dim, action_dim, head_hidden)
+        self.residual_head = make_head(feature_dim, action_dim * residual_branches, head_hidden)
         self.policy_encoder = make_encoder(backbone, channels, image_size, feature_dim)
         self.policy_head = make_head(2 * feature_dim, action_dim, head_hidden)
+        # branches > 1: [a_{t-1}, ..., a_{t-m}] per training row (prepare); data, not weights
+        self.register_buffer("earlier_actions", torch.zeros(0), persistent=False)
 
     def memory_feature(self, history: torch.Tensor) -> torch.Tensor:
         self.check_history(history)
@@ -50,22 +77,51 @@ class ResidualActionPrediction(Method):
         return self.memory_feature(history)
 
     def streams(self, history: torch.Tensor, memory_transform=None) -> tuple[torch.Tensor, torch.Tensor]:
-        """(predicted action a_t, predicted residual r_t).
+        """(predicted action a_t, the memory stream's prediction: r_t, or its ``memory_target``).
 
-        ``memory_transform`` (analyses only) replaces the ``m_t`` the policy head reads,
-        e.g. by zeros or by another state's (``copycat_lite.analysis.memory``).
+        With ``residual_branches`` > 1 the second item is ``(B, m, A)``, branch ``i`` predicting
+        ``a_t - a_{t-i}``. ``memory_transform`` (analyses only) replaces the ``m_t`` the policy
+        head reads, e.g. by zeros or by another state's (``copycat_lite.analysis.memory``).
         """
         memory = self.memory_feature(history)
         policy_feature = self.policy_encoder(history[:, 0])
-        read = memory.detach() if memory_transform is None else memory_transform(memory.detach())
-        fused = torch.cat([policy_feature, read], dim=1)  # the stop-gradient
-        return self.policy_head(fused), self.residual_head(memory)
+        read = memory.detach() if self.stop_gradient else memory  # the stop-gradient
+        if memory_transform is not None:
+            read = memory_transform(read)
+        fused = torch.cat([policy_feature, read], dim=1)
+        predicted = self.residual_head(memory)
+        if self.residual_branches > 1:
+            predicted = predicted.view(len(memory), self.residual_branches, self.action_dim)
+        return self.policy_head(fused), predicted
 
     def forward(self, history: torch.Tensor, memory_transform=None) -> torch.Tensor:
         return self.streams(history, memory_transform)[0]
 
+    def prepare(self, demos, rows: np.ndarray | None = None) -> None:
+        """With residual branches: keep ``[a_{t-1}, ..., a_{t-m}]`` per training row (zero before an episode)."""
+        if self.residual_branches > 1:
+            earlier = previous_actions(demos, self.residual_branches).reshape(len(demos), self.residual_branches, -1)
+            self.earlier_actions = torch.from_numpy(earlier).to(self.earlier_actions.device)
+
+    def memory_targets(self, batch) -> torch.Tensor:
+        """What the memory stream is trained to predict on ``batch`` (the shape of ``streams(...)[1]``)."""
+        if self.memory_target == "action":
+            return batch.action
+        if self.memory_target == "previous_action":
+            return batch.prev_action
+        if self.residual_branches == 1:
+            return residual_target(batch.action, batch.prev_action)
+        if len(self.earlier_actions) == 0:
+            raise RuntimeError("residual branches need the earlier actions: call method.prepare(train_demos) first")
+        return batch.action[:, None] - self.earlier_actions[batch.rows]  # branch i: a_t - a_{t-i}
+
     def loss(self, batch):
-        action, residual = self.streams(batch.history)
-        residual_loss = mse(residual, residual_target(batch.action, batch.prev_action))
+        action, predicted = self.streams(batch.history)
+        if self.residual_branches > 1 and not self.training:  # validation rows: branch 1, OURS's loss
+            predicted, target = predicted[:, 0], residual_target(batch.action, batch.prev_action)
+        else:
+            target = self.memory_targets(batch)
+        memory_loss = mse(predicted, target)
         action_loss = mse(action, batch.action)
-        return residual_loss + action_loss, {"action_mse": action_loss.item(), "residual_mse": residual_loss.item()}
+        memory_term = "residual_mse" if self.memory_target == "residual" else "memory_mse"
+        return memory_loss + action_loss, {"action_mse": action_loss.item(), memory_term: memory_loss.item()}

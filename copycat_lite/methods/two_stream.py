@@ -1,0 +1,58 @@
+"""The two-stream ablation (the paper's appendix, "The influence of two-streams architecture").
+
+Is OURS better only because it has two encoders? The paper keeps OURS's two-stream
+network, feeds **both streams the history**, and trains it with BCOH's loss, or with
+Keyframe's weighted loss (CARLA NoCrash Dense: 23.7 and 38.7 successes against OURS's
+52.0, and more timeouts than the one-stream BCOH and Keyframe).
+
+Where the paper is silent, chosen here: no residual loss and **no stop-gradient** (with
+a stop-gradient and no loss of its own, the second stream would stay at its random
+initial weights, and the variant would test a random feature, not capacity); the head
+reads the two features concatenated, as OURS's policy head does; a probe reads that
+concatenation (what the head reads, as BCOH's probe reads its encoder's output).
+"""
+
+from __future__ import annotations
+
+import torch
+
+from .base import Method, mse
+from .keyframe import KeyframeWeighting
+from .networks import make_encoder, make_head, stack_frames
+
+
+class TwoStreamBCOH(Method):
+    """OURS's two encoders and head, both encoders on the stacked history, BCOH's loss."""
+
+    name = "BCOH-two-stream"
+    feature_name = "both streams' features"
+
+    def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int, channels: int = 3,
+                 backbone: str = "cnn", head_hidden: int = 0):
+        super().__init__(history_frames, action_dim)
+        self.memory_encoder = make_encoder(backbone, channels * history_frames, image_size, feature_dim)
+        self.policy_encoder = make_encoder(backbone, channels * history_frames, image_size, feature_dim)
+        self.policy_head = make_head(2 * feature_dim, action_dim, head_hidden)
+
+    def features(self, history: torch.Tensor) -> torch.Tensor:
+        self.check_history(history)
+        stacked = stack_frames(history)
+        return torch.cat([self.policy_encoder(stacked), self.memory_encoder(stacked)], dim=1)
+
+    def forward(self, history: torch.Tensor) -> torch.Tensor:
+        return self.policy_head(self.features(history))
+
+    def loss(self, batch):
+        loss = mse(self(batch.history), batch.action)
+        return loss, {"action_mse": loss.item()}
+
+
+class TwoStreamKeyframe(KeyframeWeighting, TwoStreamBCOH):
+    """The same network trained with Keyframe's weighted loss (its APE weights, as :class:`KeyframeFocused`)."""
+
+    name = "Keyframe-two-stream"
+
+    def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int, channels: int = 3,
+                 backbone: str = "cnn", head_hidden: int = 0):
+        super().__init__(history_frames, action_dim, image_size, feature_dim, channels, backbone, head_hidden)
+        self.init_keyframe()
