@@ -308,7 +308,7 @@ def test_questionnaire_answers_are_stripped_and_bad_markers_refused():
 def test_every_lesson_from_02_ends_with_a_questionnaire_whose_answers_the_student_copy_lacks():
     from copycat_lite.classroom import ANSWER_STUB, BEGIN_ANSWER, make_student_copy, read_source
 
-    for path in sorted((REPO_ROOT / "notebooks").glob("0[2-6]_*.ipynb")):
+    for path in sorted((REPO_ROOT / "notebooks").glob("0[2-7]_*.ipynb")):
         nb = read_source(path)
         questionnaires = [c for c in nb.cells if c.cell_type == "markdown" and BEGIN_ANSWER in c.source]
         assert questionnaires, f"{path.name} has no questionnaire with answers"

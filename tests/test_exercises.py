@@ -5,7 +5,7 @@ At each exercise, before its solution runs, the solution region is replaced by e
 wrong answer listed below in turn (the stub, trivially wrong values, the most likely
 mistakes: an off-by-one in the history, a_t for a_{t-1}, a copied frame, ...), and the
 exercise's check cell must fail; then the real solution and its check must pass, and
-the lesson goes on. Every lesson with exercises, 01 to 06, is listed.
+the lesson goes on. Every lesson with exercises, 01 to 07, is listed.
 """
 
 from __future__ import annotations
@@ -259,6 +259,56 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "inside = maps[:, top : top + height, left : left + width].sum(axis=(1, 2))\n"
             "total = maps.sum(axis=(1, 2))\n"
             "return inside / total"],
+    },
+    "07_ablations": {
+        1: [STUB,
+            # the stop-gradient kept: OURS's own streams
+            "memory = model.memory_feature(history)\n"
+            "fused = torch.cat([model.policy_encoder(history[:, 0]), memory.detach()], dim=1)\n"
+            "return model.policy_head(fused), model.residual_head(memory)",
+            # the policy stream reads the oldest frame
+            "memory = model.memory_feature(history)\n"
+            "fused = torch.cat([model.policy_encoder(history[:, -1]), memory], dim=1)\n"
+            "return model.policy_head(fused), model.residual_head(memory)",
+            # the residual predicted from the policy feature
+            "memory = model.memory_feature(history)\n"
+            "policy_feature = model.policy_encoder(history[:, 0])\n"
+            "return model.policy_head(torch.cat([policy_feature, memory], dim=1)), model.residual_head(policy_feature)",
+            # the pair the other way round
+            "memory = model.memory_feature(history)\n"
+            "fused = torch.cat([model.policy_encoder(history[:, 0]), memory], dim=1)\n"
+            "return model.residual_head(memory), model.policy_head(fused)"],
+        2: [STUB,
+            # no zero before the episode's start: the previous episode's actions leak in
+            "return np.stack([actions - np.roll(actions, i, axis=0) for i in range(1, m + 1)], axis=1)",
+            # the sign the wrong way round
+            "out = np.zeros((len(actions), m, actions.shape[1]), np.float32)\n"
+            "for i in range(1, m + 1):\n"
+            "    earlier = np.zeros_like(actions)\n"
+            "    inside = timesteps >= i\n"
+            "    earlier[inside] = actions[np.flatnonzero(inside) - i]\n"
+            "    out[:, i - 1] = earlier - actions\n"
+            "return out",
+            # off by one: branch i predicts a_t - a_(t-i-1)
+            "out = np.zeros((len(actions), m, actions.shape[1]), np.float32)\n"
+            "for i in range(1, m + 1):\n"
+            "    earlier = np.zeros_like(actions)\n"
+            "    inside = timesteps >= i + 1\n"
+            "    earlier[inside] = actions[np.flatnonzero(inside) - i - 1]\n"
+            "    out[:, i - 1] = actions - earlier\n"
+            "return out"],
+        3: [STUB,
+            "return 'unclear'",
+            # the population std (ddof=0)
+            "a, b = np.asarray(a, float), np.asarray(b, float)\n"
+            "se = np.sqrt(np.var(a) / len(a) + np.var(b) / len(b))\n"
+            "diff = a.mean() - b.mean()\n"
+            "return 'yes' if diff > 2 * se else 'no' if diff < -2 * se else 'unclear'",
+            # one standard error, not two
+            "a, b = np.asarray(a, float), np.asarray(b, float)\n"
+            "se = np.sqrt(np.var(a, ddof=1) / len(a) + np.var(b, ddof=1) / len(b))\n"
+            "diff = a.mean() - b.mean()\n"
+            "return 'yes' if diff > se else 'no' if diff < -se else 'unclear'"],
     },
 }
 

@@ -214,14 +214,114 @@ def claim_verdicts(preset: str | None = None, tasks=None, claims=TABLE3_CLAIMS, 
                    "se": None, "verdict": "n/a", "paper_diff": None}
             if paper_task is not None and a in paper["methods"] and b in paper["methods"]:
                 row["paper_diff"] = paper_task["mean"][paper["methods"].index(a)] - paper_task["mean"][paper["methods"].index(b)]
-            if len(va) >= 2 and len(vb) >= 2:
-                diff = float(va.mean() - vb.mean())
-                se = float(np.sqrt(va.var(ddof=1) / len(va) + vb.var(ddof=1) / len(vb)))
-                sign = -1.0 if row["paper_diff"] is not None and row["paper_diff"] < 0 else 1.0
-                agree = sign * diff
-                verdict = "yes" if agree > standard_errors * se else "no" if agree < -standard_errors * se else "unclear"
-                row.update(diff=diff, se=se, verdict=verdict)
+            row.update(_two_sample_verdict(va, vb, row["paper_diff"], standard_errors))
             rows.append(row)
+    return rows
+
+
+def _two_sample_verdict(va: np.ndarray, vb: np.ndarray, paper_diff: float | None, standard_errors: float) -> dict:
+    """``diff`` (mean a - mean b), its standard error and the verdict on the paper's sign (see :func:`claim_verdicts`)."""
+    if len(va) < 2 or len(vb) < 2:
+        return {"diff": None, "se": None, "verdict": "n/a"}
+    diff = float(va.mean() - vb.mean())
+    se = float(np.sqrt(va.var(ddof=1) / len(va) + vb.var(ddof=1) / len(vb)))
+    agree = (-1.0 if paper_diff is not None and paper_diff < 0 else 1.0) * diff
+    verdict = "yes" if agree > standard_errors * se else "no" if agree < -standard_errors * se else "unclear"
+    return {"diff": diff, "se": se, "verdict": verdict}
+
+
+# -- the ablations (lesson 7) ---------------------------------------------------------
+
+# the paper's claims about its ablations (Table 5, the appendix): (a, b, what it says), a above b in the paper
+ABLATION_CLAIMS = (
+    ("OURS", "Memory-only-residual", "the policy stream is needed: OURS > memory only, residual controller"),
+    ("OURS", "Memory-only-learned", "the policy stream is needed: OURS > memory only, learned controller"),
+    ("OURS", "OURS-target-action", "the residual objective: OURS > a memory predicting a_t"),
+    ("OURS", "OURS-target-previous-action", "the residual objective: OURS > a memory predicting a_(t-1)"),
+    ("OURS", "OURS-no-stop-gradient", "the stop-gradient helps: OURS > OURS without it"),
+    ("OURS-2-branches", "OURS", "two residual branches help a little: 2 branches > 1 (52.6 vs 52.0)"),
+    ("OURS-2-branches", "OURS-4-branches", "too many branches do not: 2 branches > 4 (52.6 vs 50.7)"),
+    ("BCOH", "BCOH-two-stream", "capacity alone makes it worse: BCOH > two-stream BCOH"),
+    ("Keyframe", "Keyframe-two-stream", "capacity alone makes it worse: Keyframe > two-stream Keyframe"),
+    ("OURS", "BCOH-two-stream", "OURS's gain is not its capacity: OURS > two-stream BCOH"),
+    ("OURS", "Keyframe-two-stream", "OURS's gain is not its capacity: OURS > two-stream Keyframe"),
+)
+ABLATION_REFERENCES = ("OURS", "BCOH", "Keyframe")  # the recorded methods the ablations are read against
+
+
+def ablation_rows(preset: str | None, world: str, metric: str = "success_rate", seeds=None,
+                  root: Path | None = None) -> list[dict]:
+    """Per variant (and the references OURS, BCOH, Keyframe): the metric's seed values, mean ± std, and the paper's.
+
+    ``seeds``: the records of these seeds only (default: the preset's seeds of the world, the
+    seeds the ablations ran on, so every row compares the same seeds). The paper's numbers are
+    CARLA NoCrash Dense successes (%): another world, compare orderings, not heights.
+    """
+    from ..methods import ABLATIONS
+
+    name = record_set(preset)
+    if seeds is None:
+        settings = get_preset(record_set_preset(name))
+        seeds = (settings.toy if world == TOY else settings.mujoco).seeds
+    paper = paper_table("table5_ablations")
+    values: dict[str, list[tuple[int, float]]] = {}
+    for record in load_records(name, world, root=root):
+        if record["seed"] in set(seeds) and record["metrics"].get(metric) is not None:
+            values.setdefault(record["method"], []).append((record["seed"], float(record["metrics"][metric])))
+    rows = []
+    for method in (*ABLATION_REFERENCES, *ABLATIONS):
+        seed_values = sorted(values.get(method, []))
+        row = {"method": method, "seeds": [s for s, _ in seed_values], "values": [v for _, v in seed_values],
+               "mean": None, "std": None, "paper_mean": None, "paper_std": None,
+               "paper_row": ABLATIONS[method].paper_row if method in ABLATIONS else method}
+        if seed_values:
+            summary = summarise(row["values"])
+            row.update(mean=summary.mean, std=summary.std)
+        if method in paper["methods"]:
+            k = paper["methods"].index(method)
+            row.update(paper_mean=paper["success_mean"][k], paper_std=paper["success_std"][k])
+        rows.append(row)
+    return rows
+
+
+def ablation_verdicts(rows: list[dict], claims=ABLATION_CLAIMS, standard_errors: float = 2.0) -> list[dict]:
+    """Each of the paper's ablation claims checked on :func:`ablation_rows` (2 standard errors, as Table 3's)."""
+    by_method = {r["method"]: r for r in rows}
+    out = []
+    for a, b, claim in claims:
+        ra, rb = by_method.get(a), by_method.get(b)
+        paper_diff = None
+        if ra and rb and ra["paper_mean"] is not None and rb["paper_mean"] is not None:
+            paper_diff = ra["paper_mean"] - rb["paper_mean"]
+        va = np.array(ra["values"] if ra else [], float)
+        vb = np.array(rb["values"] if rb else [], float)
+        out.append({"claim": claim, "a": a, "b": b, "n_a": len(va), "n_b": len(vb), "paper_diff": paper_diff,
+                    **_two_sample_verdict(va, vb, paper_diff, standard_errors)})
+    return out
+
+
+def ablation_cost(preset: str | None, task: str, seeds=None, root: Path | None = None) -> list[dict]:
+    """Per ablation on a MuJoCo-Image task: its recorded runs, and the core-hours its missing seeds would take.
+
+    Estimated from the task's recorded runs of the method whose network the variant matches in
+    size (``Ablation.cost_like``: OURS's two streams, or BCOH's one), median wall time per run.
+    """
+    from ..methods import ABLATIONS
+
+    name = record_set(preset)
+    seeds = tuple(get_preset(record_set_preset(name)).mujoco.seeds if seeds is None else seeds)
+    walls: dict[str, list[float]] = {}
+    recorded: dict[str, set[int]] = {}
+    for record in load_records(name, task, root=root):
+        walls.setdefault(record["method"], []).append(float(record["provenance"]["wall_s"]))
+        recorded.setdefault(record["method"], set()).add(record["seed"])
+    rows = []
+    for method, ablation in ABLATIONS.items():
+        missing = [s for s in seeds if s not in recorded.get(method, set())]
+        like = walls.get(ablation.cost_like, [])
+        rows.append({"method": method, "task": task, "recorded": len(recorded.get(method, set()) & set(seeds)),
+                     "missing": len(missing), "like": ablation.cost_like, "like_runs": len(like),
+                     "estimated_core_h": len(missing) * float(np.median(like)) / 3600 if like else None})
     return rows
 
 

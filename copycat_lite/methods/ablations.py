@@ -23,6 +23,7 @@ class Ablation:
     options: dict = field(default_factory=dict)
     paper_row: str = ""
     changes: str = ""  # what differs from OURS, in one line
+    cost_like: str = "OURS"  # the recorded method whose network it matches in size (cost estimates)
 
     def build(self, name: str, **sizes) -> Method:
         model = self.cls(**sizes, **self.options)
@@ -33,10 +34,10 @@ class Ablation:
 ABLATIONS: dict[str, Ablation] = {
     "Memory-only-residual": Ablation(
         MemoryOnly, {"controller": "residual"}, "Memory only: residual controller",
-        "no policy stream: act a_{t-1} + r_t from the memory stream's residual"),
+        "no policy stream: act a_{t-1} + r_t from the memory stream's residual", "BCOH"),
     "Memory-only-learned": Ablation(
         MemoryOnly, {"controller": "learned"}, "Memory only: learned controller",
-        "no policy stream: a head on sg(m_t) alone predicts a_t"),
+        "no policy stream: a head on sg(m_t) alone predicts a_t", "BCOH"),
     "OURS-target-action": Ablation(
         ResidualActionPrediction, {"memory_target": "action"}, "Memory module objective: a_t",
         "the memory stream predicts a_t instead of a_t - a_{t-1}"),
