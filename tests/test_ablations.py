@@ -213,3 +213,58 @@ def test_the_runner_trains_and_evaluates_an_ablation_on_the_toy_world(tmp_cache,
     assert run.method == name and run.training.iterations > 0
     assert 0.0 <= run.metrics["success_rate"] <= 1.0
     assert "intervention_change_rate" in run.metrics
+
+
+def _toy_record(root, method, seed, success, wall=60.0, world="toy"):
+    from copycat_lite.records import write_record
+
+    write_record(world=world, method=method, preset="smoke", seed=seed, root=root, command="test", started="now",
+                 wall_s=wall, config={}, metrics={"success_rate": success, "mean_return": 100 * success})
+
+
+def test_ablation_rows_read_the_same_seeds_of_every_variant_beside_the_paper(tmp_path):
+    from copycat_lite.experiments import reports
+
+    for seed, (ours, memory) in enumerate([(0.8, 0.0), (0.9, 0.1), (0.7, 0.0), (0.2, 0.9)]):
+        _toy_record(tmp_path, "OURS", seed, ours)
+        _toy_record(tmp_path, "Memory-only-learned", seed, memory)
+    rows = {r["method"]: r for r in reports.ablation_rows("smoke", "toy", seeds=(0, 1, 2), root=tmp_path)}
+    assert rows["OURS"]["seeds"] == [0, 1, 2] and rows["OURS"]["mean"] == pytest.approx(0.8)  # seed 3 left out
+    assert rows["Memory-only-learned"]["paper_mean"] == 0.0 and rows["OURS"]["paper_mean"] == 52.0
+    assert rows["OURS-no-stop-gradient"]["mean"] is None and rows["OURS-2-branches"]["paper_std"] is None
+    verdicts = {(v["a"], v["b"]): v for v in reports.ablation_verdicts(list(rows.values()))}
+    held = verdicts[("OURS", "Memory-only-learned")]
+    # 0.8 - 0.033 = 0.767, se = sqrt(0.01/3 + 0.00333/3) = 0.067: held at 2 SE
+    assert held["verdict"] == "yes" and held["diff"] == pytest.approx(0.8 - 0.1 / 3)
+    assert verdicts[("OURS", "OURS-no-stop-gradient")]["verdict"] == "n/a"
+    assert {(a, b) for a, b, _ in reports.ABLATION_CLAIMS} == set(verdicts)
+    # the default seeds are the preset's (smoke's toy seeds, 0 and 1)
+    default = {r["method"]: r for r in reports.ablation_rows("smoke", "toy", root=tmp_path)}
+    assert default["OURS"]["seeds"] == [0, 1]
+
+
+def test_ablation_cost_estimates_from_the_method_each_variant_matches_in_size(tmp_path):
+    from copycat_lite.experiments import reports
+
+    task = "Hopper-v5"
+    for seed, wall in enumerate([600.0, 1000.0]):
+        _toy_record(tmp_path, "OURS", seed, 0.5, wall=wall, world=task)
+    _toy_record(tmp_path, "BCOH", 0, 0.5, wall=360.0, world=task)
+    _toy_record(tmp_path, "OURS-no-stop-gradient", 0, 0.5, wall=700.0, world=task)
+    rows = {r["method"]: r for r in reports.ablation_cost("smoke", task, seeds=(0, 1, 2), root=tmp_path)}
+    assert rows["OURS-no-stop-gradient"]["recorded"] == 1 and rows["OURS-no-stop-gradient"]["missing"] == 2
+    assert rows["OURS-no-stop-gradient"]["estimated_core_h"] == pytest.approx(2 * 800 / 3600)  # OURS's median
+    assert rows["Memory-only-learned"]["like"] == "BCOH"
+    assert rows["Memory-only-learned"]["estimated_core_h"] == pytest.approx(3 * 360 / 3600)
+
+
+@pytest.mark.parametrize("name", ["Memory-only-residual", "Memory-only-learned"])
+def test_the_toy_analyses_run_on_a_memory_only_controller(tmp_cache, name):
+    """Probes, the intervention and Grad-CAM (through sg(m_t)'s values, with gradients) on the one stream it has."""
+    from copycat_lite.experiments.analyses import analyse
+
+    (result,) = analyse(make_world("toy", "smoke"), (name,), (0,), write=False, progress=False)
+    assert not result["missing"] and result["method"] == name
+    metrics = result["metrics"]
+    assert 0.0 <= metrics["lead_attribution_share"] <= 1.0
+    assert metrics["probe_prev_action_normalised_mse"] >= 0.0

@@ -79,8 +79,9 @@ def attribution_forward(method: Method) -> Callable[[torch.Tensor], torch.Tensor
     """``history -> a_t``, the method's action, with every path to the action open to gradients.
 
     For OURS the memory feature enters the action head without the training-time
-    stop-gradient (same values, see the module's docstring); every other method is
-    its own forward.
+    stop-gradient (same values, see the module's docstring), and so does the memory-only
+    ablation's (its residual controller's action is ``a_{t-1} + r_t``: the images decide
+    ``r_t``); every other method is its own forward.
     """
     if hasattr(method, "policy_encoder") and hasattr(method, "memory_feature"):
         def forward(history: torch.Tensor) -> torch.Tensor:
@@ -88,8 +89,10 @@ def attribution_forward(method: Method) -> Callable[[torch.Tensor], torch.Tensor
             return method.policy_head(fused)
 
         return forward
-    if getattr(method, "reads_previous_action", False):  # the memory-only residual controller, a_{t-1} + r_t:
-        return lambda history: method.heads(history)[0]  # a_{t-1} is no image's, so the gradient is r_t's
+    if hasattr(method, "controller_head"):  # the memory-only ablation (its heads read m_t, its controller sg(m_t))
+        if method.reads_previous_action:  # the residual controller, a_{t-1} + r_t: a_{t-1} is no image's,
+            return lambda history: method.residual_head(method.features(history))  # so the gradient is r_t's
+        return lambda history: method.controller_head(method.features(history))  # sg(m_t)'s values, with gradients
     return method
 
 

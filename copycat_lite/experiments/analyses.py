@@ -94,8 +94,8 @@ def toy_analysis(world: ToyWorld, trained: TrainedModel, data, frames: LeadFrame
         **probe_metrics(model, train_b, val_b, trained.seed),
     }
     braking = evenly(np.flatnonzero(frames.braking), MAX_ATTENTION_FRAMES)  # the expert brakes for the lead car
-    for stream in gradcam_layers(model):
-        suffix = "" if stream in ("encoder", "policy") else f"_{stream}"
+    for i, stream in enumerate(gradcam_layers(model)):  # the first stream's keys carry no suffix (a memory-only
+        suffix = "" if i == 0 else f"_{stream}"  # ablation has only its memory stream)
         found = lead_attribution(model, frames, braking, score="brake", stream=stream)
         for key in ("attribution_share", "neighbourhood_share", "pointing_rate", "frames_without_attribution"):
             metrics[f"lead_{key}{suffix}"] = found[key]
