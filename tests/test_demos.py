@@ -155,3 +155,12 @@ def test_a_second_writer_of_the_same_folder_is_refused_while_the_first_lives(tmp
         writer.append(np.zeros((4, 4, 3), np.uint8), np.zeros(1, np.float32), 0, 0)
         writer.finish()
     assert path.exists() and not (tmp_path / "set.demos.lock").exists()
+
+
+def test_the_actions_digest_tells_two_collections_apart(synthetic_demos):
+    one, same = synthetic_demos(seed=0), synthetic_demos(seed=0)
+    assert one.actions_digest() == same.actions_digest() and len(one.actions_digest()) == 16
+    drifted = synthetic_demos(seed=0)
+    drifted.actions[3, 1] = np.nextafter(drifted.actions[3, 1], np.float32(2))  # one bit of one action
+    assert drifted.actions_digest() != one.actions_digest()
+    assert synthetic_demos(seed=0, episode_lengths=(6, 6)).actions_digest() != one.actions_digest()

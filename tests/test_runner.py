@@ -31,6 +31,12 @@ def test_sweep_writes_one_record_per_run_keeps_weights_and_resumes(results):
     records = load_records("smoke", "toy", root=results)
     assert sorted(r["method"] for r in records) == ["BCOH", "BCSO"]
     assert all(r["config"]["toy"]["iterations"] == 20 for r in records)
+    # the records name the data: both methods trained on the same demonstrations
+    train_demos, val_demos = WORLD.demonstrations(progress=False, verbose=False)
+    for record in records:
+        data = record["config"]["demonstrations"]
+        assert data["train"] == {"rows": len(train_demos), "actions_sha256": train_demos.actions_digest()}
+        assert data["val"]["actions_sha256"] == val_demos.actions_digest() != data["train"]["actions_sha256"]
     assert all(model_path("smoke", "toy", m, 0).exists() for m in ("BCSO", "BCOH"))
     assert not checkpoint_path("smoke", "toy", "BCSO", 0).exists()  # dropped once the record was safe
     before = {p: p.read_text() for p in results.rglob("*.json")}

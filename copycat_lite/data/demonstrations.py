@@ -12,6 +12,7 @@ Where they come from: :mod:`copycat_lite.data.collect`; on disk:
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from typing import Any, Sequence
 
@@ -121,6 +122,19 @@ class Demonstrations:
             meta=dict(self.meta),
         )
         return train_part, val_part
+
+    def actions_digest(self) -> str:
+        """A short sha256 of the actions and episode bookkeeping: which demonstrations these are.
+
+        Two collections with the same settings differ here when their rollouts did: MuJoCo and
+        the expert's network are deterministic on one machine, but floating point differs across
+        CPUs (AVX-512 or AVX2 paths), and a rollout that drifts by one bit diverges within an
+        episode. Records name the digest of the data they trained and validated on.
+        """
+        h = hashlib.sha256()
+        for array in (self.actions, self.episode_starts, self.timesteps):
+            h.update(np.ascontiguousarray(array).tobytes())
+        return h.hexdigest()[:16]
 
     def subset(self, rows: slice) -> "Demonstrations":
         return Demonstrations(

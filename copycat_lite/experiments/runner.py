@@ -146,6 +146,7 @@ class Run:
     record: Path | None = None  # where its record was written, if it was
     analysis: dict | None = None  # Job.analyse: the analyses of its model (model_analysis.analyse_run)
     analysis_record: Path | None = None
+    demonstrations: dict | None = None  # which data it trained and validated on (rows and actions' digest)
 
 
 def curve_budgets(world: World) -> tuple[int, ...]:
@@ -323,6 +324,8 @@ def run_job(job: Job) -> Run:
     data = world.demonstrations(progress=False, verbose=False)
     run = run_one(world, job.method, job.seed, data, checkpoint=checkpoint, progress=False)
     run.started, run.wall_s, run.machine = started, time.perf_counter() - t0, machine_description()
+    run.demonstrations = {split: {"rows": len(d), "actions_sha256": d.actions_digest()}
+                          for split, d in zip(("train", "val"), data)}
     if job.analyse:  # after the run's wall time is taken: the analysis record keeps its own
         run.analysis = analyse_run(world, run.model, data, job.seed)
     if job.write:
@@ -343,7 +346,8 @@ def keep_record(job: Job, run: Run) -> Path:
     world = job.world
     path = write_record(
         world=world.record_world, method=job.method, preset=world.preset, seed=job.seed, metrics=run.metrics,
-        config={**world.record_config(), "device": run.device, "precision": run.precision}, command=job.command,
+        config={**world.record_config(), "device": run.device, "precision": run.precision,
+                **({"demonstrations": run.demonstrations} if run.demonstrations else {})}, command=job.command,
         started=run.started, wall_s=run.wall_s, root=job.results_root, overwrite=job.overwrite, commit=job.commit,
         machine=run.machine)
     return path
