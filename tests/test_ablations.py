@@ -5,13 +5,18 @@ import pytest
 import torch
 
 from copycat_lite.evaluate import rollout_policy
-from copycat_lite.experiments.runner import UnknownMethodError, check_methods, run_one, training_code_hash
+from copycat_lite.experiments.runner import (
+    UnknownMethodError,
+    check_methods,
+    run_one,
+    training_code_hash,
+)
 from copycat_lite.experiments.worlds import make_world
 from copycat_lite.methods import ABLATIONS, KNOWN_METHODS, METHODS, make_method
 from copycat_lite.methods.base import Method
 from copycat_lite.paper import paper_table
 
-SIZES = dict(history_frames=3, action_dim=2, image_size=32, feature_dim=16)
+SIZES = {"history_frames": 3, "action_dim": 2, "image_size": 32, "feature_dim": 16}
 
 
 def _grads(module) -> list[torch.Tensor | None]:
