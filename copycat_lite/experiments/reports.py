@@ -247,6 +247,8 @@ ABLATION_CLAIMS = (
     ("OURS", "Keyframe-two-stream", "OURS's gain is not its capacity: OURS > two-stream Keyframe"),
 )
 ABLATION_REFERENCES = ("OURS", "BCOH", "Keyframe")  # the recorded methods the ablations are read against
+# the recorded method whose network each ablation matches in size (its cost estimate); OURS's two streams otherwise
+ABLATION_COST_LIKE = {"Memory-only-residual": "BCOH", "Memory-only-learned": "BCOH"}
 
 
 def ablation_rows(preset: str | None, world: str, metric: str = "success_rate", seeds=None,
@@ -304,7 +306,7 @@ def ablation_cost(preset: str | None, task: str, seeds=None, root: Path | None =
     """Per ablation on a MuJoCo-Image task: its recorded runs, and the core-hours its missing seeds would take.
 
     Estimated from the task's recorded runs of the method whose network the variant matches in
-    size (``Ablation.cost_like``: OURS's two streams, or BCOH's one), median wall time per run.
+    size (:data:`ABLATION_COST_LIKE`: BCOH's one stream, else OURS's two), median wall time per run.
     """
     from ..methods import ABLATIONS
 
@@ -316,11 +318,12 @@ def ablation_cost(preset: str | None, task: str, seeds=None, root: Path | None =
         walls.setdefault(record["method"], []).append(float(record["provenance"]["wall_s"]))
         recorded.setdefault(record["method"], set()).add(record["seed"])
     rows = []
-    for method, ablation in ABLATIONS.items():
+    for method in ABLATIONS:
         missing = [s for s in seeds if s not in recorded.get(method, set())]
-        like = walls.get(ablation.cost_like, [])
+        twin = ABLATION_COST_LIKE.get(method, "OURS")
+        like = walls.get(twin, [])
         rows.append({"method": method, "task": task, "recorded": len(recorded.get(method, set()) & set(seeds)),
-                     "missing": len(missing), "like": ablation.cost_like, "like_runs": len(like),
+                     "missing": len(missing), "like": twin, "like_runs": len(like),
                      "estimated_core_h": len(missing) * float(np.median(like)) / 3600 if like else None})
     return rows
 

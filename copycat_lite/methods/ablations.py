@@ -23,7 +23,6 @@ class Ablation:
     options: dict = field(default_factory=dict)
     paper_row: str = ""
     changes: str = ""  # what differs from OURS, in one line
-    cost_like: str = "OURS"  # the recorded method whose network it matches in size (cost estimates)
 
     def build(self, name: str, **sizes) -> Method:
         model = self.cls(**sizes, **self.options)
@@ -34,10 +33,10 @@ class Ablation:
 ABLATIONS: dict[str, Ablation] = {
     "Memory-only-residual": Ablation(
         MemoryOnly, {"controller": "residual"}, "Memory only: residual controller",
-        "no policy stream: act a_{t-1} + r_t from the memory stream's residual", "BCOH"),
+        "no policy stream: act a_{t-1} + r_t from the memory stream's residual"),
     "Memory-only-learned": Ablation(
         MemoryOnly, {"controller": "learned"}, "Memory only: learned controller",
-        "no policy stream: a head on sg(m_t) alone predicts a_t", "BCOH"),
+        "no policy stream: a head on sg(m_t) alone predicts a_t"),
     "OURS-target-action": Ablation(
         ResidualActionPrediction, {"memory_target": "action"}, "Memory module objective: a_t",
         "the memory stream predicts a_t instead of a_t - a_{t-1}"),
