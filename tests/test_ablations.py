@@ -273,3 +273,26 @@ def test_the_toy_analyses_run_on_a_memory_only_controller(tmp_cache, name):
     metrics = result["metrics"]
     assert 0.0 <= metrics["lead_attribution_share"] <= 1.0
     assert metrics["probe_prev_action_normalised_mse"] >= 0.0
+
+
+def test_the_intervention_takes_any_policy_with_an_act_of_histories(make_batch):
+    """Duck-typed policies (a notebook's hand-made one) need no prev_action; a residual controller gets a_{t-1}."""
+    from copycat_lite.analysis.intervention import actions_before_and_after
+
+    class Frames:
+        def __init__(self, batch):
+            self.batch = batch
+
+        def iterate(self, batch_size=512):
+            yield self.batch
+
+    class CurrentFrameMean:
+        def act(self, history):
+            return history[:, 0].mean(dim=(1, 2, 3), keepdim=False)[:, None].repeat(1, 2).numpy()
+
+    b = make_batch(b=4, image_size=32)
+    before, after = actions_before_and_after(CurrentFrameMean(), Frames(b))
+    np.testing.assert_allclose(before, after)  # it reads o_t only
+    residual = make_method("Memory-only-residual", **SIZES)
+    before, _ = actions_before_and_after(residual, Frames(b))
+    np.testing.assert_allclose(before, residual.act(b.history, prev_action=b.prev_action))

@@ -21,6 +21,14 @@ def intervene_history(history: torch.Tensor) -> torch.Tensor:
     return history[:, :1].expand_as(history).clone()
 
 
+def _act(method, history: torch.Tensor, batch) -> np.ndarray:
+    """``method.act(history)``; a method that acts on ``a_{t-1}`` too is given the demonstrations' (the
+    intervention changes the frames only). Anything with an ``act(history)`` will do."""
+    if getattr(method, "reads_previous_action", False):
+        return method.act(history, prev_action=batch.prev_action)
+    return method.act(history)
+
+
 @torch.no_grad()
 def toy_intervention_change(
     method: Method, batches: HistoryBatches, speed: np.ndarray, min_speed: float = 0.05, batch_size: int = 512
@@ -37,8 +45,8 @@ def toy_intervention_change(
     moving_driving, changed = 0, 0
     for batch in batches.iterate(batch_size):
         rows = batch.rows.cpu().numpy()
-        original = method.act(batch.history, prev_action=batch.prev_action)[:, 0]
-        intervened = method.act(intervene_history(batch.history), prev_action=batch.prev_action)[:, 0]
+        original = _act(method, batch.history, batch)[:, 0]
+        intervened = _act(method, intervene_history(batch.history), batch)[:, 0]
         eligible = (speed[rows] > min_speed) & (original > 0)
         moving_driving += int(eligible.sum())
         changed += int((eligible & (intervened <= 0)).sum())
@@ -111,8 +119,8 @@ def actions_before_and_after(method: Method, batches: HistoryBatches, batch_size
     """``(pi(o~_t), pi(do(o~_t)))`` for every state ``batches`` serves, in its order: ``(N, A)`` each."""
     original, intervened = [], []
     for batch in batches.iterate(batch_size):
-        original.append(method.act(batch.history, prev_action=batch.prev_action))
-        intervened.append(method.act(intervene_history(batch.history), prev_action=batch.prev_action))
+        original.append(_act(method, batch.history, batch))
+        intervened.append(_act(method, intervene_history(batch.history), batch))
     return np.concatenate(original), np.concatenate(intervened)
 
 
