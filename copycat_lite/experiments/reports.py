@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..methods import METHODS
+from ..methods import ABLATIONS, METHODS
 from ..paper import paper_table
 from ..paths import RESULTS_DIR
 from ..presets import get_preset, preset_name
@@ -259,8 +259,6 @@ def ablation_rows(preset: str | None, world: str, metric: str = "success_rate", 
     seeds the ablations ran on, so every row compares the same seeds). The paper's numbers are
     CARLA NoCrash Dense successes (%): another world, compare orderings, not heights.
     """
-    from ..methods import ABLATIONS
-
     name = record_set(preset)
     if seeds is None:
         settings = get_preset(record_set_preset(name))
@@ -308,8 +306,6 @@ def ablation_cost(preset: str | None, task: str, seeds=None, root: Path | None =
     Estimated from the task's recorded runs of the method whose network the variant matches in
     size (:data:`ABLATION_COST_LIKE`: BCOH's one stream, else OURS's two), median wall time per run.
     """
-    from ..methods import ABLATIONS
-
     name = record_set(preset)
     seeds = tuple(get_preset(record_set_preset(name)).mujoco.seeds if seeds is None else seeds)
     walls: dict[str, list[float]] = {}
