@@ -220,10 +220,10 @@ def _cmdline(pid):
         return ""
 
 
-def _fake_record(root, method, seed, mean_return, best=1000, run=4000, budget=8000, curve=()):
+def _fake_record(root, method, seed, mean_return, best=1000, run=4000, budget=8000, curve=(), task=TASK):
     from copycat_lite.records import write_record
 
-    write_record(world=TASK, method=method, preset="smoke", seed=seed, root=root, command="test", started="now",
+    write_record(world=task, method=method, preset="smoke", seed=seed, root=root, command="test", started="now",
                  wall_s=0.0, config={"mujoco": {"iterations": budget, "dagger_round_iterations": 100}},
                  metrics={"mean_return": mean_return, "best_iteration": best, "iterations_run": run,
                           "learning_curve": [{"budget": b, "mean_return": r} for b, r in curve]})
@@ -252,6 +252,26 @@ def test_claim_verdicts_need_two_standard_errors_and_say_when_seeds_are_missing(
     assert rows[("OURS", "BCSO")]["paper_diff"] == 894 - 601
     design = {(r["a"], r["b"]): r for r in reports.claim_verdicts("smoke", tasks=[TASK], root=tmp_path, seeds=[0])}
     assert design[("OURS", "BCSO")]["verdict"] == "n/a"  # one seed is not enough
+
+
+def test_table10_tasks_read_the_appendix_table_with_its_four_methods_and_claims(tmp_path):
+    # Reacher's returns are negative: the paper's ordering there is still OURS (-62) > Keyframe (-71) > BCOH (-81)
+    for seed, (bcso, bcoh, keyframe, ours) in enumerate([(-90, -80, -70, -60), (-92, -82, -72, -61), (-88, -81, -69, -59)]):
+        for method, value in zip(reports.TABLE10_METHODS, (bcso, bcoh, keyframe, ours)):
+            _fake_record(tmp_path, method, seed, value, task="Reacher-v5")
+    rows = reports.reward_table("smoke", tasks=["Reacher-v5"], root=tmp_path)
+    assert [r["method"] for r in rows] == list(reports.TABLE10_METHODS)  # no HD, FCA or DAgger rows
+    by_method = {r["method"]: r for r in rows}
+    assert (by_method["OURS"]["paper_mean"], by_method["OURS"]["paper_std"]) == (-62, 7)
+    assert by_method["BCSO"]["paper_mean"] is None and by_method["BCSO"]["seeds"] == 3  # not in the paper's table
+    verdicts = {(r["a"], r["b"]): r for r in reports.claim_verdicts("smoke", tasks=["Reacher-v5"], root=tmp_path)}
+    assert set(verdicts) == {(a, b) for a, b, _ in reports.TABLE10_CLAIMS}
+    assert verdicts[("OURS", "BCOH")]["paper_diff"] == -62 - (-81) and verdicts[("OURS", "BCOH")]["verdict"] == "yes"
+    assert verdicts[("Keyframe", "BCOH")]["verdict"] == "yes"
+    assert verdicts[("OURS", "BCSO")]["paper_diff"] is None and verdicts[("OURS", "BCSO")]["verdict"] == "yes"
+    # a task of Table 3 keeps Table 3's paper numbers and claims
+    assert reports.paper_rewards("Hopper-v5")[1]["mean"][0] == 601
+    assert reports.paper_rewards("Humanoid-v5")[1] == {"mean": [258, 294, 372], "std": [3, 53, 20]}
 
 
 def test_convergence_rows_and_learning_curves_come_from_the_records(tmp_path):

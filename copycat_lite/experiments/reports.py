@@ -1,6 +1,7 @@
 """Reports: tables and verdicts read from records, never from runs.
 
-* Table 3 (MuJoCo-Image returns) beside the paper's, and the variants (tuning) table;
+* Table 3 (MuJoCo-Image returns) beside the paper's, the appendix's Table 10 (Ant, Reacher,
+  Humanoid) likewise, and the variants (tuning) table;
 * the toy world's outcome table, and NoCrash's grid of success rates (condition x traffic);
 * Table 4 (intervention and probes) beside the paper's, its ordering verdicts, and the
   analysis tables (:mod:`copycat_lite.experiments.analyses` writes those records).
@@ -16,13 +17,16 @@ import numpy as np
 from ..methods import ABLATIONS, METHODS
 from ..paper import paper_table
 from ..paths import RESULTS_DIR
-from ..presets import get_preset, preset_name
+from ..presets import EXTRA_TASKS, get_preset, preset_name
 from ..records import load_records, markdown_table, record_set, record_set_preset, summarise, summary_table
 from ..worlds.toy import DENSITIES
 from .worlds import CONDITIONS, TOY, method_order, world_class
 
 MUJOCO_METHODS = tuple(METHODS)  # all seven: BCSO, BCOH, OURS, HD, FCA, Keyframe, DAgger
-PAPER_TASK_NAMES = {"Hopper-v5": "Hopper", "Walker2d-v5": "Walker2D", "HalfCheetah-v5": "HalfCheetah"}
+PAPER_TASK_NAMES = {"Hopper-v5": "Hopper", "Walker2d-v5": "Walker2D", "HalfCheetah-v5": "HalfCheetah",
+                    "Ant-v5": "Ant", "Reacher-v5": "Reacher", "Humanoid-v5": "Humanoid"}
+# the appendix's Table 10 compares BCOH, Keyframe and OURS; BCSO runs beside them as the floor (no paper number)
+TABLE10_METHODS = ("BCSO", "BCOH", "Keyframe", "OURS")
 
 TOY_COLUMNS = ("success_rate", "collision_rate", "timeout_rate", "red_light_rate", "stalled_share",
                "red_light_compliance", "intervention_change_rate")
@@ -129,15 +133,24 @@ def _record_tasks(preset: str | None, tasks) -> tuple[str, tuple[str, ...]]:
     return name, tuple(get_preset(record_set_preset(name)).mujoco.tasks if tasks is None else tasks)
 
 
-def reward_table(preset: str | None = None, tasks=None, root: Path | None = None) -> list[dict]:
-    """Table 3 rows: per (task, method), our mean ± std over seeds beside the paper's, from the records."""
+def paper_rewards(task: str) -> tuple[dict, dict | None]:
+    """The paper's reward table that holds ``task`` (Table 3, or the appendix's Table 10 for Ant, Reacher,
+    Humanoid) and that task's ``{"mean": [...], "std": [...]}`` in the table's method order (None if absent)."""
+    paper = paper_table("table10_more_mujoco_image_reward" if task in EXTRA_TASKS else "table3_mujoco_image_reward")
+    return paper, paper.get(PAPER_TASK_NAMES.get(task, task))
+
+
+def reward_table(preset: str | None = None, tasks=None, root: Path | None = None, methods=None) -> list[dict]:
+    """Table 3 (or 10) rows: per (task, method), our mean ± std over seeds beside the paper's, from the records.
+
+    ``methods``: the rows (default: the seven on Table 3's tasks, :data:`TABLE10_METHODS` on Table 10's).
+    """
     name, tasks = _record_tasks(preset, tasks)
-    paper = paper_table("table3_mujoco_image_reward")
     rows = []
     for task in tasks:
         table = summary_table(load_records(name, task, root=root), ["mean_return"])
-        paper_task = paper.get(PAPER_TASK_NAMES.get(task, task))
-        for method in MUJOCO_METHODS:
+        paper, paper_task = paper_rewards(task)
+        for method in (methods or (TABLE10_METHODS if task in EXTRA_TASKS else MUJOCO_METHODS)):
             ours = table.get(method, {}).get("mean_return")
             row = {"task": task, "method": method, "mean": None, "std": None, "seeds": 0,
                    "paper_mean": None, "paper_std": None}
@@ -184,9 +197,18 @@ TABLE3_CLAIMS = (
     ("BCOH", "HD", "historical dropout does not help: HD < BCOH"),
     ("DAgger", "BCOH", "the oracle DAgger > BCOH"),
 )
+# the appendix's Table 10 (Ant, Reacher, Humanoid): "our method outperforms the baselines in all these new
+# MuJoCo environments"; its table also has Keyframe above BCOH everywhere; OURS > BCSO has no paper number
+# (BCSO is not in that table) and is checked as on Table 3, with the sign "a > b"
+TABLE10_CLAIMS = (
+    ("OURS", "BCOH", "residual prediction fixes the copycat: OURS > BCOH"),
+    ("OURS", "Keyframe", "OURS > Keyframe"),
+    ("Keyframe", "BCOH", "keyframe weighting helps: Keyframe > BCOH"),
+    ("OURS", "BCSO", "residual prediction keeps history's benefit: OURS > BCSO"),
+)
 
 
-def claim_verdicts(preset: str | None = None, tasks=None, claims=TABLE3_CLAIMS, standard_errors: float = 2.0,
+def claim_verdicts(preset: str | None = None, tasks=None, claims=None, standard_errors: float = 2.0,
                    seeds=None, root: Path | None = None) -> list[dict]:
     """Each of the paper's ordering claims, per task, checked on the records.
 
@@ -197,18 +219,18 @@ def claim_verdicts(preset: str | None = None, tasks=None, claims=TABLE3_CLAIMS, 
     standard errors, ``"no"`` where it has the opposite sign by as much, ``"unclear"`` in between,
     ``"n/a"`` with fewer than 2 seeds of either. (On Hopper the paper has Keyframe above OURS,
     951 vs 894: there the claim checked is the paper's ordering, Keyframe > OURS.)
-    ``seeds``: only records of these seeds (the design or the confirmation seeds).
+    ``seeds``: only records of these seeds (the design or the confirmation seeds). ``claims``:
+    default :data:`TABLE3_CLAIMS` on Table 3's tasks, :data:`TABLE10_CLAIMS` on Table 10's.
     """
     name, tasks = _record_tasks(preset, tasks)
-    paper = paper_table("table3_mujoco_image_reward")
     rows = []
     for task in tasks:
         returns: dict[str, np.ndarray] = {}
         for record in load_records(name, task, root=root):
             if seeds is None or record["seed"] in set(seeds):
                 returns.setdefault(record["method"], []).append(record["metrics"]["mean_return"])
-        paper_task = paper.get(PAPER_TASK_NAMES.get(task, task))
-        for a, b, claim in claims:
+        paper, paper_task = paper_rewards(task)
+        for a, b, claim in claims or (TABLE10_CLAIMS if task in EXTRA_TASKS else TABLE3_CLAIMS):
             va, vb = np.array(returns.get(a, [])), np.array(returns.get(b, []))
             row = {"claim": claim, "a": a, "b": b, "task": task, "n_a": len(va), "n_b": len(vb), "diff": None,
                    "se": None, "verdict": "n/a", "paper_diff": None}
