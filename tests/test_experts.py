@@ -154,3 +154,21 @@ def test_the_archived_first_halfcheetah_expert_still_loads_and_ran_on_its_back()
     info = read_expert_info("HalfCheetah-v5", archived)
     assert info["evaluation"]["upright_share"] < 0.5
     assert load_expert("HalfCheetah-v5", archived).act(np.zeros(17)).shape == (6,)
+
+
+def test_an_expert_rollout_holds_the_demonstrations_actions_row_for_row(tmp_cache):
+    from copycat_lite.analysis.action_change import action_change_fractions
+    from copycat_lite.data.collect import mujoco_demonstrations
+    from copycat_lite.presets import get_preset
+    from copycat_lite.worlds.experts import expert_rollout
+
+    settings = get_preset("smoke").mujoco
+    demos = mujoco_demonstrations("Hopper-v5", settings, progress=False, verbose=False)
+    rollout = expert_rollout(load_expert("Hopper-v5"), len(demos), seed=settings.demo_seed)
+    assert np.array_equal(rollout.actions, demos.actions)  # no frame rendered, the same actions
+    assert np.array_equal(rollout.episode_starts, demos.episode_starts)
+    assert np.array_equal(rollout.prev_actions, demos.prev_actions)
+    assert sum(rollout.episode_lengths) == len(demos)
+    assert action_change_fractions(rollout) == action_change_fractions(demos)
+    with pytest.raises(ValueError, match="at least 1"):
+        expert_rollout(load_expert("Hopper-v5"), 0)

@@ -35,7 +35,7 @@ import numpy as np
 
 from ..paths import DATA_DIR, cache_dir
 from ..presets import ALL_TASKS
-from ..seeding import EXPERT_EVAL_SEED
+from ..seeding import DEMO_SEED, EXPERT_EVAL_SEED
 
 EXPERTS_DIR = DATA_DIR / "experts"
 EXPERT_FORMAT_VERSION = 1
@@ -248,6 +248,58 @@ def evaluate_expert(expert: Expert, episodes: int, seed: int = EXPERT_EVAL_SEED,
     if pitch_index is not None:
         result["upright_share"] = upright
     return result
+
+
+@dataclass
+class ExpertRollout:
+    """The expert's actions over a budget of steps on the state env, row for row as a demonstration set has them."""
+
+    task: str
+    actions: np.ndarray  # (N, action_dim) float32, the expert's a_t, clipped to the action bounds
+    prev_actions: np.ndarray  # a_{t-1}, zero where an episode starts (as in the demonstrations)
+    episode_starts: np.ndarray  # (N,) bool
+    episode_returns: list[float]  # per episode (the last one cut where the budget ends)
+    episode_lengths: list[int]
+
+
+def expert_rollout(expert: Expert, transitions: int, seed: int = DEMO_SEED, progress: bool = False) -> ExpertRollout:
+    """The actions the demonstrations of ``transitions`` rows would hold, without rendering a frame.
+
+    Runs the deterministic expert on the state env from env seeds ``seed, seed + 1, ...`` until
+    ``transitions`` steps are taken, the last episode cut where the budget ends: the demonstrations'
+    own procedure (:func:`copycat_lite.data.collect.collect_mujoco_demonstrations`, default settings),
+    so the actions are the same, row for row (tested). Rendering is the slow part of a collection
+    (Humanoid: about 20 ms a frame here); the paper's Table 1 statistic needs the actions only, so
+    :func:`copycat_lite.analysis.action_change.action_change_fractions` takes this in place of a set.
+    """
+    import gymnasium as gym
+    from tqdm.auto import tqdm
+
+    from ..data import with_previous_actions
+
+    if transitions < 1:
+        raise ValueError(f"transitions must be at least 1, got {transitions}")
+    env = gym.make(expert.task)
+    actions, starts, returns, lengths = [], [], [], []
+    episode = 0
+    with tqdm(total=transitions, desc=f"{expert.task} expert", disable=not progress) as bar:
+        while len(actions) < transitions:
+            state, _ = env.reset(seed=seed + episode)
+            total, t, done = 0.0, 0, False
+            while not done and len(actions) < transitions:
+                action = expert.act(state, deterministic=True)
+                actions.append(action)
+                starts.append(t == 0)
+                state, reward, terminated, truncated, _ = env.step(action)
+                total, t, done = total + float(reward), t + 1, terminated or truncated
+                bar.update(1)
+            returns.append(round(total, 2))
+            lengths.append(t)
+            episode += 1
+    env.close()
+    actions_arr, starts_arr = np.asarray(actions, np.float32), np.asarray(starts, bool)
+    return ExpertRollout(expert.task, actions_arr, with_previous_actions(actions_arr, starts_arr), starts_arr,
+                         returns, lengths)
 
 
 # -- training -----------------------------------------------------------------
