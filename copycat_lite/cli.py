@@ -122,6 +122,8 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--patience", type=_positive, default=8, help="evaluations without improvement before stopping")
     train.add_argument("--final-episodes", type=_positive, default=30)
     train.add_argument("--out", type=Path, default=None, help="folder for the expert files (default data/experts)")
+    train.add_argument("--resume", action="store_true", help="continue the run stopped before (its state after its "
+                                                             "last evaluation, in the cache) up to its budget or --steps")
     finalize = esub.add_parser("finalize", help="evaluate and publish the best checkpoint of a training run that was "
                                                 "stopped before it could (its work folder is in the cache)")
     finalize.add_argument("task", choices=ALL_TASKS)
@@ -292,7 +294,7 @@ def _experts(args, parser) -> int:
             command = f"python -m copycat_lite {argv_text}".strip()
             info = experts.train_expert(task, args.steps, seed=args.seed, eval_every=args.eval_every,
                                         patience_evals=args.patience, final_eval_episodes=args.final_episodes,
-                                        out_dir=args.out, command=command)
+                                        out_dir=args.out, command=command, resume=args.resume)
             ev = info["evaluation"]
             print(f"{task}: return {ev['mean_return']:.0f} ± {ev['std_return']:.0f} over {ev['episodes']} episodes "
                   f"(best at {info['selection']['best_step']} of {info['selection']['steps_trained']} steps, "

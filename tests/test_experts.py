@@ -172,3 +172,24 @@ def test_an_expert_rollout_holds_the_demonstrations_actions_row_for_row(tmp_cach
     assert action_change_fractions(rollout) == action_change_fractions(demos)
     with pytest.raises(ValueError, match="at least 1"):
         expert_rollout(load_expert("Hopper-v5"), 0)
+
+
+def test_a_stopped_expert_run_resumes_where_its_last_evaluation_left_it(tmp_path):
+    work, out = tmp_path / "work", tmp_path / "out"  # Reacher: 50-step episodes keep the evaluations short
+    kw = dict(eval_every=1024, final_eval_episodes=MIN_EVAL_EPISODES, out_dir=out, work_dir=work, verbose=0)
+    first = train_expert("Reacher-v5", total_timesteps=2048, **kw)
+    assert first["selection"]["curve_steps"] == [1024, 2048]
+    progress = json.loads((work / "progress.json").read_text())
+    assert (progress["num_timesteps"], progress["evaluations"], progress["resumed"]) == (2048, 2, 0)
+    with pytest.raises(ValueError, match="larger budget"):
+        train_expert("Reacher-v5", total_timesteps=2048, resume=True, **kw)
+    resumed = train_expert("Reacher-v5", total_timesteps=4096, resume=True, **kw)
+    assert resumed["selection"]["curve_steps"] == [1024, 2048, 3072, 4096]  # the curve carries on
+    assert resumed["selection"]["curve_mean_return"][:2] == first["selection"]["curve_mean_return"]
+    assert resumed["selection"]["steps_trained"] == 4096 and "resumed 1 time" in resumed["selection"]["stopped"]
+    assert resumed["provenance"]["started"] == first["provenance"]["started"]
+    assert resumed["provenance"]["train_wall_s"] > first["provenance"]["train_wall_s"]  # wall time adds up
+    assert json.loads((work / "progress.json").read_text())["evaluations"] == 4
+    load_expert("Reacher-v5", out)
+    with pytest.raises(ExpertFileError, match="nothing to resume"):
+        train_expert("Reacher-v5", total_timesteps=8192, resume=True, **{**kw, "work_dir": tmp_path / "none"})

@@ -14,7 +14,8 @@ fresh episodes and writes, under ``data/experts/``:
   versions, machine) and its measured return over at least 20 episodes.
 
 Make one with ``python -m copycat_lite experts train Hopper-v5`` (about 10 minutes
-per million steps on one CPU core). ``load_expert(task)`` refuses a missing or
+per million steps on one core of a recent CPU); a run stopped by hand or by a machine's
+end continues with ``--resume``. ``load_expert(task)`` refuses a missing or
 mismatched expert with one :class:`ExpertFileError` that names that command.
 Taught in ``notebooks/03_mujoco_image.ipynb``.
 """
@@ -25,6 +26,8 @@ import hashlib
 import json
 import os
 import shutil
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from importlib import metadata
@@ -316,6 +319,7 @@ def train_expert(
     work_dir: Path | None = None,
     command: str | None = None,
     verbose: int = 1,
+    resume: bool = False,
 ) -> dict:
     """Train a TRPO expert on ``task``'s state, keep the best checkpoint, evaluate it, write its files.
 
@@ -324,6 +328,16 @@ def train_expert(
     ``patience_evals`` evaluations without a new best. The chosen checkpoint is then
     evaluated afresh on ``final_eval_episodes`` episodes with unseen seeds: that is the
     return the JSON reports.
+
+    After every evaluation the run also keeps its latest state in ``work_dir`` (policy, value
+    function and optimiser, observation statistics, the evaluation log and the early-stopping
+    count). ``resume=True`` continues a run stopped by hand or by a machine's end from there,
+    up to its budget or a larger ``total_timesteps`` (a task like Humanoid needs several sessions): its training
+    curve, best checkpoint, patience and wall time carry on. Evaluations fall inside a rollout,
+    so the unfinished rollout (under ``n_envs * n_steps`` = 2,048 steps) is dropped, and the
+    environments are re-seeded at the resume point: a resumed run is not bit-identical to an
+    uninterrupted one. The JSON says how many times it was resumed. SIGTERM stops a run as
+    Ctrl-C does (the best checkpoint so far is evaluated and published).
     """
     import torch
     from sb3_contrib import TRPO
@@ -338,20 +352,44 @@ def train_expert(
     if final_eval_episodes < MIN_EVAL_EPISODES:
         raise ValueError(f"final_eval_episodes must be at least {MIN_EVAL_EPISODES}, got {final_eval_episodes}")
     torch.set_num_threads(1)
-    total_timesteps = int(total_timesteps or DEFAULT_STEPS[task])
+    total_timesteps_asked, total_timesteps = total_timesteps, int(total_timesteps or DEFAULT_STEPS[task])
     hyper = dict(ZOO_MUJOCO_TRPO)
     n_envs = hyper.pop("n_envs")
     out_dir = EXPERTS_DIR if out_dir is None else Path(out_dir)
     work_dir = (cache_dir() / "experts" / f"{task}-seed{seed}") if work_dir is None else Path(work_dir)
-    if work_dir.exists():
-        shutil.rmtree(work_dir)
-    work_dir.mkdir(parents=True)
-    started, t0 = now_iso(), time.perf_counter()
-    (work_dir / "started.json").write_text(json.dumps({"started": started, "unix_time": time.time(), "seed": seed,
-                                                       "total_timesteps": total_timesteps}))
-
-    train_env = VecNormalize(make_vec_env(task, n_envs=n_envs, seed=seed), gamma=hyper["gamma"])
-    eval_env = VecNormalize(make_vec_env(task, n_envs=1, seed=seed + 1000), training=False, norm_reward=False)
+    last = {"model": work_dir / "last_model.zip", "vecnormalize": work_dir / "last_vecnormalize.pkl",
+            "progress": work_dir / "progress.json"}
+    t0 = time.perf_counter()
+    if resume:
+        missing = [str(p) for p in last.values() if not p.exists()]
+        if missing:
+            raise ExpertFileError(f"nothing to resume for {task} (seed {seed}): missing {', '.join(missing)}. "
+                                  f"Start it anew with: {train_command(task)}")
+        progress = json.loads(last["progress"].read_text())
+        if total_timesteps_asked is None:
+            total_timesteps = progress["total_timesteps"]  # the budget it was started with
+        if total_timesteps <= progress["num_timesteps"]:
+            raise ValueError(f"the {task} run to resume has trained {progress['num_timesteps']} steps already; "
+                             f"give a larger budget (--steps) to train on")
+        progress["total_timesteps"] = total_timesteps
+        started = progress["started"]
+    else:
+        if work_dir.exists():
+            shutil.rmtree(work_dir)
+        work_dir.mkdir(parents=True)
+        progress = {"started": now_iso(), "seed": seed, "total_timesteps": total_timesteps, "num_timesteps": 0,
+                    "train_wall_s": 0.0, "evaluations": 0, "no_improvement_evals": 0, "resumed": 0}
+        started = progress["started"]
+        (work_dir / "started.json").write_text(json.dumps({"started": started, "unix_time": time.time(), "seed": seed,
+                                                           "total_timesteps": total_timesteps}))
+    evals_done = progress["evaluations"]
+    # resumed: new env seeds (the episodes after the resume point are not the ones before it)
+    env_seed = seed + 7919 * evals_done
+    train_env = make_vec_env(task, n_envs=n_envs, seed=env_seed)
+    train_env = (VecNormalize.load(str(last["vecnormalize"]), train_env) if resume
+                 else VecNormalize(train_env, gamma=hyper["gamma"]))
+    eval_env = VecNormalize(make_vec_env(task, n_envs=1, seed=seed + 1000 + evals_done), training=False,
+                            norm_reward=False)
 
     class SaveNormalizerOnBest(BaseCallback):
         """Saves the observation statistics together with each new best policy."""
@@ -360,11 +398,28 @@ def train_expert(
             self.model.get_vec_normalize_env().save(str(work_dir / "best_vecnormalize.pkl"))
             return True
 
+    class StopOrKeepLast(StopTrainingOnNoModelImprovement):
+        """sb3's early stop after each evaluation, then the run's latest state, so it can be resumed."""
+
+        def _on_step(self) -> bool:
+            keep_going = super()._on_step()
+            self.model.save(str(last["model"]))
+            self.model.get_vec_normalize_env().save(str(last["vecnormalize"]))
+            progress.update(num_timesteps=int(self.model.num_timesteps), evaluations=self.n_calls,
+                            no_improvement_evals=self.no_improvement_evals,
+                            train_wall_s=round(wall_before + time.perf_counter() - t0, 1))
+            tmp = last["progress"].with_suffix(".partial")
+            tmp.write_text(json.dumps(progress))
+            os.replace(tmp, last["progress"])
+            return keep_going
+
+    wall_before = progress["train_wall_s"]
     on_best = SaveNormalizerOnBest()
+    stopper = StopOrKeepLast(patience_evals, min_evals=patience_evals, verbose=verbose)
     evaluator = EvalCallback(
         eval_env,
         callback_on_new_best=on_best,
-        callback_after_eval=StopTrainingOnNoModelImprovement(patience_evals, min_evals=patience_evals, verbose=verbose),
+        callback_after_eval=stopper,
         n_eval_episodes=eval_episodes_during_training,
         eval_freq=max(eval_every // n_envs, 1),
         best_model_save_path=str(work_dir),
@@ -372,14 +427,33 @@ def train_expert(
         deterministic=True,
         verbose=verbose,
     )
-    model = TRPO("MlpPolicy", train_env, seed=seed, device="cpu", verbose=0, **hyper)
+    if resume:
+        model = TRPO.load(str(last["model"]), env=train_env, device="cpu")
+        log = np.load(work_dir / "evaluations.npz")  # the curve so far continues in the same file
+        evaluator.evaluations_timesteps = log["timesteps"].tolist()
+        evaluator.evaluations_results = log["results"].tolist()
+        evaluator.evaluations_length = log["ep_lengths"].tolist()
+        evaluator.best_mean_reward = float(log["results"].mean(axis=1).max())
+        stopper.last_best_mean_reward = evaluator.best_mean_reward
+        stopper.no_improvement_evals = progress["no_improvement_evals"]
+        stopper.n_calls = evals_done  # evaluations so far: the patience and the count carry on
+        progress["resumed"] += 1
+    else:
+        model = TRPO("MlpPolicy", train_env, seed=seed, device="cpu", verbose=0, **hyper)
     stopped = None
+    # SIGTERM (a background run's `kill`) stops it as Ctrl-C does: the best checkpoint so far is published
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt) if threading.current_thread() is threading.main_thread() \
+        else None
     try:
-        model.learn(total_timesteps=total_timesteps, callback=evaluator, progress_bar=False)
+        model.learn(total_timesteps=total_timesteps - int(model.num_timesteps), callback=evaluator,
+                    progress_bar=False, reset_num_timesteps=not resume)
     except KeyboardInterrupt:  # Ctrl-C keeps the best checkpoint so far and still evaluates it
-        stopped = "interrupted by hand (Ctrl-C); the best checkpoint so far was kept"
+        stopped = "interrupted by hand (Ctrl-C or SIGTERM); the best checkpoint so far was kept"
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
     steps_trained = int(model.num_timesteps)
-    train_wall = time.perf_counter() - t0
+    train_wall = wall_before + time.perf_counter() - t0
     train_env.close()
     eval_env.close()
     if not (work_dir / "best_model.zip").exists():  # no evaluation ran (a tiny budget): the final policy is the expert
@@ -388,12 +462,18 @@ def train_expert(
     if stopped is None:
         stopped = ("budget reached" if steps_trained >= total_timesteps else
                    f"early stop: {patience_evals} evaluations without a new best")
+    if progress["resumed"]:
+        stopped += f" (resumed {progress['resumed']} time(s) from the state kept after an evaluation)"
     return publish_expert(
         task, work_dir, out_dir, seed=seed, total_timesteps=total_timesteps, steps_trained=steps_trained,
         train_wall_s=train_wall, started=started, stopped=stopped, command=command,
         selection_rule=_selection_rule(eval_episodes_during_training, eval_every, patience_evals),
         final_eval_episodes=final_eval_episodes, verbose=verbose,
     )
+
+
+def _raise_interrupt(signum, frame):
+    raise KeyboardInterrupt
 
 
 def _selection_rule(episodes: int, every: int, patience: int) -> str:
