@@ -22,6 +22,9 @@ from copycat_lite.worlds.experts import (
 )
 from copycat_lite.presets import MAIN_TASKS
 
+# the experts in data/experts/: Table 3's three, then the appendix's as they are trained (issue 18)
+COMMITTED_EXPERTS = (*MAIN_TASKS, "Reacher-v5")
+
 
 @pytest.fixture(scope="module")
 def tiny_expert_dir(tmp_path_factory):
@@ -84,7 +87,7 @@ def test_unknown_task_is_refused():
         load_expert("CartPole-v1")
 
 
-@pytest.mark.parametrize("task", MAIN_TASKS)
+@pytest.mark.parametrize("task", COMMITTED_EXPERTS)
 def test_committed_experts_load_and_report_a_measured_return(task):
     info = read_expert_info(task)
     assert info["evaluation"]["episodes"] >= MIN_EVAL_EPISODES

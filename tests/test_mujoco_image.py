@@ -17,7 +17,7 @@ from copycat_lite.data import (
     save_demonstrations,
 )
 from copycat_lite.data import collect as experiment
-from copycat_lite.presets import ALL_TASKS, MAIN_TASKS, PRESETS, UnknownPresetError, mujoco_settings
+from copycat_lite.presets import ALL_TASKS, EXTRA_TASKS, MAIN_TASKS, PRESETS, UnknownPresetError, mujoco_settings
 from copycat_lite.worlds import MUJOCO_IMAGE_ENV_IDS, MujocoImageEnv, RenderBackendError
 from copycat_lite.worlds import mujoco_image as world
 
@@ -313,3 +313,15 @@ def test_driver_noise_perturbs_the_driving_not_the_labels(tmp_path):
     with pytest.raises(ValueError, match="driver_noise"):
         experiment.collect_mujoco_demonstrations("Hopper-v5", replace(settings, driver_noise=-1), expert,
                                                  tmp_path / "bad.demos", progress=False)
+
+
+@pytest.mark.parametrize("task", EXTRA_TASKS)
+def test_the_appendix_tasks_show_their_moving_robot(task):
+    env = MujocoImageEnv(task, image_size=SIZE)
+    first, info = env.reset(seed=0)
+    actions = np.random.default_rng(0).uniform(-1, 1, (15, *env.action_space.shape)).astype(np.float32)
+    frames = [first] + [env.step(a)[0] for a in actions]
+    env.close()
+    assert info["state"].shape == env.state_space.shape and first.shape == (SIZE, SIZE, 3)
+    assert len({f.tobytes() for f in frames}) > 10  # the robot moves in the picture
+    assert first.std() > 10  # not a blank frame: the camera sees the scene (Reacher: from above, the table)
