@@ -313,6 +313,13 @@ def test_grid_cost_sums_the_records_and_estimates_missing_runs(tmp_path):
     assert task["estimated_missing_core_h"] == pytest.approx((200 + 2 * 600 + 3 * 300) / 3600)
     assert task["estimated_by_task_median"] == 3
     assert cost["estimated_total_wall_h"] == pytest.approx((1000 + 2300) / 3600 / 2)
+    # resumed from a checkpoint: the last process ran 200 s, its training 900 s in all
+    run("HD", 0, 200.0, 900.0, 30.0, 0.0)
+    resumed = next(r for r in reports.cost_rows("smoke", tasks=[TASK], root=tmp_path) if r["method"] == "HD")
+    assert resumed["resumed"] and resumed["wall_s"] == pytest.approx(930.0) and resumed["other_s"] == 0.0
+    assert not rows[("BCSO", 0)]["resumed"]
+    shares = reports.grid_cost("smoke", tasks=[TASK], root=tmp_path)["tasks"][0]["share"]
+    assert sum(shares.values()) == pytest.approx(1.0)  # never more than the whole
 
 
 def test_the_sweep_analyses_each_model_as_analyse_would_from_its_kept_weights(smoke, tmp_path):

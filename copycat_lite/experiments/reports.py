@@ -380,7 +380,10 @@ def cost_rows(preset: str | None = None, tasks=None, methods=MUJOCO_METHODS, roo
     ``train_s`` is the training loop with its validations (DAgger: all its rounds, with the
     expert's labelling between them), ``eval_s`` the closed-loop evaluation, ``curve_eval_s``
     the learning curve's evaluations, ``other_s`` the rest of the run's wall time (loading the
-    demonstrations, building the model, saving). ``overlapped`` is how many runs the sweep ran
+    demonstrations, building the model, saving). A run resumed from a checkpoint records the wall
+    time of its last process only, while its ``train_s`` counts all of its training: there
+    ``resumed`` is True and ``wall_s`` is the sum of the parts (its other time before the resume
+    is not known). ``overlapped`` is how many runs the sweep ran
     at once: timings of runs that shared the CPU with others are not a quiet machine's.
     ``precision`` is what the run trained in (``auto`` resolves to bf16 only on CPUs with native
     bf16) and ``cpu_model`` the CPU's name where the record has it (records since 2026-12-17).
@@ -394,7 +397,11 @@ def cost_rows(preset: str | None = None, tasks=None, methods=MUJOCO_METHODS, roo
             m, wall = record["metrics"], record["provenance"]["wall_s"]
             parts = {"train_s": m.get("dagger_train_s", m["train_s"]), "eval_s": m["eval_s"],
                      "curve_eval_s": m.get("curve_eval_s", 0.0)}
+            # a run resumed from a checkpoint: its wall_s is the last process's, its train_s all of training's
+            resumed = sum(parts.values()) > wall
+            wall = max(wall, sum(parts.values()))
             rows.append({"task": task, "method": record["method"], "seed": record["seed"], "wall_s": wall, **parts,
+                         "resumed": resumed,
                          "other_s": max(wall - sum(parts.values()), 0.0), "ms_per_iteration": m["ms_per_iteration"],
                          "iterations_run": m["iterations_run"], "workers": record["config"]["mujoco"]["workers"],
                          "precision": record["config"].get("precision"),
