@@ -177,7 +177,7 @@ def test_an_expert_rollout_holds_the_demonstrations_actions_row_for_row(tmp_cach
         expert_rollout(load_expert("Hopper-v5"), 0)
 
 
-def test_a_stopped_expert_run_resumes_where_its_last_evaluation_left_it(tmp_path):
+def test_a_stopped_expert_run_resumes_where_its_last_evaluation_left_it(tmp_path, monkeypatch):
     work, out = tmp_path / "work", tmp_path / "out"  # Reacher: 50-step episodes keep the evaluations short
     kw = dict(eval_every=1024, final_eval_episodes=MIN_EVAL_EPISODES, out_dir=out, work_dir=work, verbose=0)
     first = train_expert("Reacher-v5", total_timesteps=2048, **kw)
@@ -186,13 +186,17 @@ def test_a_stopped_expert_run_resumes_where_its_last_evaluation_left_it(tmp_path
     assert (progress["num_timesteps"], progress["evaluations"], progress["resumed"]) == (2048, 2, 0)
     with pytest.raises(ValueError, match="larger budget"):
         train_expert("Reacher-v5", total_timesteps=2048, resume=True, **kw)
+    monkeypatch.setattr("copycat_lite.records.git_commit", lambda: "a-later-commit")
     resumed = train_expert("Reacher-v5", total_timesteps=4096, resume=True, **kw)
     assert resumed["selection"]["curve_steps"] == [1024, 2048, 3072, 4096]  # the curve carries on
     assert resumed["selection"]["curve_mean_return"][:2] == first["selection"]["curve_mean_return"]
     assert resumed["selection"]["steps_trained"] == 4096 and "resumed 1 time" in resumed["selection"]["stopped"]
     assert resumed["provenance"]["started"] == first["provenance"]["started"]
     assert resumed["provenance"]["train_wall_s"] > first["provenance"]["train_wall_s"]  # wall time adds up
-    assert json.loads((work / "progress.json").read_text())["evaluations"] == 4
+    progress = json.loads((work / "progress.json").read_text())
+    assert progress["evaluations"] == 4
+    # the provenance names the code the run started from, not the checkout at its end
+    assert resumed["provenance"]["git_commit"] == progress["git_commit"] == first["provenance"]["git_commit"] != "a-later-commit"
     load_expert("Reacher-v5", out)
     with pytest.raises(ExpertFileError, match="nothing to resume"):
         train_expert("Reacher-v5", total_timesteps=8192, resume=True, **{**kw, "work_dir": tmp_path / "none"})

@@ -345,7 +345,7 @@ def train_expert(
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import VecNormalize
 
-    from ..records import now_iso
+    from ..records import git_commit, now_iso
 
     _check_task(task)
     seed = default_seed(task) if seed is None else seed
@@ -377,7 +377,8 @@ def train_expert(
         if work_dir.exists():
             shutil.rmtree(work_dir)
         work_dir.mkdir(parents=True)
-        progress = {"started": now_iso(), "seed": seed, "total_timesteps": total_timesteps, "num_timesteps": 0,
+        progress = {"started": now_iso(), "git_commit": git_commit(), "seed": seed, "total_timesteps": total_timesteps,
+                    "num_timesteps": 0,
                     "train_wall_s": 0.0, "evaluations": 0, "no_improvement_evals": 0, "resumed": 0}
         started = progress["started"]
         (work_dir / "started.json").write_text(json.dumps({"started": started, "unix_time": time.time(), "seed": seed,
@@ -466,7 +467,7 @@ def train_expert(
         stopped += f" (resumed {progress['resumed']} time(s) from the state kept after an evaluation)"
     return publish_expert(
         task, work_dir, out_dir, seed=seed, total_timesteps=total_timesteps, steps_trained=steps_trained,
-        train_wall_s=train_wall, started=started, stopped=stopped, command=command,
+        train_wall_s=train_wall, started=started, stopped=stopped, command=command, commit=progress.get("git_commit"),
         selection_rule=_selection_rule(eval_episodes_during_training, eval_every, patience_evals),
         final_eval_episodes=final_eval_episodes, verbose=verbose,
     )
@@ -483,7 +484,8 @@ def _selection_rule(episodes: int, every: int, patience: int) -> str:
 
 def publish_expert(task: str, work_dir: Path, out_dir: Path | None, *, seed: int, total_timesteps: int,
                    steps_trained: int | None, train_wall_s: float, started: str, stopped: str, command: str | None,
-                   selection_rule: str, final_eval_episodes: int = 30, verbose: int = 1) -> dict:
+                   selection_rule: str, final_eval_episodes: int = 30, verbose: int = 1,
+                   commit: str | None = None) -> dict:
     """Evaluate the best checkpoint in ``work_dir`` on fresh episodes and write the expert's three files.
 
     Used at the end of :func:`train_expert`, and by ``python -m copycat_lite experts finalize``
@@ -547,7 +549,7 @@ def publish_expert(task: str, work_dir: Path, out_dir: Path | None, *, seed: int
         info["evaluation"]["upright_share"] = round(float(np.mean(result["upright_share"])), 3)
     info["provenance"] = {
         "command": command or train_command(task),
-        "git_commit": git_commit(),
+        "git_commit": commit or git_commit(),  # the code the training started from, where known
         "started": started,
         "train_wall_s": round(train_wall_s, 1),
         "steps_per_s": round(steps_trained / train_wall_s, 1) if train_wall_s > 0 else None,
