@@ -133,10 +133,17 @@ def _record_tasks(preset: str | None, tasks) -> tuple[str, tuple[str, ...]]:
     return name, tuple(get_preset(record_set_preset(name)).mujoco.tasks if tasks is None else tasks)
 
 
+def _reward_table_of(task: str) -> tuple[str, tuple[str, ...], tuple]:
+    """The paper's reward table a task belongs to: its key, our rows, and the ordering claims checked on it."""
+    if task in EXTRA_TASKS:
+        return "table10_more_mujoco_image_reward", TABLE10_METHODS, TABLE10_CLAIMS
+    return "table3_mujoco_image_reward", MUJOCO_METHODS, TABLE3_CLAIMS
+
+
 def paper_rewards(task: str) -> tuple[dict, dict | None]:
     """The paper's reward table that holds ``task`` (Table 3, or the appendix's Table 10 for Ant, Reacher,
     Humanoid) and that task's ``{"mean": [...], "std": [...]}`` in the table's method order (None if absent)."""
-    paper = paper_table("table10_more_mujoco_image_reward" if task in EXTRA_TASKS else "table3_mujoco_image_reward")
+    paper = paper_table(_reward_table_of(task)[0])
     return paper, paper.get(PAPER_TASK_NAMES.get(task, task))
 
 
@@ -150,7 +157,7 @@ def reward_table(preset: str | None = None, tasks=None, root: Path | None = None
     for task in tasks:
         table = summary_table(load_records(name, task, root=root), ["mean_return"])
         paper, paper_task = paper_rewards(task)
-        for method in (methods or (TABLE10_METHODS if task in EXTRA_TASKS else MUJOCO_METHODS)):
+        for method in (methods or _reward_table_of(task)[1]):
             ours = table.get(method, {}).get("mean_return")
             row = {"task": task, "method": method, "mean": None, "std": None, "seeds": 0,
                    "paper_mean": None, "paper_std": None}
@@ -230,7 +237,7 @@ def claim_verdicts(preset: str | None = None, tasks=None, claims=None, standard_
             if seeds is None or record["seed"] in set(seeds):
                 returns.setdefault(record["method"], []).append(record["metrics"]["mean_return"])
         paper, paper_task = paper_rewards(task)
-        for a, b, claim in claims or (TABLE10_CLAIMS if task in EXTRA_TASKS else TABLE3_CLAIMS):
+        for a, b, claim in claims or _reward_table_of(task)[2]:
             va, vb = np.array(returns.get(a, [])), np.array(returns.get(b, []))
             row = {"claim": claim, "a": a, "b": b, "task": task, "n_a": len(va), "n_b": len(vb), "diff": None,
                    "se": None, "verdict": "n/a", "paper_diff": None}

@@ -372,7 +372,6 @@ def train_expert(
             raise ValueError(f"the {task} run to resume has trained {progress['num_timesteps']} steps already; "
                              f"give a larger budget (--steps) to train on")
         progress["total_timesteps"] = total_timesteps
-        started = progress["started"]
     else:
         if work_dir.exists():
             shutil.rmtree(work_dir)
@@ -380,10 +379,9 @@ def train_expert(
         progress = {"started": now_iso(), "git_commit": git_commit(), "seed": seed, "total_timesteps": total_timesteps,
                     "num_timesteps": 0,
                     "train_wall_s": 0.0, "evaluations": 0, "no_improvement_evals": 0, "resumed": 0}
-        started = progress["started"]
-        (work_dir / "started.json").write_text(json.dumps({"started": started, "unix_time": time.time(), "seed": seed,
-                                                           "total_timesteps": total_timesteps}))
-    evals_done = progress["evaluations"]
+        (work_dir / "started.json").write_text(json.dumps({"started": progress["started"], "unix_time": time.time(),
+                                                           "seed": seed, "total_timesteps": total_timesteps}))
+    started, evals_done, wall_before = progress["started"], progress["evaluations"], progress["train_wall_s"]
     # resumed: new env seeds (the episodes after the resume point are not the ones before it)
     env_seed = seed + 7919 * evals_done
     train_env = make_vec_env(task, n_envs=n_envs, seed=env_seed)
@@ -414,7 +412,6 @@ def train_expert(
             os.replace(tmp, last["progress"])
             return keep_going
 
-    wall_before = progress["train_wall_s"]
     on_best = SaveNormalizerOnBest()
     stopper = StopOrKeepLast(patience_evals, min_evals=patience_evals, verbose=verbose)
     evaluator = EvalCallback(
