@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 import torch
 
-from copycat_lite.analysis.action_change import action_change_fractions
+from copycat_lite.analysis.action_change import action_change_fractions, action_change_table, repeat_baseline
 from copycat_lite.data import (
     DemonstrationFileError,
     DemonstrationWriter,
@@ -131,6 +131,22 @@ def test_action_change_fractions_use_the_papers_bins(demos):
     d.prev_actions = np.array([[0.0], [0.0], [0.01], [0.1], [0.3]], np.float32)
     d.episode_starts = np.array([True, False, False, False, False])
     assert action_change_fractions(d) == {"[0, 1e-3)": 0.25, "[1e-3, 1e-2)": 0.25, "[1e-2, 1e-1)": 0.25, ">= 1e-1": 0.25}
+
+
+def test_the_repeat_baseline_compares_copying_a_t_minus_1_with_the_mean_action(demos):
+    d = demos.subset(slice(0, 5))
+    d.actions = np.array([[9.0], [1.0], [2.0], [3.0], [4.0]], np.float32)
+    d.prev_actions = np.array([[0.0], [0.0], [1.0], [2.0], [3.0]], np.float32)
+    d.episode_starts = np.array([True, False, False, False, False])  # the first row (and its 9) is left out
+    baseline = repeat_baseline(d)
+    assert baseline["repeat_mse"] == pytest.approx(1.0)  # every step inside is off by one
+    assert baseline["mean_mse"] == pytest.approx(1.25)  # the variance of 1, 2, 3, 4
+    assert baseline["ratio"] == pytest.approx(0.8)
+    d.episode_starts = np.array([True, False, True, True, True])
+    with pytest.raises(ValueError, match="at least two steps"):
+        repeat_baseline(d)
+    table = action_change_table({"task": action_change_fractions(demos), "other": action_change_fractions(demos)})
+    assert table.splitlines()[0].split()[-1] == "1e-1" and len(table.splitlines()) == 3
 
 
 def test_a_second_writer_of_the_same_folder_is_refused_while_the_first_lives(tmp_path):

@@ -1,5 +1,6 @@
 """TRPO experts: training writes loadable files with provenance; bad files give one clear error."""
 
+import dataclasses
 import json
 import shutil
 
@@ -165,14 +166,18 @@ def test_an_expert_rollout_holds_the_demonstrations_actions_row_for_row(tmp_cach
     from copycat_lite.presets import get_preset
     from copycat_lite.worlds.experts import expert_rollout
 
-    settings = get_preset("smoke").mujoco
-    demos = mujoco_demonstrations("Hopper-v5", settings, progress=False, verbose=False)
-    rollout = expert_rollout(load_expert("Hopper-v5"), len(demos), seed=settings.demo_seed)
-    assert np.array_equal(rollout.actions, demos.actions)  # no frame rendered, the same actions
-    assert np.array_equal(rollout.episode_starts, demos.episode_starts)
-    assert np.array_equal(rollout.prev_actions, demos.prev_actions)
-    assert sum(rollout.episode_lengths) == len(demos)
-    assert action_change_fractions(rollout) == action_change_fractions(demos)
+    smoke = get_preset("smoke").mujoco
+    # the plain drive, and one with DART-style driver noise and a cap on episode length (both share one loop)
+    for settings in (smoke, dataclasses.replace(smoke, driver_noise=0.2, demo_episode_steps=7)):
+        demos = mujoco_demonstrations("Hopper-v5", settings, progress=False, verbose=False)
+        rollout = expert_rollout(load_expert("Hopper-v5"), len(demos), settings)
+        assert np.array_equal(rollout.actions, demos.actions)  # no frame rendered, the same actions
+        assert np.array_equal(rollout.episode_starts, demos.episode_starts)
+        assert np.array_equal(rollout.prev_actions, demos.prev_actions)
+        assert rollout.episode_lengths == demos.meta["collection"]["episode_lengths"]
+        assert rollout.episode_returns == demos.meta["collection"]["episode_returns"]
+        assert action_change_fractions(rollout) == action_change_fractions(demos)
+    assert max(rollout.episode_lengths) == 7 and demos.meta["collection"]["outcomes"]["cut_by_episode_steps"] > 0
     with pytest.raises(ValueError, match="at least 1"):
         expert_rollout(load_expert("Hopper-v5"), 0)
 

@@ -24,3 +24,29 @@ def action_change_fractions(demos: Demonstrations, edges=ACTION_CHANGE_EDGES) ->
     labels = ACTION_CHANGE_LABELS if tuple(edges) == ACTION_CHANGE_EDGES else [
         f"[{lo:g}, {hi:g})" for lo, hi in zip(edges[:-1], edges[1:])]
     return {label: float(count) / total for label, count in zip(labels, counts)}
+
+
+def repeat_baseline(demos: Demonstrations) -> dict[str, float]:
+    """How well "repeat a_{t-1}" predicts a_t, against the mean action, inside episodes.
+
+    ``repeat_mse`` is the MSE of the copycat answer a_{t-1}, ``mean_mse`` that of the
+    constant mean action (the action's variance per joint, averaged), and ``ratio`` their
+    quotient: below 1, a policy that can read a_{t-1} from a history of frames beats
+    the mean for free (the copycat shortcut); near 0, it is almost the whole answer.
+    Takes a demonstration set or an expert rollout (:func:`copycat_lite.worlds.experts.expert_rollout`).
+    """
+    inside = ~np.asarray(demos.episode_starts, bool)
+    a, a_prev = np.asarray(demos.actions)[inside], np.asarray(demos.prev_actions)[inside]
+    if len(a) < 2:
+        raise ValueError(f"need at least two steps inside episodes to compare, got {len(a)}")
+    repeat_mse = float(np.mean((a - a_prev) ** 2))
+    mean_mse = float(np.mean((a - a.mean(0)) ** 2))
+    return {"repeat_mse": repeat_mse, "mean_mse": mean_mse, "ratio": repeat_mse / mean_mse}
+
+
+def action_change_table(rows: dict[str, dict[str, float]]) -> str:
+    """Table 1's layout as text: one line per named row of :func:`action_change_fractions`, in percent."""
+    lines = [f"{'||a_t - a_(t-1)||^2':22s}" + "".join(f"{label:>14s}" for label in ACTION_CHANGE_LABELS)]
+    lines += [f"{name:22s}" + "".join(f"{100 * row[label]:13.1f}%" for label in ACTION_CHANGE_LABELS)
+              for name, row in rows.items()]
+    return "\n".join(lines)

@@ -15,8 +15,9 @@ collected again.
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Callable, Mapping
+from typing import TYPE_CHECKING, Any, Callable, Iterator, Mapping
 
 import numpy as np
 from tqdm.auto import tqdm
@@ -151,30 +152,89 @@ def demo_path(config: dict) -> Path:
     return cache_dir() / "demos" / MUJOCO_WORLD / name
 
 
-def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: Expert, path: Path,
-                                  progress: bool = True) -> Demonstrations:
-    """Run ``expert`` on ``task`` until ``settings.transitions(task)`` transitions are recorded.
+@dataclass
+class DrivenStep:
+    """One step of an expert's drive: what a demonstration row holds, and how its episode ends if it does."""
 
-    Episodes use env seeds ``demo_seed, demo_seed + 1, ...``; the last one is cut
-    where the budget ends (as the paper counts samples, not episodes). Each row
-    holds the frame o_t the expert's state s_t was rendered to, the expert's a_t
-    (clipped to the action bounds), and s_t, qpos, qvel and the reward r_t.
+    frame: np.ndarray | None  # o_t (None where the env renders no frames)
+    info: dict  # the hidden state at t: ``state``, ``qpos``, ``qvel``
+    action: np.ndarray  # the label: the expert's a_t, clipped to the action bounds
+    executed: np.ndarray  # the action driven (the label unless DART-style noise is on)
+    reward: float  # r_t
+    t: int
+    episode: int
+    episode_end: str | None  # None, or "terminated", "truncated", "cut_by_episode_steps", "cut_by_budget"
+    episode_return: float  # the episode's return so far, r_t included
+
+
+def drive_expert(env, expert: Expert, transitions: int, settings: MujocoSettings,
+                 progress: bool = True, desc: str | None = None) -> Iterator[DrivenStep]:
+    """The demonstrations' procedure: ``expert`` drives ``env`` for ``transitions`` steps, yielded one by one.
+
+    Episodes use env seeds ``demo_seed, demo_seed + 1, ...``; the last one is cut where the
+    budget ends (as the paper counts samples, not episodes), or each after
+    ``demo_episode_steps``. ``env`` is a :class:`~copycat_lite.worlds.mujoco_image.MujocoImageEnv`,
+    with frames (a collection) or without (:func:`copycat_lite.worlds.experts.expert_rollout`):
+    both read this one loop, so a rollout's actions are a collection's, row for row.
 
     With ``settings.stochastic_driver`` the expert *drives* with actions sampled from
-    its own Gaussian policy while every row is *labelled* with its mean action (the
-    ``executed_action`` is kept beside it). The demonstrations then visit states a
-    little off the expert's ideal path, each labelled with the expert's correction:
+    its own Gaussian policy while every step is *labelled* with its mean action:
     DART-style noise injection (Laskey et al. 2017), as the CARLA100 data the paper
     uses injects noise, with the expert's own exploration noise as the level.
-
     With ``settings.driver_noise = sigma`` the driven action is the expert's (mean or
     sampled) plus Gaussian noise of standard deviation ``sigma`` on every dimension,
     clipped to the action bounds, from a generator seeded by ``demo_seed``: DART with a
     chosen level (the expert's own std, 0.3-0.8 on Hopper, was measured too large).
     Labels are always the expert's action in the visited state.
     """
+    if transitions < 1:
+        raise ValueError(f"transitions must be at least 1, got {transitions}")
     if settings.driver_noise < 0:
         raise ValueError(f"driver_noise is a standard deviation, >= 0; got {settings.driver_noise}")
+    return _drive(env, expert, transitions, settings, progress, desc or f"{env.task} expert")  # checked here, before a caller opens any file
+
+
+def _drive(env, expert: Expert, transitions: int, settings: MujocoSettings, progress: bool,
+           desc: str) -> Iterator[DrivenStep]:
+    if settings.stochastic_driver:
+        import torch  # sb3 samples the expert's actions from torch's global generator
+
+        torch.manual_seed(settings.demo_seed)
+    noise = np.random.default_rng(settings.demo_seed)
+    low, high = env.action_space.low, env.action_space.high
+    cap = settings.demo_episode_steps or np.iinfo(np.int64).max
+    rows, episode = 0, 0
+    with tqdm(total=transitions, desc=desc, disable=not progress) as bar:
+        while rows < transitions:
+            frame, info = env.reset(seed=settings.demo_seed + episode)
+            t, total = 0, 0.0
+            while True:
+                action = expert.act(info["state"], deterministic=settings.deterministic_expert)
+                executed = expert.act(info["state"], deterministic=False) if settings.stochastic_driver else action
+                if settings.driver_noise:
+                    executed = np.clip(executed + noise.normal(0.0, settings.driver_noise, executed.shape), low, high
+                                       ).astype(np.float32)
+                next_frame, reward, terminated, truncated, next_info = env.step(executed)
+                rows, total = rows + 1, total + reward
+                end = ("terminated" if terminated else "truncated" if truncated
+                       else "cut_by_episode_steps" if t + 1 >= cap else "cut_by_budget" if rows >= transitions
+                       else None)
+                bar.update(1)
+                yield DrivenStep(frame, info, action, executed, reward, t, episode, end, total)
+                if end is not None:
+                    break
+                frame, info, t = next_frame, next_info, t + 1
+            episode += 1
+
+
+def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: Expert, path: Path,
+                                  progress: bool = True) -> Demonstrations:
+    """Run ``expert`` on ``task`` until ``settings.transitions(task)`` transitions are recorded.
+
+    The drive is :func:`drive_expert`'s (its seeds, budget cut and DART-style driver noise).
+    Each row holds the frame o_t the expert's state s_t was rendered to, the expert's a_t
+    (clipped to the action bounds), the action executed, and s_t, qpos, qvel and the reward r_t.
+    """
     from ..worlds.mujoco_image import MujocoImageEnv
 
     n = settings.transitions(task)
@@ -185,44 +245,23 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
         "qpos": ((env.mj_model.nq,), "<f4"),
         "qvel": ((env.mj_model.nv,), "<f4"),
         "reward": ((), "<f4"),
+        "executed_action": (env.action_space.shape, "<f4"),
     }
     meta = {"world": MUJOCO_WORLD, "task": task, "config": config, "config_hash": config_hash(config)}
     started = time.perf_counter()
     episode_returns, episode_lengths = [], []
     outcomes = {"terminated": 0, "truncated": 0, "cut_by_budget": 0, "cut_by_episode_steps": 0}
-    cap = settings.demo_episode_steps or np.iinfo(np.int64).max
-    state_specs["executed_action"] = (env.action_space.shape, "<f4")
-    if settings.stochastic_driver:
-        import torch  # sb3 samples the expert's actions from torch's global generator
-
-        torch.manual_seed(settings.demo_seed)
-    noise = np.random.default_rng(settings.demo_seed)
-    low, high = env.action_space.low, env.action_space.high
     with DemonstrationWriter(path, n, env.observation_space.shape, env.action_space.shape[0], state_specs, meta) as writer:
-        episode, bar = 0, tqdm(total=n, desc=f"collecting {task} demonstrations", disable=not progress)
-        while writer.rows < n:
-            frame, info = env.reset(seed=settings.demo_seed + episode)
-            t, total, done = 0, 0.0, False
-            while not done and writer.rows < n and t < cap:
-                action = expert.act(info["state"], deterministic=settings.deterministic_expert)
-                executed = expert.act(info["state"], deterministic=False) if settings.stochastic_driver else action
-                if settings.driver_noise:
-                    executed = np.clip(executed + noise.normal(0.0, settings.driver_noise, executed.shape), low, high
-                                       ).astype(np.float32)
-                next_frame, reward, terminated, truncated, next_info = env.step(executed)
-                writer.append(frame, action, t, episode, {**{k: info[k] for k in ("state", "qpos", "qvel")},
-                                                          "reward": reward, "executed_action": executed})
-                bar.update(1)
-                frame, info, t, total = next_frame, next_info, t + 1, total + reward
-                done = terminated or truncated
-            outcomes["terminated" if done and terminated else "truncated" if done
-                     else "cut_by_episode_steps" if t >= cap else "cut_by_budget"] += 1
-            episode_returns.append(round(total, 2))
-            episode_lengths.append(t)
-            episode += 1
-        bar.close()
+        for step in drive_expert(env, expert, n, settings, progress, desc=f"collecting {task} demonstrations"):
+            writer.append(step.frame, step.action, step.t, step.episode,
+                          {**{k: step.info[k] for k in ("state", "qpos", "qvel")},
+                           "reward": step.reward, "executed_action": step.executed})
+            if step.episode_end is not None:
+                outcomes[step.episode_end] += 1
+                episode_returns.append(round(step.episode_return, 2))
+                episode_lengths.append(step.t + 1)
         writer.meta["collection"] = {
-            "episodes": episode,
+            "episodes": len(episode_lengths),
             "episode_returns": episode_returns,
             "episode_lengths": episode_lengths,
             "outcomes": outcomes,

@@ -37,8 +37,8 @@ from typing import Any
 import numpy as np
 
 from ..paths import DATA_DIR, cache_dir
-from ..presets import ALL_TASKS
-from ..seeding import DEMO_SEED, EXPERT_EVAL_SEED
+from ..presets import ALL_TASKS, MujocoSettings
+from ..seeding import EXPERT_EVAL_SEED
 
 EXPERTS_DIR = DATA_DIR / "experts"
 EXPERT_FORMAT_VERSION = 1
@@ -265,40 +265,30 @@ class ExpertRollout:
     episode_lengths: list[int]
 
 
-def expert_rollout(expert: Expert, transitions: int, seed: int = DEMO_SEED, progress: bool = False) -> ExpertRollout:
+def expert_rollout(expert: Expert, transitions: int, settings: MujocoSettings | None = None,
+                   progress: bool = False) -> ExpertRollout:
     """The actions the demonstrations of ``transitions`` rows would hold, without rendering a frame.
 
-    Runs the deterministic expert on the state env from env seeds ``seed, seed + 1, ...`` until
-    ``transitions`` steps are taken, the last episode cut where the budget ends: the demonstrations'
-    own procedure (:func:`copycat_lite.data.collect.collect_mujoco_demonstrations`, default settings),
-    so the actions are the same, row for row (tested). Rendering is the slow part of a collection
-    (Humanoid: about 20 ms a frame here); the paper's Table 1 statistic needs the actions only, so
+    The expert drives the state env through the demonstrations' own loop
+    (:func:`copycat_lite.data.collect.drive_expert`, with ``settings``: the active preset's
+    when None), so the actions are a collection's, row for row (tested). Rendering is the
+    slow part of a collection (Humanoid: about 20 ms a frame here); the paper's Table 1
+    statistic needs the actions only, so
     :func:`copycat_lite.analysis.action_change.action_change_fractions` takes this in place of a set.
     """
-    import gymnasium as gym
-    from tqdm.auto import tqdm
-
     from ..data import with_previous_actions
+    from ..data.collect import drive_expert
+    from ..presets import mujoco_settings
+    from .mujoco_image import MujocoImageEnv
 
-    if transitions < 1:
-        raise ValueError(f"transitions must be at least 1, got {transitions}")
-    env = gym.make(expert.task)
+    env = MujocoImageEnv(expert.task, frames=False)
     actions, starts, returns, lengths = [], [], [], []
-    episode = 0
-    with tqdm(total=transitions, desc=f"{expert.task} expert", disable=not progress) as bar:
-        while len(actions) < transitions:
-            state, _ = env.reset(seed=seed + episode)
-            total, t, done = 0.0, 0, False
-            while not done and len(actions) < transitions:
-                action = expert.act(state, deterministic=True)
-                actions.append(action)
-                starts.append(t == 0)
-                state, reward, terminated, truncated, _ = env.step(action)
-                total, t, done = total + float(reward), t + 1, terminated or truncated
-                bar.update(1)
-            returns.append(round(total, 2))
-            lengths.append(t)
-            episode += 1
+    for step in drive_expert(env, expert, transitions, settings or mujoco_settings(), progress=progress):
+        actions.append(step.action)
+        starts.append(step.t == 0)
+        if step.episode_end is not None:
+            returns.append(round(step.episode_return, 2))
+            lengths.append(step.t + 1)
     env.close()
     actions_arr, starts_arr = np.asarray(actions, np.float32), np.asarray(starts, bool)
     return ExpertRollout(expert.task, actions_arr, with_previous_actions(actions_arr, starts_arr), starts_arr,

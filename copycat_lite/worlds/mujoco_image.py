@@ -151,7 +151,7 @@ class MujocoImageEnv(gym.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 125}
 
     def __init__(self, task: str = "Hopper-v5", image_size: int = 64, camera: CameraSpec | None = None,
-                 render_mode: str | None = None, **task_kwargs):
+                 render_mode: str | None = None, frames: bool = True, **task_kwargs):
         if task not in TASK_CAMERAS and camera is None:
             raise ValueError(f"no camera set up for {task!r}; known tasks: {', '.join(TASK_CAMERAS)} (or pass camera=)")
         if render_mode not in (None, "rgb_array"):
@@ -166,7 +166,8 @@ class MujocoImageEnv(gym.Env):
         self.state_space = self.state_env.observation_space
         self.observation_space = spaces.Box(0, 255, (self.image_size, self.image_size, 3), np.uint8)
         self.camera = camera or TASK_CAMERAS[task]
-        self.renderer = FastRenderer(inner.model, self.image_size, self.camera)
+        # frames=False: the observation is None and no OpenGL context is made (an expert's drive on state alone)
+        self.renderer = FastRenderer(inner.model, self.image_size, self.camera) if frames else None
         self._frame: np.ndarray | None = None
 
     # The MuJoCo data of the inner task (for analyses that need more than ``info``).
@@ -179,7 +180,7 @@ class MujocoImageEnv(gym.Env):
         return self.state_env.unwrapped.model
 
     def _observe(self, state: np.ndarray, info: dict) -> tuple[np.ndarray, dict]:
-        self._frame = self.renderer.render(self.mj_data)
+        self._frame = None if self.renderer is None else self.renderer.render(self.mj_data)
         data = self.mj_data
         info = {**info, "state": np.asarray(state, np.float32).copy(),
                 "qpos": data.qpos.astype(np.float32), "qvel": data.qvel.astype(np.float32)}
@@ -201,6 +202,7 @@ class MujocoImageEnv(gym.Env):
         return None
 
     def close(self):
-        self.renderer.close()
+        if self.renderer is not None:
+            self.renderer.close()
         self.state_env.close()
         super().close()
