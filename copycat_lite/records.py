@@ -107,6 +107,18 @@ def machine_description() -> dict[str, Any]:
     }
 
 
+def process_peak_rss_mb() -> float:
+    """The most resident memory this process has held so far (MB): an upper bound for the work it did.
+
+    Pages of a memory-mapped demonstration set that the process read count too (they are
+    resident while used), so a run over a large set shows what reading it costs.
+    """
+    import resource
+
+    peak_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss  # kilobytes on Linux
+    return round(peak_kb / 1024 * (1 / 1024 if sys.platform == "darwin" else 1), 1)  # macOS counts bytes
+
+
 def now_iso() -> str:
     return datetime.now(timezone.utc).isoformat(timespec="seconds")
 

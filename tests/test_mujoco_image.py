@@ -71,6 +71,18 @@ def test_frames_are_deterministic_under_a_seed(hopper):
     other.close()
 
 
+def test_an_env_without_frames_steps_the_same_states_and_renders_nothing():
+    with_frames, without = MujocoImageEnv("Hopper-v5", image_size=SIZE), MujocoImageEnv("Hopper-v5", frames=False)
+    (frame, info), (nothing, bare_info) = with_frames.reset(seed=4), without.reset(seed=4)
+    assert frame.shape == (SIZE, SIZE, 3) and nothing is None and without.renderer is None
+    for _ in range(5):
+        action = np.full(3, 0.3, np.float32)
+        (_, r1, *_, info), (obs, r2, *_, bare_info) = with_frames.step(action), without.step(action)
+        assert obs is None and r1 == r2 and np.array_equal(info["state"], bare_info["state"])
+    with_frames.close()
+    without.close()
+
+
 def test_observation_is_the_image_alone(hopper):
     obs, info = hopper.reset(seed=0)
     assert isinstance(obs, np.ndarray) and obs.dtype == np.uint8 and obs.shape == (SIZE, SIZE, 3)
@@ -151,6 +163,7 @@ def test_collected_fields(collected):
     assert np.array_equal(demos.state["executed_action"], demos.actions)  # a deterministic driver executes its labels
     assert demos.rewards.shape == (60,) and demos.state["state"].shape == (60, 11)
     assert demos.meta["task"] == "Hopper-v5" and sum(demos.meta["collection"]["episode_lengths"]) == 60
+    assert demos.meta["collection"]["process_peak_rss_mb"] > 50  # the collecting process's peak memory, MB
     # The frame in each row is the rendering of that row's state.
     env = MujocoImageEnv("Hopper-v5", image_size=SIZE)
     frame, info = env.reset(seed=0)

@@ -154,6 +154,7 @@ def test_every_method_trains_and_evaluates_on_every_task_in_parallel_workers(smo
             m = json.loads(record_path("smoke", task, method, 0, tmp_path).read_text())["metrics"]
             assert 1 <= max(m["episode_lengths"]) <= smoke.eval_max_steps
             assert m["iterations_run"] >= 1 and m["ms_per_iteration"] > 0
+            assert m["process_peak_rss_mb"] > 100  # the worker's peak memory, in MB (torch alone takes more)
 
 
 SWEEP_SCRIPT = """

@@ -24,6 +24,7 @@ from tqdm.auto import tqdm
 
 from ..paths import cache_dir
 from ..presets import MujocoSettings, ToySettings, mujoco_settings
+from ..records import process_peak_rss_mb
 from ..seeding import DEMO_SEED
 from .demonstrations import DemonstrationFileError, Demonstrations, with_previous_actions
 from .storage import FORMAT_VERSION, DemonstrationWriter, config_hash, load_demonstrations, save_demonstrations
@@ -266,6 +267,7 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
             "episode_lengths": episode_lengths,
             "outcomes": outcomes,
             "wall_s": round(time.perf_counter() - started, 1),
+            "process_peak_rss_mb": process_peak_rss_mb(),  # the collecting process's peak so far
         }
         writer.finish()
     env.close()

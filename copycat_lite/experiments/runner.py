@@ -47,7 +47,7 @@ from ..devices import describe
 from ..evaluate import Evaluation
 from ..methods import ABLATIONS, KNOWN_METHODS, METHODS, Method, method_class, train_dagger
 from ..paths import checkpoint_path, model_path
-from ..records import git_commit, machine_description, now_iso, record_path, write_record
+from ..records import git_commit, machine_description, now_iso, process_peak_rss_mb, record_path, write_record
 from ..seeding import DAGGER_ENV_SEED, seed_everything
 from ..train import TrainResult, train
 from .executors import Executor, LocalExecutor
@@ -55,7 +55,8 @@ from .model_analysis import analyse_run, keep_analysis_record
 from .reports import analysis_world
 from .worlds import ToyWorld, World
 
-TIMING_KEYS = ("train_s", "ms_per_iteration", "dagger_train_s", "eval_s", "curve_eval_s")  # differ between machines, not models
+# differ between machines and runs, not models
+TIMING_KEYS = ("train_s", "ms_per_iteration", "dagger_train_s", "eval_s", "curve_eval_s", "process_peak_rss_mb")
 
 
 class UnknownMethodError(ValueError):
@@ -324,6 +325,7 @@ def run_job(job: Job) -> Run:
     data = world.demonstrations(progress=False, verbose=False)
     run = run_one(world, job.method, job.seed, data, checkpoint=checkpoint, progress=False)
     run.started, run.wall_s, run.machine = started, time.perf_counter() - t0, machine_description()
+    run.metrics["process_peak_rss_mb"] = process_peak_rss_mb()  # the worker's peak so far: this run's, or above it
     run.demonstrations = {split: {"rows": len(d), "actions_sha256": d.actions_digest()}
                           for split, d in zip(("train", "val"), data)}
     if job.analyse:  # after the run's wall time is taken: the analysis record keeps its own
