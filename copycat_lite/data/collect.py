@@ -192,7 +192,8 @@ def drive_expert(env, expert: Expert, transitions: int, settings: MujocoSettings
         raise ValueError(f"transitions must be at least 1, got {transitions}")
     if settings.driver_noise < 0:
         raise ValueError(f"driver_noise is a standard deviation, >= 0; got {settings.driver_noise}")
-    return _drive(env, expert, transitions, settings, progress, desc or f"{env.task} expert")  # checked here, before a caller opens any file
+    # checked here, when called, not at the generator's first step: before a caller opens any file
+    return _drive(env, expert, transitions, settings, progress, desc or f"{env.task} expert")
 
 
 def _drive(env, expert: Expert, transitions: int, settings: MujocoSettings, progress: bool,
