@@ -43,6 +43,18 @@ def test_evaluation_renders_exactly_the_demonstration_frames(smoke):
     env.close()
 
 
+def test_reference_returns_are_the_returns_evaluate_gives_policies_that_see_nothing(smoke):
+    world = hopper()
+    references = world.reference_returns(episodes=3)
+    zero = world.evaluate(lambda history: np.zeros((len(history), 3), np.float32), episodes=3, progress=False)
+    assert references["zero"]["returns"] == pytest.approx([r.total_reward for r in zero.rollouts])
+    assert references["zero"]["lengths"] == [r.steps for r in zero.rollouts]
+    assert references["zero"]["mean"] == pytest.approx(world.headline_metrics(zero)["mean_return"])
+    uniform = references["uniform"]
+    assert uniform["returns"] != references["zero"]["returns"] and max(uniform["lengths"]) <= smoke.eval_max_steps
+    assert world.reference_returns(episodes=3)["uniform"] == uniform  # seeded: the same draws every time
+
+
 def test_the_first_history_in_evaluation_is_the_first_history_in_training(smoke):
     demos = mujoco_demonstrations(TASK, smoke, progress=False, verbose=False)
     seen = []

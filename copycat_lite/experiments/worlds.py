@@ -340,6 +340,10 @@ def _task_action_bounds(task: str) -> tuple[np.ndarray, np.ndarray]:
     return space.low.astype(np.float32), space.high.astype(np.float32)
 
 
+# Policies that see nothing, the floor a return is read against (MujocoWorld.reference_returns)
+REFERENCE_POLICIES = ("zero", "uniform")
+
+
 @dataclass(frozen=True)
 class MujocoWorld(World):
     settings_key: ClassVar[str] = "mujoco"
@@ -377,6 +381,40 @@ class MujocoWorld(World):
 
         limit = {} if self.settings.eval_max_steps is None else {"max_episode_steps": self.settings.eval_max_steps}
         return MujocoImageEnv(self.task, image_size=self.settings.image_size, **limit)
+
+    def reference_returns(self, episodes: int | None = None) -> dict[str, dict]:
+        """What a return means on this task: the returns of two policies that see nothing.
+
+        ``zero`` always acts 0 (on Ant and Humanoid standing still earns the healthy reward of
+        every step it stays up), ``uniform`` draws every action uniformly within the bounds, from a
+        generator seeded by the episode's seed. The episodes are :meth:`evaluate`'s own (the same
+        env, evaluation seeds and episode cap; tested), on the state alone, since neither policy
+        reads a frame. A trained policy below ``zero`` has learned less than standing still.
+        """
+        from ..worlds.mujoco_image import MujocoImageEnv
+
+        episodes = self.settings.eval_episodes if episodes is None else episodes
+        limit = {} if self.settings.eval_max_steps is None else {"max_episode_steps": self.settings.eval_max_steps}
+        env = MujocoImageEnv(self.task, frames=False, **limit)
+        low, high = env.action_space.low, env.action_space.high
+        references = {}
+        for name in REFERENCE_POLICIES:
+            returns, lengths = [], []
+            for seed in (EVAL_SEED + i for i in range(episodes)):
+                env.reset(seed=seed)
+                rng = np.random.default_rng(seed)
+                total, steps, done = 0.0, 0, False
+                while not done:
+                    action = np.zeros_like(low) if name == "zero" else rng.uniform(low, high).astype(np.float32)
+                    _, reward, terminated, truncated, _ = env.step(action)
+                    total, steps, done = total + reward, steps + 1, terminated or truncated
+                returns.append(total)
+                lengths.append(steps)
+            # the std over episodes, as a run's record has it (std_return)
+            references[name] = {"mean": float(np.mean(returns)), "std": float(np.std(returns)), "returns": returns,
+                                "lengths": lengths}
+        env.close()
+        return references
 
     def expert_action(self, env, info: dict) -> np.ndarray:
         return _expert(self.task).act(info["state"], deterministic=True)
@@ -503,7 +541,7 @@ def method_order(name: str) -> tuple[int, str]:
     return (names.index(name) if name in names else len(names), name)
 
 
-__all__ = ["World", "ToyWorld", "MujocoWorld", "make_world", "parse_overrides", "variant_world", "world_class",
+__all__ = ["World", "ToyWorld", "MujocoWorld", "REFERENCE_POLICIES", "make_world", "parse_overrides", "variant_world", "world_class",
            "UnknownWorldError", "WORLD_NAMES", "TOY", "rates_by_traffic", "stalled_share", "red_light_compliance",
            "collisions_after_braking",
            "CONDITIONS", "HELDOUT_CONDITIONS", "method_order",
