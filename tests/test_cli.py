@@ -13,7 +13,6 @@ BAD = [
     (["sweep", "--worlds", "toy", "--set", "iterations=abc"], "iterations must be a whole number"),
     (["sweep", "--worlds", "toy", "--set", "seeds=3"], "KEY one of"),
     (["sweep", "--worlds", "toy", "--preset", "smoke", "--set", "iterations=60"], "already the smoke preset's value"),
-    (["sweep", "--worlds", "Ant-v5", "--preset", "smoke"], "python -m copycat_lite experts train Ant-v5"),
     (["analyse", "--world", "Hopper-v5", "--preset", "smoke"], "python -m copycat_lite sweep --preset smoke"),
     (["variants", "--world", "moon"], "unknown world 'moon'"),
     (["table", "--worlds", "moon"], "unknown world 'moon'"),
@@ -31,6 +30,17 @@ def test_bad_input_is_one_line_and_exit_status_2(argv, message, tmp_cache, capsy
     assert message in err and "Traceback" not in err
     assert len([line for line in err.splitlines() if "error:" in line]) == 1
 
+
+
+def test_a_missing_expert_is_one_line_that_names_the_command_to_train_it(tmp_cache, tmp_path, monkeypatch, capsys):
+    # an empty experts folder, so the test holds whichever experts are committed
+    monkeypatch.setattr("copycat_lite.worlds.experts.EXPERTS_DIR", tmp_path / "no-experts")
+    with pytest.raises(SystemExit) as stopped:
+        main(["sweep", "--worlds", "Ant-v5", "--preset", "smoke"])
+    assert stopped.value.code == 2
+    err = capsys.readouterr().err
+    assert "python -m copycat_lite experts train Ant-v5" in err and "Traceback" not in err
+    assert len([line for line in err.splitlines() if "error:" in line]) == 1
 
 def test_the_toy_table_reads_the_committed_records(capsys):
     assert main(["table", "--preset", "lite", "--worlds", "toy"]) == 0

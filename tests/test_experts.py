@@ -164,7 +164,7 @@ def test_an_expert_rollout_holds_the_demonstrations_actions_row_for_row(tmp_cach
     from copycat_lite.analysis.action_change import action_change_fractions
     from copycat_lite.data.collect import mujoco_demonstrations
     from copycat_lite.presets import get_preset
-    from copycat_lite.worlds.experts import expert_rollout
+    from copycat_lite.data.collect import expert_rollout
 
     smoke = get_preset("smoke").mujoco
     # the plain drive, and one with DART-style driver noise and a cap on episode length (both share one loop)

@@ -33,7 +33,7 @@ def repeat_baseline(demos: Demonstrations) -> dict[str, float]:
     constant mean action (the action's variance per joint, averaged), and ``ratio`` their
     quotient: below 1, a policy that can read a_{t-1} from a history of frames beats
     the mean for free (the copycat shortcut); near 0, it is almost the whole answer.
-    Takes a demonstration set or an expert rollout (:func:`copycat_lite.worlds.experts.expert_rollout`).
+    Takes a demonstration set or an expert rollout (:func:`copycat_lite.data.collect.expert_rollout`).
     """
     inside = ~np.asarray(demos.episode_starts, bool)
     a, a_prev = np.asarray(demos.actions)[inside], np.asarray(demos.prev_actions)[inside]

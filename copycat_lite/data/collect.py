@@ -175,7 +175,7 @@ def drive_expert(env, expert: Expert, transitions: int, settings: MujocoSettings
     Episodes use env seeds ``demo_seed, demo_seed + 1, ...``; the last one is cut where the
     budget ends (as the paper counts samples, not episodes), or each after
     ``demo_episode_steps``. ``env`` is a :class:`~copycat_lite.worlds.mujoco_image.MujocoImageEnv`,
-    with frames (a collection) or without (:func:`copycat_lite.worlds.experts.expert_rollout`):
+    with frames (a collection) or without (:func:`expert_rollout`):
     both read this one loop, so a rollout's actions are a collection's, row for row.
 
     With ``settings.stochastic_driver`` the expert *drives* with actions sampled from
@@ -194,6 +194,45 @@ def drive_expert(env, expert: Expert, transitions: int, settings: MujocoSettings
         raise ValueError(f"driver_noise is a standard deviation, >= 0; got {settings.driver_noise}")
     # checked here, when called, not at the generator's first step: before a caller opens any file
     return _drive(env, expert, transitions, settings, progress, desc or f"{env.task} expert")
+
+
+@dataclass
+class ExpertRollout:
+    """The expert's actions over a budget of steps on the state env, row for row as a demonstration set has them."""
+
+    task: str
+    actions: np.ndarray  # (N, action_dim) float32, the expert's a_t, clipped to the action bounds
+    prev_actions: np.ndarray  # a_{t-1}, zero where an episode starts (as in the demonstrations)
+    episode_starts: np.ndarray  # (N,) bool
+    episode_returns: list[float]  # per episode (the last one cut where the budget ends)
+    episode_lengths: list[int]
+
+
+def expert_rollout(expert: Expert, transitions: int, settings: MujocoSettings | None = None,
+                   progress: bool = False) -> ExpertRollout:
+    """The actions the demonstrations of ``transitions`` rows would hold, without rendering a frame.
+
+    The expert drives the state env through the demonstrations' own loop
+    (:func:`drive_expert`, with ``settings``: the active preset's
+    when None), so the actions are a collection's, row for row (tested). Rendering is the
+    slow part of a collection (Humanoid: about 20 ms a frame here); the paper's Table 1
+    statistic needs the actions only, so
+    :func:`copycat_lite.analysis.action_change.action_change_fractions` takes this in place of a set.
+    """
+    from ..worlds.mujoco_image import MujocoImageEnv
+
+    env = MujocoImageEnv(expert.task, frames=False)
+    actions, starts, returns, lengths = [], [], [], []
+    for step in drive_expert(env, expert, transitions, settings or mujoco_settings(), progress=progress):
+        actions.append(step.action)
+        starts.append(step.t == 0)
+        if step.episode_end is not None:
+            returns.append(round(step.episode_return, 2))
+            lengths.append(step.t + 1)
+    env.close()
+    actions_arr, starts_arr = np.asarray(actions, np.float32), np.asarray(starts, bool)
+    return ExpertRollout(expert.task, actions_arr, with_previous_actions(actions_arr, starts_arr), starts_arr,
+                         returns, lengths)
 
 
 def _drive(env, expert: Expert, transitions: int, settings: MujocoSettings, progress: bool,

@@ -37,7 +37,7 @@ from typing import Any
 import numpy as np
 
 from ..paths import DATA_DIR, cache_dir
-from ..presets import ALL_TASKS, MujocoSettings
+from ..presets import ALL_TASKS
 from ..seeding import EXPERT_EVAL_SEED
 
 EXPERTS_DIR = DATA_DIR / "experts"
@@ -251,48 +251,6 @@ def evaluate_expert(expert: Expert, episodes: int, seed: int = EXPERT_EVAL_SEED,
     if pitch_index is not None:
         result["upright_share"] = upright
     return result
-
-
-@dataclass
-class ExpertRollout:
-    """The expert's actions over a budget of steps on the state env, row for row as a demonstration set has them."""
-
-    task: str
-    actions: np.ndarray  # (N, action_dim) float32, the expert's a_t, clipped to the action bounds
-    prev_actions: np.ndarray  # a_{t-1}, zero where an episode starts (as in the demonstrations)
-    episode_starts: np.ndarray  # (N,) bool
-    episode_returns: list[float]  # per episode (the last one cut where the budget ends)
-    episode_lengths: list[int]
-
-
-def expert_rollout(expert: Expert, transitions: int, settings: MujocoSettings | None = None,
-                   progress: bool = False) -> ExpertRollout:
-    """The actions the demonstrations of ``transitions`` rows would hold, without rendering a frame.
-
-    The expert drives the state env through the demonstrations' own loop
-    (:func:`copycat_lite.data.collect.drive_expert`, with ``settings``: the active preset's
-    when None), so the actions are a collection's, row for row (tested). Rendering is the
-    slow part of a collection (Humanoid: about 20 ms a frame here); the paper's Table 1
-    statistic needs the actions only, so
-    :func:`copycat_lite.analysis.action_change.action_change_fractions` takes this in place of a set.
-    """
-    from ..data import with_previous_actions
-    from ..data.collect import drive_expert
-    from ..presets import mujoco_settings
-    from .mujoco_image import MujocoImageEnv
-
-    env = MujocoImageEnv(expert.task, frames=False)
-    actions, starts, returns, lengths = [], [], [], []
-    for step in drive_expert(env, expert, transitions, settings or mujoco_settings(), progress=progress):
-        actions.append(step.action)
-        starts.append(step.t == 0)
-        if step.episode_end is not None:
-            returns.append(round(step.episode_return, 2))
-            lengths.append(step.t + 1)
-    env.close()
-    actions_arr, starts_arr = np.asarray(actions, np.float32), np.asarray(starts, bool)
-    return ExpertRollout(expert.task, actions_arr, with_previous_actions(actions_arr, starts_arr), starts_arr,
-                         returns, lengths)
 
 
 # -- training -----------------------------------------------------------------
