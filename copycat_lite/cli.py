@@ -123,7 +123,11 @@ def build_parser() -> argparse.ArgumentParser:
     train.add_argument("--final-episodes", type=_positive, default=30)
     train.add_argument("--out", type=Path, default=None, help="folder for the expert files (default data/experts)")
     train.add_argument("--resume", action="store_true", help="continue the run stopped before (its state after its "
-                                                             "last evaluation, in the cache) up to its budget or --steps")
+                                                             "last evaluation, in the cache or --work-dir) up to its "
+                                                             "budget or --steps")
+    train.add_argument("--work-dir", type=Path, default=None,
+                       help="keep each run's resumable state in DIR/<task>-seed<seed>/ instead of the cache: a run "
+                            "longer than one machine's life (Humanoid) is committed from there and resumed later")
     finalize = esub.add_parser("finalize", help="evaluate and publish the best checkpoint of a training run that was "
                                                 "stopped before it could (its work folder is in the cache)")
     finalize.add_argument("task", choices=ALL_TASKS)
@@ -137,6 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
     finalize.add_argument("--final-episodes", type=_positive, default=30)
     finalize.add_argument("--out", type=Path, default=None)
     finalize.add_argument("--command", default=None, help="the command that trained it (for the provenance)")
+    finalize.add_argument("--work-dir", type=Path, default=None, help="the folder given to train --work-dir")
     show = esub.add_parser("show", help="print the committed experts' measured returns")
     show.add_argument("tasks", nargs="*", default=list(ALL_TASKS))
     return parser
@@ -284,8 +289,16 @@ def _analyse(args, parser) -> int:
     return 0
 
 
+def _expert_work_dir(args, task: str) -> Path | None:
+    """``--work-dir DIR`` as the folder of one task's run, ``DIR/<task>-seed<seed>``; None for the cache's."""
+    if args.work_dir is None:
+        return None
+    from .worlds.experts import default_seed
+
+    return args.work_dir / f"{task}-seed{default_seed(task) if args.seed is None else args.seed}"
+
+
 def _experts(args, parser) -> int:
-    from .paths import cache_dir
     from .worlds import experts
 
     argv_text = " ".join(sys.argv[1:])
@@ -294,7 +307,8 @@ def _experts(args, parser) -> int:
             command = f"python -m copycat_lite {argv_text}".strip()
             info = experts.train_expert(task, args.steps, seed=args.seed, eval_every=args.eval_every,
                                         patience_evals=args.patience, final_eval_episodes=args.final_episodes,
-                                        out_dir=args.out, command=command, resume=args.resume)
+                                        out_dir=args.out, command=command, resume=args.resume,
+                                        work_dir=_expert_work_dir(args, task))
             ev = info["evaluation"]
             print(f"{task}: return {ev['mean_return']:.0f} ± {ev['std_return']:.0f} over {ev['episodes']} episodes "
                   f"(best at {info['selection']['best_step']} of {info['selection']['steps_trained']} steps, "
@@ -303,7 +317,7 @@ def _experts(args, parser) -> int:
         from datetime import datetime
 
         args.seed = experts.default_seed(args.task) if args.seed is None else args.seed
-        work_dir = cache_dir() / "experts" / f"{args.task}-seed{args.seed}"
+        work_dir = _expert_work_dir(args, args.task) or experts.default_work_dir(args.task, args.seed)
         started_file = work_dir / "started.json"
         started = args.started or (json.loads(started_file.read_text())["started"] if started_file.exists() else None)
         if started is None:

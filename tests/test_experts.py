@@ -205,3 +205,22 @@ def test_a_stopped_expert_run_resumes_where_its_last_evaluation_left_it(tmp_path
     load_expert("Reacher-v5", out)
     with pytest.raises(ExpertFileError, match="nothing to resume"):
         train_expert("Reacher-v5", total_timesteps=8192, resume=True, **{**kw, "work_dir": tmp_path / "none"})
+
+
+def test_a_named_work_folder_is_never_wiped_by_a_fresh_start(tmp_path):
+    work = tmp_path / "unfinished" / "Reacher-v5-seed0"
+    work.mkdir(parents=True)
+    (work / "progress.json").write_text("{}")  # a run kept on purpose (e.g. committed between sessions)
+    with pytest.raises(ExpertFileError, match="is not empty: continue the run it holds with --resume"):
+        train_expert("Reacher-v5", total_timesteps=1024, work_dir=work, out_dir=tmp_path / "out", verbose=0)
+    assert (work / "progress.json").read_text() == "{}"
+
+
+def test_the_cli_keeps_a_run_in_the_work_dir_it_is_given(tmp_path, capsys):
+    from copycat_lite.cli import main
+
+    with pytest.raises(SystemExit) as stopped:
+        main(["experts", "train", "Reacher-v5", "--resume", "--work-dir", str(tmp_path / "keep")])
+    assert stopped.value.code == 2
+    err = capsys.readouterr().err
+    assert "nothing to resume" in err and str(tmp_path / "keep" / "Reacher-v5-seed0" / "last_model.zip") in err

@@ -255,6 +255,11 @@ def evaluate_expert(expert: Expert, episodes: int, seed: int = EXPERT_EVAL_SEED,
 
 # -- training -----------------------------------------------------------------
 
+def default_work_dir(task: str, seed: int) -> Path:
+    """Where a training run keeps its state between evaluations: the cache, unless told otherwise."""
+    return cache_dir() / "experts" / f"{task}-seed{seed}"
+
+
 def train_expert(
     task: str,
     total_timesteps: int | None = None,
@@ -304,7 +309,8 @@ def train_expert(
     hyper = dict(ZOO_MUJOCO_TRPO)
     n_envs = hyper.pop("n_envs")
     out_dir = EXPERTS_DIR if out_dir is None else Path(out_dir)
-    work_dir = (cache_dir() / "experts" / f"{task}-seed{seed}") if work_dir is None else Path(work_dir)
+    explicit_work_dir = work_dir is not None
+    work_dir = default_work_dir(task, seed) if work_dir is None else Path(work_dir)
     last = {"model": work_dir / "last_model.zip", "vecnormalize": work_dir / "last_vecnormalize.pkl",
             "progress": work_dir / "progress.json"}
     t0 = time.perf_counter()
@@ -321,6 +327,10 @@ def train_expert(
                              f"give a larger budget (--steps) to train on")
         progress["total_timesteps"] = total_timesteps
     else:
+        if explicit_work_dir and work_dir.exists() and any(work_dir.iterdir()):
+            # the cache's folder is the cache's to clear; a folder the caller named may hold a run kept on purpose
+            raise ExpertFileError(f"{work_dir} is not empty: continue the run it holds with --resume, "
+                                  f"or remove the folder to start {task} anew")
         if work_dir.exists():
             shutil.rmtree(work_dir)
         work_dir.mkdir(parents=True)
