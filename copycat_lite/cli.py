@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from .data import DemonstrationFileError
-from .presets import ALL_TASKS, UnknownPresetError, get_preset
+from .presets import ALL_TASKS, EXTRA_TASKS, UnknownPresetError, get_preset
 from .records import record_set, record_set_preset
 
 WORLD_HELP = f"toy or a MuJoCo-Image task ({', '.join(ALL_TASKS)})"
@@ -222,8 +222,12 @@ def _table(args, parser) -> int:
     if tasks:
         rows = reports.reward_table(name, tasks=tasks)
         found = found or any(r["seeds"] for r in rows)
-        print("MuJoCo-Image average return, mean ± std over seeds (ours: data/results; paper: Table 3, 5 seeds). "
-              "DAgger is an oracle.")
+        sources = []
+        if any(t not in EXTRA_TASKS for t in tasks):
+            sources.append("Table 3, 5 seeds; DAgger is an oracle")
+        if any(t in EXTRA_TASKS for t in tasks):
+            sources.append("the appendix's Table 10, seeds not given")
+        print(f"MuJoCo-Image average return, mean ± std over seeds (ours: data/results; paper: {'; '.join(sources)})")
         print(reports.format_reward_table(rows))
     if not found:
         print(f"no {name} records under data/results/{name}/: run the sweep first "

@@ -366,3 +366,18 @@ def test_toy_conditions_table_shows_nocrash_grid_from_the_records(tmp_path):
     bcoh = reports.toy_conditions_rows("smoke", root=tmp_path, methods=["BCOH"])
     assert [(c["mean"], c["n"]) for c in bcoh[:2]] == [(0.5, 1), (None, 0)]
     assert reports.toy_conditions_table("smoke", root=tmp_path / "empty") == "_no records_"
+
+
+def test_reward_tables_show_returns_below_100_with_one_decimal():
+    from copycat_lite.experiments import reports
+
+    def row(task, method, mean, std, paper=None):
+        return {"task": task, "method": method, "mean": mean, "std": std, "seeds": 2 if mean is not None else 0,
+                "paper_mean": paper, "paper_std": None if paper is None else 5.0}
+
+    text = reports.format_reward_table([row("Reacher-v5", "OURS", -9.04, 0.31, -62.0),
+                                        row("Hopper-v5", "OURS", 81.6, 18.4, 894.0),
+                                        row("Reacher-v5", "BCSO", None, None), row("Hopper-v5", "BCSO", None, None)])
+    assert "| OURS | -9.0 ± 0.3 (n=2) | -62.0 ± 5.0 | 82 ± 18 (n=2) | 894 ± 5 |" in text  # Hopper's paper sets its scale
+    assert "| BCSO | n/a | n/a | n/a | n/a |" in text
+    assert reports.return_digits([None, -8.7, 99.9]) == 1 and reports.return_digits([-100.0]) == 0

@@ -170,16 +170,31 @@ def reward_table(preset: str | None = None, tasks=None, root: Path | None = None
     return rows
 
 
+def return_digits(values) -> int:
+    """Decimals a task's returns are shown with: none where they run in the hundreds, one below 100
+    (Reacher's returns are a few units apart: -9.0 ± 0.3 would read as -9 ± 0)."""
+    scale = max((abs(v) for v in values if v is not None), default=0.0)
+    return 0 if scale >= 100 else 1
+
+
+def task_digits(rows: list[dict]) -> dict[str, int]:
+    """Per task of :func:`reward_table` rows, the decimals its returns (ours and the paper's) are shown with."""
+    tasks = dict.fromkeys(r["task"] for r in rows)
+    return {t: return_digits([v for r in rows if r["task"] == t for v in (r["mean"], r["paper_mean"])]) for t in tasks}
+
+
 def format_reward_table(rows: list[dict]) -> str:
     """Markdown: one row per method, one column per task, ``ours | paper`` in each cell."""
     tasks = list(dict.fromkeys(r["task"] for r in rows))
     methods = list(dict.fromkeys(r["method"] for r in rows))
     cell = {(r["task"], r["method"]): r for r in rows}
 
-    def show(mean, std, n=None):
+    digits = task_digits(rows)
+
+    def show(mean, std, n=None, k=0):
         if mean is None:
             return "n/a"
-        return f"{mean:.0f} ± {std:.0f}" + (f" (n={n})" if n is not None else "")
+        return f"{mean:.{k}f} ± {std:.{k}f}" + (f" (n={n})" if n is not None else "")
 
     head = "| method | " + " | ".join(f"{t} (ours) | {t} (paper)" for t in tasks) + " |"
     rule = "|---|" + "---|---|" * len(tasks)
@@ -188,7 +203,8 @@ def format_reward_table(rows: list[dict]) -> str:
         parts = []
         for task in tasks:
             r = cell[(task, method)]
-            parts += [show(r["mean"], r["std"], r["seeds"] or None), show(r["paper_mean"], r["paper_std"])]
+            parts += [show(r["mean"], r["std"], r["seeds"] or None, digits[task]),
+                      show(r["paper_mean"], r["paper_std"], k=digits[task])]
         label = f"{method} (oracle)" if method == "DAgger" else method
         lines.append(f"| {label} | " + " | ".join(parts) + " |")
     return "\n".join(lines)
