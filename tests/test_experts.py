@@ -224,3 +224,20 @@ def test_the_cli_keeps_a_run_in_the_work_dir_it_is_given(tmp_path, capsys):
     assert stopped.value.code == 2
     err = capsys.readouterr().err
     assert "nothing to resume" in err and str(tmp_path / "keep" / "Reacher-v5-seed0" / "last_model.zip") in err
+
+
+def test_a_committed_unfinished_run_is_what_the_missing_expert_message_resumes(tmp_path, monkeypatch):
+    from copycat_lite.worlds import experts
+
+    monkeypatch.setattr(experts, "UNFINISHED_DIR", tmp_path / "unfinished")
+    assert experts.train_command("Humanoid-v5") == "python -m copycat_lite experts train Humanoid-v5"
+    work = tmp_path / "unfinished" / "Humanoid-v5-seed0"
+    work.mkdir(parents=True)
+    (work / "progress.json").write_text(json.dumps({"num_timesteps": 1_200_000, "total_timesteps": 5_000_000}))
+    command = experts.train_command("Humanoid-v5")
+    assert command.startswith(f"python -m copycat_lite experts train Humanoid-v5 --work-dir {tmp_path / 'unfinished'} "
+                              "--resume")
+    assert "1,200,000 of 5,000,000 steps" in command
+    (work / "progress.json").write_text("{not json")
+    with pytest.raises(ExpertFileError, match="is not a training run's progress.*remove that folder"):
+        experts.train_command("Humanoid-v5")

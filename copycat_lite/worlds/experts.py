@@ -41,6 +41,9 @@ from ..presets import ALL_TASKS
 from ..seeding import EXPERT_EVAL_SEED
 
 EXPERTS_DIR = DATA_DIR / "experts"
+# a training run longer than one machine's life (Humanoid) keeps its resumable state here, committed between
+# sessions (`experts train TASK --work-dir data/experts/unfinished`), until it is published beside the others
+UNFINISHED_DIR = EXPERTS_DIR / "unfinished"
 EXPERT_FORMAT_VERSION = 1
 MIN_EVAL_EPISODES = 20
 
@@ -88,7 +91,37 @@ class ExpertFileError(FileNotFoundError):
 
 
 def train_command(task: str) -> str:
-    return f"python -m copycat_lite experts train {task}"
+    """The command that makes ``task``'s expert: resuming the run kept in :data:`UNFINISHED_DIR`, if one is."""
+    run = unfinished_run(task)
+    if run is None:
+        return f"python -m copycat_lite experts train {task}"
+    return (f"python -m copycat_lite experts train {task} --work-dir {_shown(UNFINISHED_DIR)} --resume "
+            f"(it has trained {run['num_timesteps']:,} of {run['total_timesteps']:,} steps)")
+
+
+def _shown(path: Path) -> str:
+    """A path under the repository as a command typed at its root would name it."""
+    try:
+        return str(path.relative_to(DATA_DIR.parent))
+    except ValueError:
+        return str(path)
+
+
+def unfinished_run(task: str, seed: int | None = None) -> dict | None:
+    """The committed state of ``task``'s training run that spans sessions (``--work-dir data/experts/unfinished``),
+    as its ``progress.json`` has it, with ``work_dir``; None if there is none."""
+    work_dir = UNFINISHED_DIR / f"{task}-seed{default_seed(task) if seed is None else seed}"
+    path = work_dir / "progress.json"
+    if not path.exists():
+        return None
+    try:
+        progress = json.loads(path.read_text())
+        if not {"num_timesteps", "total_timesteps"} <= progress.keys():
+            raise ValueError("no step counts")
+    except (OSError, ValueError, AttributeError) as error:
+        raise ExpertFileError(f"{path} is not a training run's progress ({error}): restore it with "
+                              f"`git checkout -- {_shown(work_dir)}`, or remove that folder to start {task} anew")
+    return {**progress, "work_dir": work_dir}
 
 
 def expert_paths(task: str, root: Path | None = None) -> dict[str, Path]:
