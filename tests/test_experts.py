@@ -241,3 +241,20 @@ def test_a_committed_unfinished_run_is_what_the_missing_expert_message_resumes(t
     (work / "progress.json").write_text("{not json")
     with pytest.raises(ExpertFileError, match="is not a training run's progress.*remove that folder"):
         experts.train_command("Humanoid-v5")
+
+
+def test_every_committed_unfinished_run_can_be_resumed():
+    from copycat_lite.worlds import experts
+
+    runs = sorted(experts.UNFINISHED_DIR.glob("*-seed*")) if experts.UNFINISHED_DIR.exists() else []
+    for work in runs:
+        task = work.name.rsplit("-seed", 1)[0]
+        assert task in experts.DEFAULT_STEPS, f"{work.name}: not a task's run folder"
+        run = experts.unfinished_run(task, int(work.name.rsplit("-seed", 1)[1]))
+        assert 0 < run["num_timesteps"] < run["total_timesteps"]
+        for name in ("last_model.zip", "last_vecnormalize.pkl", "evaluations.npz", "best_model.zip",
+                     "best_vecnormalize.pkl", "started.json"):
+            assert (work / name).stat().st_size > 0, f"{work.name}: {name} is missing or empty"
+        # the curve is saved just before the progress file, so a stop between the two leaves one evaluation more
+        assert len(np.load(work / "evaluations.npz")["timesteps"]) in (run["evaluations"], run["evaluations"] + 1)
+        assert "--resume" in experts.train_command(task)
