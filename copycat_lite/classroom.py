@@ -50,7 +50,7 @@ from pathlib import Path
 import nbformat
 from nbformat import NotebookNode
 
-from .paths import REPO_ROOT
+from .paths import REPO_ROOT, repo_relative
 
 BEGIN_MARKER = "### BEGIN SOLUTION"
 END_MARKER = "### END SOLUTION"
@@ -396,12 +396,6 @@ def execute_student_copy(path: Path | str, timeout: int = 300, kernel_name: str 
     return None
 
 
-def _shown(path: Path) -> str:
-    try:
-        return str(path.resolve().relative_to(REPO_ROOT))
-    except ValueError:
-        return str(path)
-
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(
@@ -417,7 +411,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         source, out = _resolve_dirs(args.source_dir, args.out_dir)
         if args.command == "list":
             if not any(source.glob(NOTEBOOK_GLOB)):
-                print(f"no numbered notebooks ({NOTEBOOK_GLOB}) in {_shown(source)}")
+                print(f"no numbered notebooks ({NOTEBOOK_GLOB}) in {repo_relative(source)}")
             for path in sorted(source.glob(NOTEBOOK_GLOB)):
                 nb = nbformat.read(path, as_version=4)
                 try:
@@ -435,7 +429,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.command == "check":
             if not changes:
                 count = len(list(source.glob(NOTEBOOK_GLOB)))
-                print(f"student copies up to date ({count} notebook{'s' * (count != 1)} in {_shown(source)})")
+                print(f"student copies up to date ({count} notebook{'s' * (count != 1)} in {repo_relative(source)})")
                 return 0
             fix = FIX_COMMAND
             if args.source_dir is not None:
@@ -444,15 +438,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 fix += f" --out-dir {args.out_dir}"
             print(f"{len(changes)} student cop{'ies are' if len(changes) != 1 else 'y is'} out of step with the notebooks:")
             for change in changes:
-                print(f"  {_shown(change.path)}: {change.reason}")
+                print(f"  {repo_relative(change.path)}: {change.reason}")
             print(f"Fix with: {fix}")
             return 1
 
         _apply(changes)
         for change in changes:
             verb = "removed" if change.student is None else "wrote"
-            print(f"{verb} {_shown(change.path)} ({change.reason})")
-        print(f"{len(changes)} change{'s' * (len(changes) != 1)}; copies in {_shown(out)}")
+            print(f"{verb} {repo_relative(change.path)} ({change.reason})")
+        print(f"{len(changes)} change{'s' * (len(changes) != 1)}; copies in {repo_relative(out)}")
         return 0
     except (ValueError, FileNotFoundError) as error:
         print(f"error: {error}", file=sys.stderr)

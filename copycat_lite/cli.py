@@ -293,15 +293,6 @@ def _analyse(args, parser) -> int:
     return 0
 
 
-def _expert_work_dir(args, task: str) -> Path | None:
-    """``--work-dir DIR`` as the folder of one task's run, ``DIR/<task>-seed<seed>``; None for the cache's."""
-    if args.work_dir is None:
-        return None
-    from .worlds.experts import default_seed
-
-    return args.work_dir / f"{task}-seed{default_seed(task) if args.seed is None else args.seed}"
-
-
 def _experts(args, parser) -> int:
     from .worlds import experts
 
@@ -312,7 +303,8 @@ def _experts(args, parser) -> int:
             info = experts.train_expert(task, args.steps, seed=args.seed, eval_every=args.eval_every,
                                         patience_evals=args.patience, final_eval_episodes=args.final_episodes,
                                         out_dir=args.out, command=command, resume=args.resume,
-                                        work_dir=_expert_work_dir(args, task))
+                                        work_dir=None if args.work_dir is None else
+                                        experts.run_dir(task, args.seed, args.work_dir))
             ev = info["evaluation"]
             print(f"{task}: return {ev['mean_return']:.0f} ± {ev['std_return']:.0f} over {ev['episodes']} episodes "
                   f"(best at {info['selection']['best_step']} of {info['selection']['steps_trained']} steps, "
@@ -321,7 +313,7 @@ def _experts(args, parser) -> int:
         from datetime import datetime
 
         args.seed = experts.default_seed(args.task) if args.seed is None else args.seed
-        work_dir = _expert_work_dir(args, args.task) or experts.default_work_dir(args.task, args.seed)
+        work_dir = experts.run_dir(args.task, args.seed, args.work_dir)
         started_file = work_dir / "started.json"
         started = args.started or (json.loads(started_file.read_text())["started"] if started_file.exists() else None)
         if started is None:

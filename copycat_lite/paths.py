@@ -15,6 +15,12 @@ DATA_DIR = REPO_ROOT / "data"
 RESULTS_DIR = DATA_DIR / "results"
 
 
+def repo_relative(path: Path) -> str:
+    """``path`` as a command typed at the repository's root names it (absolute if it lies outside)."""
+    resolved = Path(path).resolve()
+    return str(resolved.relative_to(REPO_ROOT)) if resolved.is_relative_to(REPO_ROOT) else str(path)
+
+
 def cache_dir() -> Path:
     """The git-ignored cache of expensive artefacts (``$COPYCAT_CACHE`` or ``<repo>/.cache``)."""
     path = Path(os.environ.get("COPYCAT_CACHE", REPO_ROOT / ".cache"))

@@ -16,7 +16,7 @@ from ..analysis.probe import PROBE_HIDDEN, PROBE_MAX_ITER, probe_model
 from ..data import HistoryBatches
 from ..devices import describe
 from ..methods import Method
-from ..paths import REPO_ROOT, model_path
+from ..paths import model_path, repo_relative
 from ..records import now_iso, read_record, record_path, write_record
 from .reports import analysis_world
 from .worlds import World
@@ -64,7 +64,7 @@ def training_provenance(record: dict | None, world: World, method: str, seed: in
     if record is None:
         return {"training_record": None}
     path = record_path(world.preset, world.record_world, method, seed, root)
-    return {"training_record": str(path.relative_to(REPO_ROOT)) if path.is_relative_to(REPO_ROOT) else str(path),
+    return {"training_record": repo_relative(path),
             "training_command": record["provenance"]["command"],
             "training_git_commit": record["provenance"]["git_commit"]}
 

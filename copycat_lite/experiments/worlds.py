@@ -141,14 +141,17 @@ class World:
     record_info: ClassVar[tuple[str, ...]] = ()  # info entries an evaluation traces per step
     outcomes: ClassVar[tuple[str, ...]] = ()  # how the world's episodes can end
 
+    def eval_seeds(self, episodes: int | None = None) -> list[int]:
+        """The env seeds of the evaluation's episodes (``episodes``, else the preset's count)."""
+        return [EVAL_SEED + i for i in range(self.settings.eval_episodes if episodes is None else episodes)]
+
     def evaluate(self, policy, episodes: int | None = None, keep_frames: bool = False, progress: bool = True,
                  desc: str = "evaluating", make_env=None) -> Evaluation:
         """``episodes`` closed-loop episodes of ``policy`` (a method's ``act``; ``None``: the expert drives).
 
         ``make_env``: another env factory than :meth:`make_env` (a toy world's held-out condition).
         """
-        episodes = self.settings.eval_episodes if episodes is None else episodes
-        return rollout_policy(policy, make_env or self.make_env, seeds=[EVAL_SEED + i for i in range(episodes)],
+        return rollout_policy(policy, make_env or self.make_env, seeds=self.eval_seeds(episodes),
                               history_frames=self.settings.history_frames, keep_frames=keep_frames,
                               progress=progress, desc=desc, takeover_step=self.takeover_step,
                               record_info=self.record_info, outcomes=self.outcomes)
@@ -372,15 +375,16 @@ class MujocoWorld(World):
         _expert(self.task)  # a missing expert is one clear error before anything starts
         super().prepare_data(progress)
 
-    def make_env(self):
-        """The environment evaluation runs in: the demonstrations' renderer, camera and frame size.
+    def make_env(self, frames: bool = True):
+        """The environment evaluation runs in: the demonstrations' renderer, camera and frame size
+        (``frames=False``: the same env on the state alone, no renderer).
 
         ``settings.eval_max_steps`` shortens episodes (``smoke`` only, to keep CI fast).
         """
         from ..worlds.mujoco_image import MujocoImageEnv
 
         limit = {} if self.settings.eval_max_steps is None else {"max_episode_steps": self.settings.eval_max_steps}
-        return MujocoImageEnv(self.task, image_size=self.settings.image_size, **limit)
+        return MujocoImageEnv(self.task, image_size=self.settings.image_size, frames=frames, **limit)
 
     def reference_returns(self, episodes: int | None = None) -> dict[str, dict]:
         """What a return means on this task: the returns of two policies that see nothing.
@@ -391,21 +395,18 @@ class MujocoWorld(World):
         env, evaluation seeds and episode cap; tested), on the state alone, since neither policy
         reads a frame. A trained policy below ``zero`` has learned less than standing still.
         """
-        from ..worlds.mujoco_image import MujocoImageEnv
-
-        episodes = self.settings.eval_episodes if episodes is None else episodes
-        limit = {} if self.settings.eval_max_steps is None else {"max_episode_steps": self.settings.eval_max_steps}
-        env = MujocoImageEnv(self.task, frames=False, **limit)
+        env = self.make_env(frames=False)
         low, high = env.action_space.low, env.action_space.high
+        zero = np.zeros_like(low)
         references = {}
         for name in REFERENCE_POLICIES:
             returns, lengths = [], []
-            for seed in (EVAL_SEED + i for i in range(episodes)):
+            for seed in self.eval_seeds(episodes):
                 env.reset(seed=seed)
                 rng = np.random.default_rng(seed)
                 total, steps, done = 0.0, 0, False
                 while not done:
-                    action = np.zeros_like(low) if name == "zero" else rng.uniform(low, high).astype(np.float32)
+                    action = zero if name == "zero" else rng.uniform(low, high).astype(np.float32)
                     _, reward, terminated, truncated, _ = env.step(action)
                     total, steps, done = total + reward, steps + 1, terminated or truncated
                 returns.append(total)

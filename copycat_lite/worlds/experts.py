@@ -36,7 +36,7 @@ from typing import Any
 
 import numpy as np
 
-from ..paths import DATA_DIR, cache_dir
+from ..paths import DATA_DIR, cache_dir, repo_relative
 from ..presets import ALL_TASKS
 from ..seeding import EXPERT_EVAL_SEED
 
@@ -95,22 +95,14 @@ def train_command(task: str) -> str:
     run = unfinished_run(task)
     if run is None:
         return f"python -m copycat_lite experts train {task}"
-    return (f"python -m copycat_lite experts train {task} --work-dir {_shown(UNFINISHED_DIR)} --resume "
+    return (f"python -m copycat_lite experts train {task} --work-dir {repo_relative(UNFINISHED_DIR)} --resume "
             f"(it has trained {run['num_timesteps']:,} of {run['total_timesteps']:,} steps)")
-
-
-def _shown(path: Path) -> str:
-    """A path under the repository as a command typed at its root would name it."""
-    try:
-        return str(path.relative_to(DATA_DIR.parent))
-    except ValueError:
-        return str(path)
 
 
 def unfinished_run(task: str, seed: int | None = None) -> dict | None:
     """The committed state of ``task``'s training run that spans sessions (``--work-dir data/experts/unfinished``),
     as its ``progress.json`` has it, with ``work_dir``; None if there is none."""
-    work_dir = UNFINISHED_DIR / f"{task}-seed{default_seed(task) if seed is None else seed}"
+    work_dir = run_dir(task, seed, UNFINISHED_DIR)
     path = work_dir / "progress.json"
     if not path.exists():
         return None
@@ -120,7 +112,7 @@ def unfinished_run(task: str, seed: int | None = None) -> dict | None:
             raise ValueError("no step counts")
     except (OSError, ValueError, AttributeError) as error:
         raise ExpertFileError(f"{path} is not a training run's progress ({error}): restore it with "
-                              f"`git checkout -- {_shown(work_dir)}`, or remove that folder to start {task} anew")
+                              f"`git checkout -- {repo_relative(work_dir)}`, or remove that folder to start {task} anew")
     return {**progress, "work_dir": work_dir}
 
 
@@ -288,9 +280,11 @@ def evaluate_expert(expert: Expert, episodes: int, seed: int = EXPERT_EVAL_SEED,
 
 # -- training -----------------------------------------------------------------
 
-def default_work_dir(task: str, seed: int) -> Path:
-    """Where a training run keeps its state between evaluations: the cache, unless told otherwise."""
-    return cache_dir() / "experts" / f"{task}-seed{seed}"
+def run_dir(task: str, seed: int | None = None, root: Path | None = None) -> Path:
+    """The folder a training run keeps its state in between evaluations, ``<root>/<task>-seed<seed>``:
+    under the cache unless ``root`` is given (``--work-dir``); ``seed`` defaults to the task's."""
+    root = cache_dir() / "experts" if root is None else Path(root)
+    return root / f"{task}-seed{default_seed(task) if seed is None else seed}"
 
 
 def train_expert(
@@ -343,7 +337,7 @@ def train_expert(
     n_envs = hyper.pop("n_envs")
     out_dir = EXPERTS_DIR if out_dir is None else Path(out_dir)
     explicit_work_dir = work_dir is not None
-    work_dir = default_work_dir(task, seed) if work_dir is None else Path(work_dir)
+    work_dir = run_dir(task, seed) if work_dir is None else Path(work_dir)
     last = {"model": work_dir / "last_model.zip", "vecnormalize": work_dir / "last_vecnormalize.pkl",
             "progress": work_dir / "progress.json"}
     t0 = time.perf_counter()
