@@ -267,6 +267,26 @@ def test_claim_verdicts_need_two_standard_errors_and_say_when_seeds_are_missing(
     assert design[("OURS", "BCSO")]["verdict"] == "n/a"  # one seed is not enough
 
 
+def test_two_seeds_give_a_difference_to_read_but_no_verdict(tmp_path):
+    # OURS - BCSO = 200 with se = 7.1: 28 standard errors, and still no verdict on two seeds
+    for seed, (bcso, ours) in enumerate([(100, 300), (110, 310)]):
+        _fake_record(tmp_path, "BCSO", seed, bcso)
+        _fake_record(tmp_path, "OURS", seed, ours)
+    rows = reports.claim_verdicts("smoke", tasks=[TASK], root=tmp_path)
+    row = next(r for r in rows if (r["a"], r["b"]) == ("OURS", "BCSO"))
+    assert row["verdict"] == "n/a" and row["diff"] == pytest.approx(200) and row["se"] == pytest.approx(np.sqrt(50 / 2 * 2))
+    text = reports.format_verdicts(rows).splitlines()
+    line = next(t for t in text if "OURS > BCSO" in t)
+    assert "200 ± 7" in line and "a verdict needs 3 of each" in line
+    assert any("(no records)" in t for t in text if "Keyframe" in t)
+    assert reports.verdict_summary(rows) == f"0 of 0 checked claims hold, 0 are reversed, 0 unclear ({len(rows)} without enough seeds)"
+    _fake_record(tmp_path, "BCSO", 2, 105)
+    _fake_record(tmp_path, "OURS", 2, 305)
+    rows = reports.claim_verdicts("smoke", tasks=[TASK], root=tmp_path)
+    assert next(r for r in rows if (r["a"], r["b"]) == ("OURS", "BCSO"))["verdict"] == "yes"
+    assert reports.verdict_summary(rows).startswith("1 of 1 checked claims hold")
+
+
 def test_table10_tasks_read_the_appendix_table_with_its_four_methods_and_claims(tmp_path):
     # Reacher's returns are negative: the paper's ordering there is still OURS (-62) > Keyframe (-71) > BCOH (-81)
     for seed, (bcso, bcoh, keyframe, ours) in enumerate([(-90, -80, -70, -60), (-92, -82, -72, -61), (-88, -81, -69, -59)]):

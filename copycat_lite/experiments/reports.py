@@ -231,6 +231,12 @@ TABLE10_CLAIMS = (
 )
 
 
+# The fewest seeds per method a verdict is given on. With two seeds a method's std has one degree of
+# freedom: its standard error is itself a guess (a Welch t-test's 5% critical value there is 4.3 to
+# 12.7, not 2), so two standard errors would say "yes" on noise. Three seeds is the paper's own count.
+MIN_VERDICT_SEEDS = 3
+
+
 def claim_verdicts(preset: str | None = None, tasks=None, claims=None, standard_errors: float = 2.0,
                    seeds=None, root: Path | None = None) -> list[dict]:
     """Each of the paper's ordering claims, per task, checked on the records.
@@ -240,7 +246,8 @@ def claim_verdicts(preset: str | None = None, tasks=None, claims=None, standard_
     has the paper's sign on that task (its Table 3's a - b; "a > b" where the paper has no
     number, e.g. OURS > BCSO is the sign of its table too) and exceeds ``standard_errors``
     standard errors, ``"no"`` where it has the opposite sign by as much, ``"unclear"`` in between,
-    ``"n/a"`` with fewer than 2 seeds of either. (On Hopper the paper has Keyframe above OURS,
+    ``"n/a"`` with fewer than :data:`MIN_VERDICT_SEEDS` seeds of either (``diff`` and ``se`` are
+    still given from 2 seeds on, to read, not to judge). (On Hopper the paper has Keyframe above OURS,
     951 vs 894: there the claim checked is the paper's ordering, Keyframe > OURS.)
     ``seeds``: only records of these seeds (the design or the confirmation seeds). ``claims``:
     default :data:`TABLE3_CLAIMS` on Table 3's tasks, :data:`TABLE10_CLAIMS` on Table 10's.
@@ -270,9 +277,38 @@ def _two_sample_verdict(va: np.ndarray, vb: np.ndarray, paper_diff: float | None
         return {"diff": None, "se": None, "verdict": "n/a"}
     diff = float(va.mean() - vb.mean())
     se = float(np.sqrt(va.var(ddof=1) / len(va) + vb.var(ddof=1) / len(vb)))
+    if min(len(va), len(vb)) < MIN_VERDICT_SEEDS:
+        return {"diff": diff, "se": se, "verdict": "n/a"}
     agree = (-1.0 if paper_diff is not None and paper_diff < 0 else 1.0) * diff
     verdict = "yes" if agree > standard_errors * se else "no" if agree < -standard_errors * se else "unclear"
     return {"diff": diff, "se": se, "verdict": verdict}
+
+
+def format_verdicts(rows: list[dict], digits: dict[str, int] | None = None) -> str:
+    """:func:`claim_verdicts` as aligned text: claim, task, our a - b ± SE, the paper's a - b, verdict.
+
+    ``digits``: decimals per task (:func:`task_digits`), 0 where not given. A row without a
+    verdict says why: no records of one method, or fewer than :data:`MIN_VERDICT_SEEDS` seeds.
+    """
+    lines = [f"{'claim':58s} {'task':15s} {'ours: a - b':>16s} {'paper: a - b':>13s}  verdict"]
+    for r in rows:
+        k = (digits or {}).get(r["task"], 0)
+        ours = "(no records)" if not min(r["n_a"], r["n_b"]) else "" if r["diff"] is None \
+            else f"{r['diff']:7.{k}f} ± {r['se']:<6.{k}f}"
+        paper_diff = "" if r["paper_diff"] is None else f"{r['paper_diff']:.{k}f}"
+        verdict = r["verdict"]
+        if verdict == "n/a" and min(r["n_a"], r["n_b"]):
+            verdict = f"n/a (seeds {r['n_a']} and {r['n_b']}; a verdict needs {MIN_VERDICT_SEEDS} of each)"
+        lines.append(f"{r['claim']:58s} {r['task']:15s} {ours:>16s} {paper_diff:>13s}  {verdict}")
+    return "\n".join(lines)
+
+
+def verdict_summary(rows: list[dict]) -> str:
+    """One line: how many of the checked claims hold, are reversed or unclear, and how many lack seeds."""
+    judged = [r for r in rows if r["verdict"] != "n/a"]
+    counts = {v: sum(r["verdict"] == v for r in judged) for v in ("yes", "no", "unclear")}
+    return (f"{counts['yes']} of {len(judged)} checked claims hold, {counts['no']} are reversed, "
+            f"{counts['unclear']} unclear ({len(rows) - len(judged)} without enough seeds)")
 
 
 # -- the ablations (lesson 7) ---------------------------------------------------------
@@ -330,7 +366,8 @@ def ablation_rows(preset: str | None, world: str, metric: str = "success_rate", 
 
 
 def ablation_verdicts(rows: list[dict], claims=ABLATION_CLAIMS, standard_errors: float = 2.0) -> list[dict]:
-    """Each of the paper's ablation claims checked on :func:`ablation_rows` (2 standard errors, as Table 3's)."""
+    """Each of the paper's ablation claims checked on :func:`ablation_rows` (2 standard errors and
+    :data:`MIN_VERDICT_SEEDS` seeds, as Table 3's)."""
     by_method = {r["method"]: r for r in rows}
     out = []
     for a, b, claim in claims:
