@@ -47,6 +47,28 @@ def test_sweep_writes_one_record_per_run_keeps_weights_and_resumes(results):
     assert kept.cached and kept.current and kept.metrics == runs[0].metrics
 
 
+def test_a_record_written_meanwhile_by_another_sweep_is_kept_and_the_sweep_goes_on(results, capsys):
+    from copycat_lite.experiments.runner import run_job
+    from copycat_lite.records import record_path, write_record
+
+    class OtherSweepMeanwhile:  # writes BCSO's record while BCSO trains here
+        def map(self, fn, jobs):
+            for job in jobs:
+                if job.method == "BCSO":
+                    write_record(world="toy", method="BCSO", preset="smoke", seed=0, root=results, command="other",
+                                 started="now", wall_s=1.0, config={}, metrics={"mean_return": -1.0})
+                yield run_job(job)
+
+    runs = sweep([WORLD], ("BCSO", "BCOH"), executor=OtherSweepMeanwhile(), results_root=results, progress=False,
+                 command="test")
+    assert [r.method for r in runs] == ["BCSO", "BCOH"]
+    by_method = {r["method"]: r for r in load_records("smoke", "toy", root=results)}
+    assert by_method["BCSO"]["provenance"]["command"] == "other" and by_method["BCSO"]["metrics"]["mean_return"] == -1.0
+    assert by_method["BCOH"]["provenance"]["command"] == "test"  # the runs after it are still recorded
+    assert runs[0].record is None and runs[1].record == record_path("smoke", "toy", "BCOH", 0, results)
+    assert "a record appeared while this run trained" in capsys.readouterr().err
+
+
 def test_parallel_workers_give_the_same_runs(results, tmp_path):
     one = run(results, workers=1)
     two = sweep([WORLD], ("BCSO", "BCOH"), executor=LocalExecutor(2), results_root=tmp_path / "parallel",

@@ -8,7 +8,8 @@ environment (:class:`~copycat_lite.experiments.worlds.World` says how). A sweep:
   each world's demonstrations once;
 * skips every run whose record exists (``overwrite=True`` replaces them), so an
   interrupted sweep resumes; each record is written by its run as soon as it ends,
-  under ``data/results/<preset>/<world>/<method>/seed<k>.json``;
+  under ``data/results/<preset>/<world>/<method>/seed<k>.json`` (a record that another
+  sweep wrote meanwhile is kept, with a warning, and the sweep goes on);
 * keeps each run's training state in ``.cache/checkpoints/`` while it trains (a run
   stopped part-way, by Ctrl-C or SIGTERM, continues from there) and its trained
   weights in ``.cache/models/`` for the analyses;
@@ -407,7 +408,14 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
     with tqdm(total=len(jobs), desc=f"sweep {names} ({worlds[0].preset})", disable=not progress) as bar:
         for run in executor.map(run_job, jobs):
             job = jobs[position[(run.world, run.seed, run.method)]]
-            if job.write:  # as soon as the run is back, so an interrupted sweep loses only runs in flight
+            taken = job.write and not job.overwrite and record_path(
+                job.world.preset, job.world.record_world, job.method, job.seed, job.results_root).exists()
+            if taken:  # another sweep recorded this run while it trained here: its record stands, the grid goes on
+                tqdm.write(f"{job.method} seed {job.seed} on {job.world.record_world}: a record appeared while this run "
+                           f"trained (another sweep on the same run?); it is kept and this run's (mean return "
+                           f"{run.metrics.get('mean_return', float('nan')):.1f}) is not written. Rerun with --overwrite "
+                           f"to replace it.", file=sys.stderr)
+            elif job.write:  # as soon as the run is back, so an interrupted sweep loses only runs in flight
                 run.record = keep_record(job, run)
                 if run.analysis is not None:
                     run.analysis_record = keep_analysis_record(
