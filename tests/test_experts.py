@@ -19,6 +19,7 @@ from copycat_lite.worlds.experts import (
     expert_paths,
     load_expert,
     read_expert_info,
+    run_dir,
     train_expert,
 )
 from copycat_lite.presets import MAIN_TASKS
@@ -214,6 +215,20 @@ def test_a_named_work_folder_is_never_wiped_by_a_fresh_start(tmp_path):
     with pytest.raises(ExpertFileError, match="is not empty: continue the run it holds with --resume"):
         train_expert("Reacher-v5", total_timesteps=1024, work_dir=work, out_dir=tmp_path / "out", verbose=0)
     assert (work / "progress.json").read_text() == "{}"
+
+
+def test_a_fresh_start_in_the_cache_moves_the_earlier_run_aside(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("COPYCAT_CACHE", str(tmp_path / "cache"))
+    work = run_dir("Reacher-v5")
+    work.mkdir(parents=True)
+    (work / "progress.json").write_text('{"num_timesteps": 123}')  # a run stopped part-way, not resumed
+    train_expert("Reacher-v5", total_timesteps=1024, eval_every=10**9, final_eval_episodes=MIN_EVAL_EPISODES,
+                 out_dir=tmp_path / "out", verbose=0)
+    previous = work.with_name(work.name + "-previous")
+    assert (previous / "progress.json").read_text() == '{"num_timesteps": 123}'
+    assert json.loads((work / "started.json").read_text())["total_timesteps"] == 1024  # the new run's own state
+    assert not (work / "progress.json").exists()
+    assert f"moved to {previous}" in capsys.readouterr().out
 
 
 def test_the_cli_keeps_a_run_in_the_work_dir_it_is_given(tmp_path, capsys):

@@ -358,9 +358,15 @@ def train_expert(
             # the cache's folder is the cache's to clear; a folder the caller named may hold a run kept on purpose
             raise ExpertFileError(f"{work_dir} is not empty: continue the run it holds with --resume, "
                                   f"or remove the folder to start {task} anew")
-        if work_dir.exists():
-            shutil.rmtree(work_dir)
-        work_dir.mkdir(parents=True)
+        if work_dir.exists() and any(work_dir.iterdir()):
+            # the cache's folder: the earlier run's state moves aside (it could still be resumed by hand), never deleted
+            # unseen; only the one before it is dropped
+            previous = work_dir.with_name(work_dir.name + "-previous")
+            shutil.rmtree(previous, ignore_errors=True)
+            work_dir.rename(previous)
+            print(f"starting {task} anew: the earlier run's state in {work_dir} is moved to {previous} "
+                  f"(--resume would have continued it)")
+        work_dir.mkdir(parents=True, exist_ok=True)
         progress = {"started": now_iso(), "git_commit": git_commit(), "seed": seed, "total_timesteps": total_timesteps,
                     "num_timesteps": 0,
                     "train_wall_s": 0.0, "evaluations": 0, "no_improvement_evals": 0, "resumed": 0}
