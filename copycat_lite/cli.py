@@ -229,6 +229,10 @@ def _table(args, parser) -> int:
             sources.append("the appendix's Table 10, seeds not given")
         print(f"MuJoCo-Image average return, mean ± std over seeds (ours: data/results; paper: {'; '.join(sources)})")
         print(reports.format_reward_table(rows))
+        mixed = reports.format_demonstration_sets(reports.demonstration_sets(name, tasks=tasks))
+        if mixed:  # the same settings collect other demonstrations on another CPU: say where a column mixes them
+            print("\nColumns whose seeds trained on different demonstration sets (same settings, other CPUs; "
+                  "the digest of the training actions):\n" + mixed)
     if not found:
         print(f"no {name} records under data/results/{name}/: run the sweep first "
               f"(python -m copycat_lite sweep --preset {record_set_preset(name)} --worlds {' '.join(worlds)})")

@@ -307,6 +307,37 @@ def test_table10_tasks_read_the_appendix_table_with_its_four_methods_and_claims(
     assert reports.paper_rewards("Humanoid-v5")[1] == {"mean": [258, 294, 372], "std": [3, 53, 20]}
 
 
+def test_a_column_whose_seeds_trained_on_other_demonstrations_is_named(tmp_path):
+    from copycat_lite.records import write_record
+
+    def record(method, seed, digest, cpu):
+        config = {} if digest is None else {"demonstrations": {"train": {"rows": 10, "actions_sha256": digest * 64}}}
+        write_record(world=TASK, method=method, preset="smoke", seed=seed, root=tmp_path, command="test", started="now",
+                     wall_s=0.0, config=config, metrics={"mean_return": 1.0},
+                     machine=None if cpu is None else {"cpu_model": cpu})
+
+    record("BCSO", 0, "a", "Xeon")
+    record("OURS", 0, "a", "Xeon")
+    assert reports.format_demonstration_sets(reports.demonstration_sets("smoke", tasks=[TASK], root=tmp_path)) == ""
+    record("OURS", 1, "b", "EPYC")
+    record("BCOH", 2, None, "Xeon")  # a record from before digests were kept
+    rows = reports.demonstration_sets("smoke", tasks=[TASK], root=tmp_path)
+    assert [(r["digest"], r["cpus"], r["runs"]) for r in rows] == [
+        ("a" * 12, ["Xeon"], {"BCSO": [0], "OURS": [0]}), ("b" * 12, ["EPYC"], {"OURS": [1]}),
+        (None, ["Xeon"], {"BCOH": [2]})]
+    text = reports.format_demonstration_sets(rows)
+    assert text.startswith(f"{TASK}: 3 demonstration sets.") and "digest not recorded (Xeon): BCOH 2" in text
+
+
+def test_a_reward_table_of_both_papers_tables_marks_the_methods_a_table_lacks(tmp_path):
+    for seed in range(2):
+        _fake_record(tmp_path, "HD", seed, 100.0)
+        _fake_record(tmp_path, "OURS", seed, -10.0, task="Reacher-v5")
+    text = reports.format_reward_table(reports.reward_table("smoke", tasks=[TASK, "Reacher-v5"], root=tmp_path))
+    hd = next(line for line in text.splitlines() if line.startswith("| HD |"))
+    assert hd.split(" | ")[1].startswith("100 ± 0") and hd.rstrip(" |").endswith("– | –")  # not in Table 10
+
+
 def test_convergence_rows_and_learning_curves_come_from_the_records(tmp_path):
     _fake_record(tmp_path, "BCSO", 0, 100, best=6000, run=8000, curve=[(1000, 50), (3000, 80), (8000, 100)])
     _fake_record(tmp_path, "BCSO", 1, 120, best=7000, run=7500, curve=[(1000, 70), (3000, 90), (8000, 120)])

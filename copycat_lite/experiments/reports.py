@@ -184,7 +184,8 @@ def task_digits(rows: list[dict]) -> dict[str, int]:
 
 
 def format_reward_table(rows: list[dict]) -> str:
-    """Markdown: one row per method, one column per task, ``ours | paper`` in each cell."""
+    """Markdown: one row per method, one column per task, ``ours | paper`` in each cell; "–" where the
+    method is not in that task's table (HD, FCA and DAgger on Table 10's tasks)."""
     tasks = list(dict.fromkeys(r["task"] for r in rows))
     methods = list(dict.fromkeys(r["method"] for r in rows))
     cell = {(r["task"], r["method"]): r for r in rows}
@@ -202,11 +203,54 @@ def format_reward_table(rows: list[dict]) -> str:
     for method in methods:
         parts = []
         for task in tasks:
-            r = cell[(task, method)]
+            r = cell.get((task, method))
+            if r is None:
+                parts += ["–", "–"]
+                continue
             parts += [show(r["mean"], r["std"], r["seeds"] or None, digits[task]),
                       show(r["paper_mean"], r["paper_std"], k=digits[task])]
         label = f"{method} (oracle)" if method == "DAgger" else method
         lines.append(f"| {label} | " + " | ".join(parts) + " |")
+    return "\n".join(lines)
+
+
+def demonstration_sets(preset: str | None = None, tasks=None, root: Path | None = None) -> list[dict]:
+    """Per task, the demonstration sets its records trained on, told apart by their actions' digest.
+
+    The same collection settings give other demonstrations on another CPU where the expert's
+    trajectory is chaotic (float rounding differs; on Ant it changes where the expert falls),
+    and every record keeps the digest of its training set's actions (records made before that
+    have ``digest`` None). One row per (task, set): ``digest`` (12 hex digits), ``cpus`` (the
+    CPU models of its records) and ``runs`` (method -> seeds).
+    """
+    name, tasks = _record_tasks(preset, tasks)
+    rows = []
+    for task in tasks:
+        sets: dict = {}
+        for record in load_records(name, task, root=root):
+            digest = record["config"].get("demonstrations", {}).get("train", {}).get("actions_sha256")
+            row = sets.setdefault(digest and digest[:12], {"task": task, "digest": digest and digest[:12],
+                                                           "cpus": [], "runs": {}})
+            cpu = record["provenance"].get("machine", {}).get("cpu_model", "CPU not recorded")
+            if cpu not in row["cpus"]:
+                row["cpus"].append(cpu)
+            row["runs"].setdefault(record["method"], []).append(record["seed"])
+        rows += sorted(sets.values(), key=lambda r: (r["digest"] is None, r["digest"] or ""))
+    return rows
+
+
+def format_demonstration_sets(rows: list[dict]) -> str:
+    """One line per task whose records trained on more than one demonstration set (empty if none does)."""
+    lines = []
+    for task in dict.fromkeys(r["task"] for r in rows):
+        sets = [r for r in rows if r["task"] == task]
+        if len(sets) < 2:
+            continue
+        parts = []
+        for r in sets:
+            runs = ", ".join(f"{m} {'/'.join(map(str, sorted(seeds)))}" for m, seeds in r["runs"].items())
+            parts.append(f"{r['digest'] or 'digest not recorded'} ({'; '.join(r['cpus'])}): {runs}")
+        lines.append(f"{task}: {len(sets)} demonstration sets. " + " | ".join(parts))
     return "\n".join(lines)
 
 
