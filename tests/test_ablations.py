@@ -248,6 +248,32 @@ def test_ablation_rows_read_the_same_seeds_of_every_variant_beside_the_paper(tmp
     assert default["OURS"]["seeds"] == [0, 1]
 
 
+def test_the_ablation_task_is_where_ours_beats_bcoh_most_clearly_with_every_seed(tmp_path):
+    from copycat_lite.experiments import reports
+
+    from copycat_lite.presets import get_preset
+
+    assert reports.ablation_task("lite", tasks=["Hopper-v5"], root=tmp_path) is None  # no records, no task
+    # Hopper: a clear gain; Walker2d: a larger one, but a seed short of the grid; Ant: a gain inside the noise
+    for seed in range(len(get_preset("lite").mujoco.seeds)):
+        _lite_return(tmp_path, "Hopper-v5", "OURS", seed, 300 + 10 * seed)
+        _lite_return(tmp_path, "Hopper-v5", "BCOH", seed, 200 + 10 * seed)
+        _lite_return(tmp_path, "Ant-v5", "OURS", seed, [900, 100, 800, 200, 700][seed])
+        _lite_return(tmp_path, "Ant-v5", "BCOH", seed, [500, 400, 300, 600, 450][seed])
+        if seed:
+            _lite_return(tmp_path, "Walker2d-v5", "OURS", seed, 900 + seed)
+            _lite_return(tmp_path, "Walker2d-v5", "BCOH", seed, 100 + seed)
+    chosen = reports.ablation_task("lite", tasks=["Hopper-v5", "Walker2d-v5", "Ant-v5"], root=tmp_path)
+    assert chosen["task"] == "Hopper-v5" and chosen["z"] == pytest.approx(100 / np.sqrt(2 * 250 / 5))
+
+
+def _lite_return(root, task, method, seed, value):
+    from copycat_lite.records import write_record
+
+    write_record(world=task, method=method, preset="lite", seed=seed, root=root, command="test", started="now",
+                 wall_s=1.0, config={}, metrics={"mean_return": float(value)})
+
+
 def test_ablation_cost_estimates_from_the_method_each_variant_matches_in_size(tmp_path):
     from copycat_lite.experiments import reports
 

@@ -17,7 +17,7 @@ import numpy as np
 from ..methods import ABLATIONS, METHODS
 from ..paper import paper_table
 from ..paths import RESULTS_DIR
-from ..presets import EXTRA_TASKS, get_preset, preset_name
+from ..presets import EXTRA_TASKS, MAIN_TASKS, get_preset, preset_name
 from ..records import load_records, markdown_table, record_set, record_set_preset, summarise, summary_table
 from ..worlds.toy import DENSITIES
 from .worlds import CONDITIONS, TOY, method_order, world_class
@@ -424,6 +424,24 @@ def ablation_verdicts(rows: list[dict], claims=ABLATION_CLAIMS, standard_errors:
         out.append({"claim": claim, "a": a, "b": b, "n_a": len(va), "n_b": len(vb), "paper_diff": paper_diff,
                     **_two_sample_verdict(va, vb, paper_diff, standard_errors)})
     return out
+
+
+def ablation_task(preset: str | None = None, tasks=None, root: Path | None = None) -> dict | None:
+    """The MuJoCo-Image task the ablations run on: the one where the recorded grid shows OURS's gain most clearly.
+
+    The rule, written down on 2026-12-17 when Ant had 3 of its 5 seeds and before the last two
+    came in: among the tasks (default: Table 3's and Table 10's) where "OURS > BCOH" holds
+    (:func:`claim_verdicts`, two standard errors) with the preset's full count of seeds of
+    both, the task with the largest difference in standard errors. ``None`` where no task
+    qualifies: then there is no gain to take apart. Returns that claim's row, with ``z`` (diff / se).
+    """
+    name = record_set(preset)
+    full = len(get_preset(record_set_preset(name)).mujoco.seeds)
+    tasks = (*MAIN_TASKS, *EXTRA_TASKS) if tasks is None else tuple(tasks)
+    rows = [r for r in claim_verdicts(name, tasks=tasks, root=root) if (r["a"], r["b"]) == ("OURS", "BCOH")]
+    held = [{**r, "z": r["diff"] / r["se"]} for r in rows
+            if r["verdict"] == "yes" and min(r["n_a"], r["n_b"]) >= full and r["se"] > 0]
+    return max(held, key=lambda r: r["z"], default=None)
 
 
 def ablation_cost(preset: str | None, task: str, seeds=None, root: Path | None = None) -> list[dict]:
