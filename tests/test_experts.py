@@ -25,7 +25,7 @@ from copycat_lite.worlds.experts import (
 from copycat_lite.presets import MAIN_TASKS
 
 # the experts in data/experts/: Table 3's three, then the appendix's as they are trained (issue 18)
-COMMITTED_EXPERTS = (*MAIN_TASKS, "Ant-v5", "Reacher-v5")
+COMMITTED_EXPERTS = (*MAIN_TASKS, "Ant-v5", "Reacher-v5", "Humanoid-v5")
 
 
 @pytest.fixture(scope="module")

@@ -435,13 +435,13 @@ def test_a_model_trained_on_another_experts_demonstrations_is_another_model(monk
     assert runner.model_key(world, "BCSO", 0) != key
 
 
-@pytest.mark.parametrize("task", ["Ant-v5", "Reacher-v5"])  # the appendix's tasks whose experts are committed
+@pytest.mark.parametrize("task", ["Ant-v5", "Reacher-v5", "Humanoid-v5"])  # the appendix's tasks
 def test_an_appendix_task_trains_and_records_like_table3s(smoke, tmp_path, task):
     runs = sweep([make_world(task, "smoke")], ("BCSO", "OURS"), seeds=[0], workers=1, results_root=tmp_path,
                  progress=False, analyses=False)
     assert len(runs) == 2
     rows = {r["method"]: r for r in reports.reward_table("smoke", tasks=[task], root=tmp_path)}
-    table10_ours = {"Ant-v5": 860, "Reacher-v5": -62}[task]  # Table 10's number, as the paper prints it
+    table10_ours = {"Ant-v5": 860, "Reacher-v5": -62, "Humanoid-v5": 372}[task]  # Table 10's number, as the paper prints it
     assert rows["OURS"]["seeds"] == 1 and rows["OURS"]["paper_mean"] == table10_ours
     record = json.loads(record_path("smoke", task, "OURS", 0, tmp_path).read_text())
     assert record["metrics"]["eval_episodes"] == smoke.eval_episodes
