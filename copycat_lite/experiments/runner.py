@@ -408,15 +408,17 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
     with tqdm(total=len(jobs), desc=f"sweep {names} ({worlds[0].preset})", disable=not progress) as bar:
         for run in executor.map(run_job, jobs):
             job = jobs[position[(run.world, run.seed, run.method)]]
-            taken = job.write and not job.overwrite and record_path(
-                job.world.preset, job.world.record_world, job.method, job.seed, job.results_root).exists()
-            if taken:  # another sweep recorded this run while it trained here: its record stands, the grid goes on
-                tqdm.write(f"{job.method} seed {job.seed} on {job.world.record_world}: a record appeared while this run "
-                           f"trained (another sweep on the same run?); it is kept and this run's (mean return "
-                           f"{run.metrics.get('mean_return', float('nan')):.1f}) is not written. Rerun with --overwrite "
-                           f"to replace it.", file=sys.stderr)
-            elif job.write:  # as soon as the run is back, so an interrupted sweep loses only runs in flight
-                run.record = keep_record(job, run)
+            if job.write:  # as soon as the run is back, so an interrupted sweep loses only runs in flight
+                try:
+                    run.record = keep_record(job, run)
+                except FileExistsError:  # write_record never replaces: another sweep recorded this run meanwhile
+                    tqdm.write(f"{job.method} seed {job.seed} on {job.world.record_world}: a record appeared while this "
+                               f"run trained (another sweep on the same run?); it is kept and this run's (mean return "
+                               f"{run.metrics.get('mean_return', float('nan')):.1f}) is not written. Rerun with "
+                               f"--overwrite to replace it.", file=sys.stderr)
+                    runs.append(run)
+                    bar.update()
+                    continue
                 if run.analysis is not None:
                     run.analysis_record = keep_analysis_record(
                         job.world, job.method, job.seed, run.analysis, run.metrics.get("mean_return"), job.command,
