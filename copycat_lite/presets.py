@@ -11,10 +11,11 @@ paths: ``smoke`` runs the same functions as ``paper``, only smaller.
 from __future__ import annotations
 
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 ENV_VAR = "COPYCAT_PRESET"
 DEFAULT_PRESET = "lite"
+VALIDATION_GRAIN = 25  # iterations: a validation interval set by `eval_epochs` is a multiple of this
 
 
 @dataclass(frozen=True)
@@ -99,6 +100,10 @@ class MujocoSettings:
     learning_rate: float = 1e-3  # Adam; the paper's table says 0.1, see copycat_lite/experiments/worlds.py
     weight_decay: float = 0.0
     eval_every: int = 250  # iterations between validations (LR plateau decay and early stopping read them)
+    # validations at least every `eval_epochs` passes over the task's training rows (None: every `eval_every`,
+    # whatever the set's size). A task's interval is the smaller of the two, rounded down to a multiple of 25
+    # iterations (so the learning curve's budgets stay on validations), at least 25; `for_task` applies it
+    eval_epochs: float | None = None
     lr_patience: int = 2  # validations without improvement before the LR is multiplied by 0.1
     early_stop_patience: int = 4  # validations without improvement before training stops
     select_on: str = "loss"  # the validation term schedule, early stopping and kept weights follow ("action_mse")
@@ -119,6 +124,27 @@ class MujocoSettings:
         if task not in self.demo_transitions:
             raise KeyError(f"no demonstration size for {task!r}; known tasks: {', '.join(self.demo_transitions)}")
         return self.demo_transitions[task]
+
+    def train_rows(self, task: str) -> int:
+        """How many of the task's transitions train (the rest validate; ``Demonstrations.split_transitions``)."""
+        total = self.transitions(task)
+        return total - int(round(self.val_fraction * total))
+
+    def validation_interval(self, task: str) -> int:
+        """Iterations between validations of a run on ``task`` (``eval_every``, shortened by ``eval_epochs``)."""
+        if self.eval_epochs is None:
+            return self.eval_every
+        per_epoch = self.train_rows(task) / self.batch_size
+        interval = max(VALIDATION_GRAIN, int(self.eval_epochs * per_epoch) // VALIDATION_GRAIN * VALIDATION_GRAIN)
+        return min(self.eval_every, interval)
+
+    def for_task(self, task: str) -> "MujocoSettings":
+        """The settings a run on ``task`` trains with: :meth:`validation_interval` as its ``eval_every``.
+
+        The patience settings count validations, so they scale with the interval: a run stops
+        after the same number of epochs without a better validation on every task.
+        """
+        return replace(self, eval_every=self.validation_interval(task))
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -187,7 +213,18 @@ PRESETS: dict[str, Preset] = {
         # * precision auto: bf16 autocast here (AMX-BF16), within seed spread of fp32 on validation MSE;
         # * 20 evaluation episodes, 5 seeds (0-1 chose the recipe, 2-4 confirm it), the learning curve at the
         #   budgets below (one run's snapshots, runner.learning_curve).
+        # * a validation at least every 2 epochs (eval_epochs): 500 iterations are 1.8 epochs of Hopper's and
+        #   Walker2d's 18k training rows, where the recipe was chosen, but 35 epochs of Ant's and HalfCheetah's
+        #   900. With 500 every Ant run of BCSO, BCOH and Keyframe had its best at the first validation. On the
+        #   design seeds 0-1, BCOH's and OURS's validation minimum lies at 100-200 iterations when they validate
+        #   every 25 (action MSE 0.113-0.118 against 0.141-0.158 at 500), BCSO's and Keyframe's at the first of
+        #   every 100 (0.119, 0.126 against 0.160, 0.143), and no validation in the 3,000 iterations after the
+        #   minimum beats it, so the patience stays counted in validations (a run stops 12 epochs after its
+        #   best on every task). Ant and HalfCheetah validate
+        #   every 25 iterations, Reacher every 125, the rest every 500 as before. The earlier runs of those
+        #   three tasks are the variant `eval_every=500` (data/results/lite/<task>+eval_every=500/).
         mujoco=MujocoSettings(name="lite", image_size=64, expert_eval_episodes=5, iterations=40_000, eval_every=500,
+                              eval_epochs=2.0,
                               lr_patience=3, early_stop_patience=6, eval_episodes=20, seeds=(0, 1, 2, 3, 4),
                               curve_budgets=(1000, 3000, 5000, 10_000, 20_000, 30_000)),
     ),

@@ -169,3 +169,28 @@ def test_curve_budgets_keep_only_those_a_variant_can_snapshot():
 
     world = ToyWorld(name="toy", preset="smoke", settings=dataclasses.replace(TINY, curve_budgets=(5, 10, 15, 20, 30)))
     assert curve_budgets(world) == (10,)  # below 20 iterations, on a validation every 10
+
+
+def test_small_demonstration_sets_validate_every_two_epochs_and_the_rest_keep_the_recipe():
+    lite = get_preset("lite").mujoco
+    # 900 training rows at batch 64 (Ant, HalfCheetah): 2 epochs = 28 iterations -> 25
+    assert lite.train_rows("Ant-v5") == 900 and lite.validation_interval("Ant-v5") == 25
+    assert lite.validation_interval("HalfCheetah-v5") == 25
+    assert lite.validation_interval("Reacher-v5") == 125  # 4500 rows: 140 iterations -> 125
+    for task in ("Hopper-v5", "Walker2d-v5", "Humanoid-v5"):  # 2 epochs are more than eval_every's 500
+        assert lite.validation_interval(task) == lite.eval_every == 500
+    ant = make_world("Ant-v5", "lite")
+    assert ant.settings.eval_every == 25 and ant.record_world == "Ant-v5"
+    assert ant.settings.lr_patience == lite.lr_patience  # patience counts validations: the same epochs stale
+    # the earlier recipe is a variant of the task's settings, recorded beside the grid
+    old = make_world("Ant-v5", "lite", parse_overrides("Ant-v5", ["eval_every=500"], "lite"))
+    assert old.record_world == "Ant-v5+eval_every=500" and old.settings.eval_every == 500
+    with pytest.raises(ValueError, match="already the lite preset's value"):
+        make_world("Ant-v5", "lite", {"eval_every": 25})
+    with pytest.raises(ValueError, match="KEY one of"):
+        parse_overrides("Ant-v5", ["eval_epochs=4"], "lite")
+    # a task the rule leaves alone keeps its model-cache key: eval_epochs is not part of a fingerprint
+    hopper = make_world("Hopper-v5", "lite")
+    assert "eval_epochs" not in hopper.fingerprint()["settings"]
+    assert hopper.fingerprint() == dataclasses.replace(hopper, settings=dataclasses.replace(
+        hopper.settings, eval_epochs=None)).fingerprint()

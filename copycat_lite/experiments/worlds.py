@@ -184,13 +184,14 @@ class World:
     def fingerprint(self) -> dict:
         """What shapes a trained model besides the code (part of the model cache's key; the device is not)."""
         # the learning curve's budgets only choose which of a run's weights get evaluated too
+        # eval_epochs acts only through the eval_every it sets, which is here
         return {"world": self.name, "settings": {k: v for k, v in asdict(self.settings).items()
-                                                 if k not in ("device", "curve_budgets")}}
+                                                 if k not in ("device", "curve_budgets", "eval_epochs")}}
 
     # -- variants -----------------------------------------------------------------
     @classmethod
-    def preset_settings(cls, preset: str | None) -> Any:
-        """The preset's own settings for worlds of this kind (before any variant)."""
+    def preset_settings(cls, preset: str | None, name: str | None = None) -> Any:
+        """The preset's own settings for world ``name`` of this kind (before any variant)."""
         raise NotImplementedError
 
     @classmethod
@@ -206,7 +207,7 @@ class ToyWorld(World):
     settings_key: ClassVar[str] = "toy"
 
     @classmethod
-    def preset_settings(cls, preset: str | None) -> ToySettings:
+    def preset_settings(cls, preset: str | None, name: str | None = None) -> ToySettings:
         return get_preset(preset).toy
     demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "train_episodes", "val_episodes")
     record_info: ClassVar[tuple[str, ...]] = ("speed", "gap", "lead_speed", "closing_speed", "dense", "red_light",
@@ -352,10 +353,14 @@ class MujocoWorld(World):
     settings_key: ClassVar[str] = "mujoco"
 
     @classmethod
-    def preset_settings(cls, preset: str | None) -> MujocoSettings:
-        return get_preset(preset).mujoco
+    def preset_settings(cls, preset: str | None, name: str | None = None) -> MujocoSettings:
+        """The preset's settings, as task ``name`` trains with them (its validation interval; ``for_task``)."""
+        settings = get_preset(preset).mujoco
+        return settings if name is None else settings.for_task(name)
+    # eval_epochs is applied once, to the preset's settings of a task: a variant changes eval_every itself
     fixed_settings: ClassVar[tuple[str, ...]] = ("name", "tasks", "seeds", "workers", "device", "demo_transitions",
-                                                 "expert_eval_episodes", "rollout_steps", "curve_budgets")
+                                                 "expert_eval_episodes", "rollout_steps", "curve_budgets",
+                                                 "eval_epochs")
     demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "deterministic_expert", "stochastic_driver",
                                                          "driver_noise", "demo_episode_steps", "demo_seed",
                                                          "val_fraction")
@@ -475,7 +480,7 @@ def make_world(name: str, preset: str | None = None, overrides: dict | None = No
     """
     cls = world_class(name)
     preset = preset_name(preset)
-    base = cls.preset_settings(preset)
+    base = cls.preset_settings(preset, name)
     overrides = dict(overrides or {})
     tunable = cls.tunable_settings(base)
     bad = [k for k in overrides if k not in tunable]
@@ -498,7 +503,7 @@ def parse_overrides(world: str, pairs, preset: str | None = None) -> dict[str, A
     One clear :class:`ValueError` for an unknown key or a bad value.
     """
     cls = world_class(world)
-    base = cls.preset_settings(preset)
+    base = cls.preset_settings(preset, world)
     tunable = cls.tunable_settings(base)
     optional = {f.name for f in fields(base) if "None" in str(f.type)}  # ``int | None``: "none" allowed
     overrides: dict[str, Any] = {}
