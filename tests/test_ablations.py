@@ -265,6 +265,14 @@ def test_the_ablation_task_is_where_ours_beats_bcoh_most_clearly_with_every_seed
             _lite_return(tmp_path, "Walker2d-v5", "BCOH", seed, 100 + seed)
     chosen = reports.ablation_task("lite", tasks=["Hopper-v5", "Walker2d-v5", "Ant-v5"], root=tmp_path)
     assert chosen["task"] == "Hopper-v5" and chosen["z"] == pytest.approx(100 / np.sqrt(2 * 250 / 5))
+    assert chosen["holds"]
+    # no task passes: the fallback takes the largest positive gap among the full grids, and says it does not hold
+    fallback = reports.ablation_task("lite", tasks=["Walker2d-v5", "Ant-v5"], root=tmp_path)
+    assert fallback["task"] == "Ant-v5" and not fallback["holds"] and fallback["verdict"] == "unclear"
+    for seed in range(len(get_preset("lite").mujoco.seeds)):  # OURS below BCOH everywhere: nothing to take apart
+        _lite_return(tmp_path, "Reacher-v5", "OURS", seed, -10.0 - seed)
+        _lite_return(tmp_path, "Reacher-v5", "BCOH", seed, -9.0 + seed)
+    assert reports.ablation_task("lite", tasks=["Reacher-v5", "Walker2d-v5"], root=tmp_path) is None
 
 
 def _lite_return(root, task, method, seed, value):

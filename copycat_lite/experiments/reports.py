@@ -432,16 +432,25 @@ def ablation_task(preset: str | None = None, tasks=None, root: Path | None = Non
     The rule, written down on 2026-12-17 when Ant had 3 of its 5 seeds and before the last two
     came in: among the tasks (default: Table 3's and Table 10's) where "OURS > BCOH" holds
     (:func:`claim_verdicts`, two standard errors) with the preset's full count of seeds of
-    both, the task with the largest difference in standard errors. ``None`` where no task
-    qualifies: then there is no gain to take apart. Returns that claim's row, with ``z`` (diff / se).
+    both, the task with the largest difference in standard errors (``holds`` true).
+
+    Its fallback, added the same day when the finer validation interval (``eval_epochs``) took
+    Ant's gain below two standard errors and no task passed: the task whose OURS - BCOH is
+    largest in standard errors among those with every seed and a positive difference, with
+    ``holds`` false, so the ablations still say what each part does to the return where OURS
+    comes closest to a gain. ``None`` where OURS is nowhere above BCOH. Returns that claim's
+    row, with ``z`` (diff / se) and ``holds``.
     """
     name = record_set(preset)
     full = len(get_preset(record_set_preset(name)).mujoco.seeds)
     tasks = (*MAIN_TASKS, *EXTRA_TASKS) if tasks is None else tuple(tasks)
-    rows = [r for r in claim_verdicts(name, tasks=tasks, root=root) if (r["a"], r["b"]) == ("OURS", "BCOH")]
-    held = [{**r, "z": r["diff"] / r["se"]} for r in rows
-            if r["verdict"] == "yes" and min(r["n_a"], r["n_b"]) >= full and r["se"] > 0]
-    return max(held, key=lambda r: r["z"], default=None)
+    rows = [{**r, "z": r["diff"] / r["se"]} for r in claim_verdicts(name, tasks=tasks, root=root)
+            if (r["a"], r["b"]) == ("OURS", "BCOH") and min(r["n_a"], r["n_b"]) >= full and r["se"] > 0]
+    held = [r for r in rows if r["verdict"] == "yes"]
+    if held:
+        return {**max(held, key=lambda r: r["z"]), "holds": True}
+    ahead = [r for r in rows if r["diff"] > 0]
+    return {**max(ahead, key=lambda r: r["z"]), "holds": False} if ahead else None
 
 
 def ablation_cost(preset: str | None, task: str, seeds=None, root: Path | None = None) -> list[dict]:
