@@ -244,7 +244,8 @@ PRESETS: dict[str, Preset] = {
         ),
         # the main three tasks; Ant, Reacher and Humanoid join once their experts are trained
         # the paper's Table 9: 120k iterations, batch 128, Adam with weight decay 0.03, LR decay after 40k
-        # stale iterations (here: 40 validations of 1000); Adam at 2e-4 (its CARLA value) instead of 0.1
+        # stale iterations (here: 40 validations of 1000); Adam at 2e-4 (its CARLA value) instead of 0.1.
+        # No eval_epochs: the paper counts its patience in iterations on every task, and so does this preset
         mujoco=MujocoSettings(name="paper", image_size=128, backbone="resnet18", expert_eval_episodes=20,
                               iterations=120_000,
                               batch_size=128, learning_rate=2e-4, weight_decay=0.03, eval_every=1000,

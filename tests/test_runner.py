@@ -194,3 +194,17 @@ def test_small_demonstration_sets_validate_every_two_epochs_and_the_rest_keep_th
     assert "eval_epochs" not in hopper.fingerprint()["settings"]
     assert hopper.fingerprint() == dataclasses.replace(hopper, settings=dataclasses.replace(
         hopper.settings, eval_epochs=None)).fingerprint()
+
+
+def test_a_checkpoint_left_by_other_settings_is_set_aside_and_the_run_trains_afresh(results):
+    import torch
+
+    stale = checkpoint_path("smoke", "toy", "BCSO", 0)
+    stale.parent.mkdir(parents=True)
+    torch.save({"version": -1, "settings": {"eval_every": 500}}, stale)  # an earlier recipe's unfinished run
+    with pytest.warns(UserWarning, match="moved it aside"):
+        (bcso,) = run(results, methods=("BCSO",))
+    assert bcso.record is not None and load_records("smoke", "toy", root=results)[0]["method"] == "BCSO"
+    (kept,) = stale.parent.glob("seed0.ckpt.superseded-*")  # renamed, not deleted
+    assert torch.load(kept, weights_only=False)["settings"] == {"eval_every": 500}
+    assert not stale.exists()  # the finished run dropped its own checkpoint

@@ -35,6 +35,7 @@ import numbers
 import shlex
 import sys
 import time
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Sequence
@@ -50,7 +51,7 @@ from ..methods import ABLATIONS, KNOWN_METHODS, METHODS, Method, method_class, t
 from ..paths import checkpoint_path, model_path
 from ..records import git_commit, machine_description, now_iso, process_peak_rss_mb, record_path, write_record
 from ..seeding import DAGGER_ENV_SEED, seed_everything
-from ..train import TrainResult, train
+from ..train import CheckpointError, TrainResult, train
 from .executors import Executor, LocalExecutor
 from .model_analysis import analyse_run, keep_analysis_record
 from .reports import analysis_world
@@ -324,7 +325,16 @@ def run_job(job: Job) -> Run:
     if checkpoint is not None and job.overwrite:  # a run asked for anew starts anew
         _drop_checkpoints(checkpoint)
     data = world.demonstrations(progress=False, verbose=False)
-    run = run_one(world, job.method, job.seed, data, checkpoint=checkpoint, progress=False)
+    try:
+        run = run_one(world, job.method, job.seed, data, checkpoint=checkpoint, progress=False)
+    except CheckpointError as err:  # left by a run of other settings (an earlier recipe): it cannot resume this one
+        if checkpoint is None:
+            raise
+        moved = _set_aside(checkpoint)
+        warnings.warn(f"{err} The sweep moved it aside ({', '.join(p.name for p in moved)}, in {checkpoint.parent}) "
+                      "and trains this run afresh.", stacklevel=1)
+        started, t0 = now_iso(), time.perf_counter()
+        run = run_one(world, job.method, job.seed, data, checkpoint=checkpoint, progress=False)
     run.started, run.wall_s, run.machine = started, time.perf_counter() - t0, machine_description()
     run.metrics["process_peak_rss_mb"] = process_peak_rss_mb()  # the worker's peak so far: this run's, or above it
     run.demonstrations = {split: {"rows": len(d), "actions_sha256": d.actions_digest()}
@@ -342,6 +352,18 @@ def _drop_checkpoints(checkpoint: Path) -> None:
     """A run's checkpoint, and DAgger's one per round (``seed1-round0.ckpt``; never another seed's)."""
     for stale in [checkpoint, *checkpoint.parent.glob(f"{checkpoint.stem}-round*.ckpt")]:
         stale.unlink(missing_ok=True)
+
+
+def _set_aside(checkpoint: Path) -> list[Path]:
+    """Rename a run's checkpoints (DAgger's rounds too) out of its way, never deleting them: ``seed4.ckpt.superseded-<time>``."""
+    stamp = time.strftime("%Y%m%dT%H%M%S")
+    moved = []
+    for path in [checkpoint, *checkpoint.parent.glob(f"{checkpoint.stem}-round*.ckpt")]:
+        if path.exists():
+            target = path.with_name(f"{path.name}.superseded-{stamp}")
+            path.replace(target)
+            moved.append(target)
+    return moved
 
 
 def keep_record(job: Job, run: Run) -> Path:
