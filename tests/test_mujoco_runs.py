@@ -447,3 +447,15 @@ def test_an_appendix_task_trains_and_records_like_table3s(smoke, tmp_path, task)
     assert record["metrics"]["eval_episodes"] == smoke.eval_episodes
     used = record["config"]["demonstrations"]
     assert used["train"]["rows"] + used["val"]["rows"] == smoke.transitions(task)
+
+
+def test_variant_rows_show_small_returns_with_a_decimal():
+    from copycat_lite.experiments import reports
+
+    row = {"variant": "eval_every=500", "method": "OURS", "seeds": [0, 1], "is_variant": True,
+           "same_validation_rows": True, "returns": [-8.7, -9.1], "preset_returns": [-9.3, -8.5],
+           "val_action_mse": [0.002, 0.0018], "preset_val_action_mse": [0.0021, 0.0019], "best_iteration": [500, 1000]}
+    text = reports.format_variant_rows([row])
+    assert "-8.9 ± 0.3" in text and "-8.9 ± 0.6" in text  # not "-9 ± 0"
+    big = {**row, "returns": [700.0, 800.0], "preset_returns": [600.0, 650.0]}
+    assert "750 ± 71" in reports.format_variant_rows([big])

@@ -658,12 +658,14 @@ def format_variant_rows(rows: list[dict]) -> str:
         s = summarise(values)
         return f"{s.mean:.{digits}f} ± {s.std:.{digits}f}"
 
+    # returns with the decimals the reward tables give the task (one below 100: Reacher's -9.3)
+    k = return_digits([v for r in rows for v in (*r["returns"], *(r["preset_returns"] or ()))])
     lines = ["| variant | method | seeds | return | the preset, same seeds | val. action MSE | the preset, same seeds "
              "| best iteration |",
              "|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['variant']} | {r['method']} | {','.join(map(str, r['seeds']))} | {show(r['returns'])} | "
-                     f"{show(r['preset_returns']) if r['is_variant'] else ''} | "
+        lines.append(f"| {r['variant']} | {r['method']} | {','.join(map(str, r['seeds']))} | {show(r['returns'], k)} | "
+                     f"{show(r['preset_returns'], k) if r['is_variant'] else ''} | "
                      f"{show(r['val_action_mse'], 4)}{'' if r['same_validation_rows'] else ' (other rows)'} | "
                      f"{show(r['preset_val_action_mse'], 4) if r['is_variant'] else ''} | "
                      f"{', '.join(map(str, r['best_iteration']))} |")
