@@ -127,8 +127,9 @@ class MujocoSettings:
 
     def train_rows(self, task: str) -> int:
         """How many of the task's transitions train (the rest validate; ``Demonstrations.split_transitions``)."""
-        total = self.transitions(task)
-        return total - int(round(self.val_fraction * total))
+        from .data.demonstrations import training_rows  # the split's own rule (imported here: it loads torch)
+
+        return training_rows(self.transitions(task), self.val_fraction)
 
     def validation_interval(self, task: str) -> int:
         """Iterations between validations of a run on ``task`` (``eval_every``, shortened by ``eval_epochs``)."""

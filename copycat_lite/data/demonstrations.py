@@ -23,6 +23,11 @@ class DemonstrationFileError(ValueError):
     """A demonstration file that is corrupt, truncated, or made for another config."""
 
 
+def training_rows(total: int, val_fraction: float) -> int:
+    """Of ``total`` transitions, how many :meth:`Demonstrations.split_transitions` keeps for training."""
+    return total - int(round(val_fraction * total))
+
+
 @dataclass
 class Demonstrations:
     frames: np.ndarray  # (N, H, W, C) uint8
@@ -105,7 +110,7 @@ class Demonstrations:
         """
         if not 0.0 < val_fraction < 1.0:
             raise ValueError(f"val_fraction must be between 0 and 1, got {val_fraction}")
-        cut = len(self) - int(round(val_fraction * len(self)))
+        cut = training_rows(len(self), val_fraction)
         if not 0 < cut < len(self):
             raise ValueError(f"{len(self)} transitions cannot give both parts a row at val_fraction={val_fraction}")
         train_part = self.subset(slice(0, cut))

@@ -328,8 +328,6 @@ def run_job(job: Job) -> Run:
     try:
         run = run_one(world, job.method, job.seed, data, checkpoint=checkpoint, progress=False)
     except CheckpointError as err:  # left by a run of other settings (an earlier recipe): it cannot resume this one
-        if checkpoint is None:
-            raise
         moved = _set_aside(checkpoint)
         warnings.warn(f"{err} The sweep moved it aside ({', '.join(p.name for p in moved)}, in {checkpoint.parent}) "
                       "and trains this run afresh.", stacklevel=1)
@@ -348,21 +346,20 @@ def run_job(job: Job) -> Run:
     return run
 
 
+def _checkpoint_files(checkpoint: Path) -> list[Path]:
+    """A run's checkpoint, and DAgger's one per round (``seed1-round0.ckpt``; never another seed's), those that exist."""
+    return [p for p in [checkpoint, *checkpoint.parent.glob(f"{checkpoint.stem}-round*.ckpt")] if p.exists()]
+
+
 def _drop_checkpoints(checkpoint: Path) -> None:
-    """A run's checkpoint, and DAgger's one per round (``seed1-round0.ckpt``; never another seed's)."""
-    for stale in [checkpoint, *checkpoint.parent.glob(f"{checkpoint.stem}-round*.ckpt")]:
+    for stale in _checkpoint_files(checkpoint):
         stale.unlink(missing_ok=True)
 
 
 def _set_aside(checkpoint: Path) -> list[Path]:
-    """Rename a run's checkpoints (DAgger's rounds too) out of its way, never deleting them: ``seed4.ckpt.superseded-<time>``."""
+    """Rename a run's checkpoints out of its way, never deleting them: ``seed4.ckpt.superseded-<time>``."""
     stamp = time.strftime("%Y%m%dT%H%M%S")
-    moved = []
-    for path in [checkpoint, *checkpoint.parent.glob(f"{checkpoint.stem}-round*.ckpt")]:
-        if path.exists():
-            target = path.with_name(f"{path.name}.superseded-{stamp}")
-            path.replace(target)
-            moved.append(target)
+    moved = [path.replace(path.with_name(f"{path.name}.superseded-{stamp}")) for path in _checkpoint_files(checkpoint)]
     return moved
 
 
