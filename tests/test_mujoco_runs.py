@@ -459,3 +459,31 @@ def test_variant_rows_show_small_returns_with_a_decimal():
     assert "-8.9 ± 0.3" in text and "-8.9 ± 0.6" in text  # not "-9 ± 0"
     big = {**row, "returns": [700.0, 800.0], "preset_returns": [600.0, 650.0]}
     assert "750 ± 71" in reports.format_variant_rows([big])
+
+
+def test_variant_rows_tell_when_the_validation_rows_differ(tmp_path):
+    """A pair of records on another machine's collection (other validation digests), or of which
+    only one keeps a digest, is marked as measured on other rows; the same digests are not."""
+    from copycat_lite.experiments import reports
+    from copycat_lite.records import write_record
+
+    def record(world, seed, digest, overrides=None):
+        demonstrations = {} if digest is None else {"train": {"actions_sha256": "t" + digest, "rows": 900},
+                                                    "val": {"actions_sha256": digest, "rows": 100}}
+        write_record(world=world, method="BCSO", preset="lite", seed=seed,
+                     metrics={"mean_return": 10.0 + seed, "val_action_mse": 0.1, "best_iteration": 500},
+                     config={"overrides": overrides or {}, "demonstrations": demonstrations},
+                     command="test", started="2026-12-18T00:00:00+00:00", wall_s=1.0, root=tmp_path)
+
+    task = "HalfCheetah-v5"
+    for seed in (0, 1, 2):
+        record(task, seed, "aaaa")
+    record(f"{task}+eval_every=100", 0, "aaaa", {"eval_every": 100})  # same rows
+    record(f"{task}+eval_every=200", 0, "bbbb", {"eval_every": 200})  # another machine's collection
+    record(f"{task}+eval_every=300", 1, None, {"eval_every": 300})  # made before records kept digests
+    rows = {r["variant"]: r for r in reports.variant_rows("lite", task, methods=("BCSO",), root=tmp_path)}
+    assert rows["eval_every=100"]["same_validation_rows"]
+    assert not rows["eval_every=200"]["same_validation_rows"]
+    assert not rows["eval_every=300"]["same_validation_rows"]
+    assert rows["eval_every=300"]["preset_returns"] == [11.0]
+    assert "(other rows)" in reports.format_variant_rows([rows["eval_every=200"]])

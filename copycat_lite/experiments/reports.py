@@ -614,9 +614,12 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
     One row per (variant, method) with records: the returns and validation action MSE
     per seed, and, for a variant, the preset's own runs *on the same seeds* beside it
     (seeds differ in data order and initialisation: only a paired comparison says
-    what the setting changed). ``same_validation_rows`` is false for a variant of the
-    demonstrations (its world's ``demonstration_settings``): its validation MSE is measured on
-    other rows and is not comparable with the preset's.
+    what the setting changed). ``same_validation_rows`` is false where the validation MSE is
+    measured on other rows than the preset's and so does not compare with it: a variant of the
+    demonstrations (its world's ``demonstration_settings``), or a pair of records whose
+    validation actions' digests differ (made on another machine's collection), or of which
+    only one keeps a digest (one made before records kept it, the other after: not the
+    same set, or not known to be).
     """
     name = record_set(preset)
     base = (RESULTS_DIR if root is None else Path(root)) / name
@@ -625,6 +628,8 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
     demonstration_settings = world_class(task).demonstration_settings
     records = {world: load_records(name, world, root=root) for world in worlds}
     by_world = {world: {(r["method"], r["seed"]): r["metrics"] for r in recs} for world, recs in records.items()}
+    val_digest = {world: {(r["method"], r["seed"]): _validation_digest(r) for r in recs}
+                  for world, recs in records.items()}
     # every record of a variant holds the same overrides (they name its world)
     changed = {world: set(recs[0]["config"].get("overrides") or {}) if recs else set() for world, recs in records.items()}
     rows = []
@@ -638,7 +643,10 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
             rows.append({
                 "variant": world[len(task) + 1:] if world != task else "(the preset)",
                 "world": world, "is_variant": world != task, "method": method, "seeds": seeds,
-                "same_validation_rows": not changed[world] & set(demonstration_settings),
+                "same_validation_rows": not changed[world] & set(demonstration_settings) and all(
+                    val_digest[world][method, seed] == val_digest[task].get((method, seed),
+                                                                            val_digest[world][method, seed])
+                    for seed in seeds),
                 "returns": [runs[seed]["mean_return"] for seed in seeds],
                 "val_action_mse": [runs[seed]["val_action_mse"] for seed in seeds],
                 "best_iteration": [runs[seed]["best_iteration"] for seed in seeds],
@@ -648,6 +656,11 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
                 else [m["val_action_mse"] for m in preset_runs],
             })
     return rows
+
+
+def _validation_digest(record: dict) -> str | None:
+    """The digest of a record's validation actions (None in records made before they kept it)."""
+    return record["config"].get("demonstrations", {}).get("val", {}).get("actions_sha256")
 
 
 def format_variant_rows(rows: list[dict]) -> str:
