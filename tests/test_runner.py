@@ -51,13 +51,14 @@ def test_a_record_written_meanwhile_by_another_sweep_is_kept_and_the_sweep_goes_
     from copycat_lite.experiments.runner import run_job
     from copycat_lite.records import record_path, write_record
 
-    class OtherSweepMeanwhile:  # writes BCSO's record while BCSO trains here
+    class OtherSweepMeanwhile:  # writes BCSO's record while BCSO trains here (after the run checked for it)
         def map(self, fn, jobs):
             for job in jobs:
+                run = run_job(job)
                 if job.method == "BCSO":
                     write_record(world="toy", method="BCSO", preset="smoke", seed=0, root=results, command="other",
                                  started="now", wall_s=1.0, config={}, metrics={"mean_return": -1.0})
-                yield run_job(job)
+                yield run
 
     runs = sweep([WORLD], ("BCSO", "BCOH"), executor=OtherSweepMeanwhile(), results_root=results, progress=False,
                  command="test")
@@ -67,6 +68,83 @@ def test_a_record_written_meanwhile_by_another_sweep_is_kept_and_the_sweep_goes_
     assert by_method["BCOH"]["provenance"]["command"] == "test"  # the runs after it are still recorded
     assert runs[0].record is None and runs[1].record == record_path("smoke", "toy", "BCOH", 0, results)
     assert "a record appeared while this run trained" in capsys.readouterr().err
+
+
+def test_a_run_another_sweep_recorded_after_this_one_was_planned_is_skipped_not_trained(results, capsys):
+    from copycat_lite.experiments.runner import run_job
+    from copycat_lite.records import write_record
+
+    class OtherSweepFirst:  # records BCSO after this sweep planned it, before its turn comes
+        def map(self, fn, jobs):
+            for job in jobs:
+                if job.method == "BCSO":
+                    write_record(world="toy", method="BCSO", preset="smoke", seed=0, root=results, command="other",
+                                 started="now", wall_s=1.0, config={}, metrics={"mean_return": -1.0})
+                yield run_job(job)
+
+    runs = sweep([WORLD], ("BCSO", "BCOH"), executor=OtherSweepFirst(), results_root=results, progress=False,
+                 command="test")
+    assert [r.method for r in runs] == ["BCOH"]  # BCSO was not trained a second time
+    assert not model_path("smoke", "toy", "BCSO", 0).exists()
+    by_method = {r["method"]: r for r in load_records("smoke", "toy", root=results)}
+    assert by_method["BCSO"]["provenance"]["command"] == "other"
+    assert "BCSO seed 0 on toy: skipped, another sweep recorded it" in capsys.readouterr().err
+
+
+def _lock(results, holder):
+    import json
+
+    from copycat_lite.experiments.runner import lock_path
+
+    lock = lock_path(checkpoint_path("smoke", "toy", "BCSO", 0))
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    lock.write_text(holder if isinstance(holder, str) else json.dumps(holder))
+    return lock
+
+
+def test_a_run_a_live_sweep_is_training_is_left_to_it(results, capsys):
+    import os
+    import platform
+
+    from copycat_lite.experiments.runner import _process_start
+
+    me = {"pid": os.getpid(), "host": platform.node(), "start": _process_start(os.getpid()), "since": "now"}
+    lock = _lock(results, me)  # this test's own process: alive, so the lock is another sweep's live claim
+    before = lock.read_text()
+    runs = run(results)
+    assert [r.method for r in runs] == ["BCOH"]
+    assert [r["method"] for r in load_records("smoke", "toy", root=results)] == ["BCOH"]
+    assert lock.read_text() == before  # the other sweep's lock is left alone
+    err = capsys.readouterr().err
+    assert "BCSO seed 0 on toy: skipped, another sweep is training it" in err and str(lock) in err
+    lock.unlink()
+    assert [r.method for r in run(results)] == ["BCSO"]  # once it is gone, the next sweep trains it
+
+
+@pytest.mark.parametrize("holder", ["ended", "reused pid", "garbage"])
+def test_a_stale_lock_is_taken_over_and_the_run_trains(results, holder):
+    import os
+    import platform
+    import subprocess
+    import sys
+
+    from copycat_lite.experiments.runner import _process_start
+
+    if holder == "ended":  # a sweep killed mid-run: its process is gone
+        child = subprocess.Popen([sys.executable, "-c", "pass"])
+        child.wait()
+        holder = {"pid": child.pid, "host": platform.node(), "start": "1", "since": "then"}
+    elif holder == "reused pid":  # its pid now names a later process (this one), started at another time
+        start = _process_start(os.getpid())
+        if start is None:
+            pytest.skip("no /proc here to tell processes of one pid apart")
+        holder = {"pid": os.getpid(), "host": platform.node(), "start": str(int(start) - 1), "since": "then"}
+    else:
+        holder = "{not json"
+    lock = _lock(results, holder)
+    runs = run(results)
+    assert [r.method for r in runs] == ["BCSO", "BCOH"]
+    assert not lock.exists()  # released when the run ended
 
 
 def test_parallel_workers_give_the_same_runs(results, tmp_path):

@@ -10,6 +10,9 @@ environment (:class:`~copycat_lite.experiments.worlds.World` says how). A sweep:
   interrupted sweep resumes; each record is written by its run as soon as it ends,
   under ``data/results/<preset>/<world>/<method>/seed<k>.json`` (a record that another
   sweep wrote meanwhile is kept, with a warning, and the sweep goes on);
+* lets two sweeps share a grid: a run holds a lock beside its checkpoint while it trains, and a
+  run that another live sweep is training, or that another sweep recorded after this one was
+  planned, is skipped with a message (:class:`Skipped`), never trained twice;
 * keeps each run's training state in ``.cache/checkpoints/`` while it trains (a run
   stopped part-way, by Ctrl-C or SIGTERM, continues from there) and its trained
   weights in ``.cache/models/`` for the analyses;
@@ -31,7 +34,10 @@ demonstrations' validation part.
 from __future__ import annotations
 
 import inspect
+import json
 import numbers
+import os
+import platform
 import shlex
 import sys
 import time
@@ -150,6 +156,82 @@ class Run:
     analysis: dict | None = None  # Job.analyse: the analyses of its model (model_analysis.analyse_run)
     analysis_record: Path | None = None
     demonstrations: dict | None = None  # which data it trained and validated on (rows and actions' digest)
+
+
+@dataclass
+class Skipped:
+    """A job another sweep has done or is doing: nothing trained here, nothing written."""
+    world: str
+    method: str
+    seed: int
+    reason: str
+
+
+def _process_start(pid: int) -> str | None:
+    """When a process started (clock ticks since boot, from /proc), to tell it from a later one of the same pid."""
+    try:
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
+    except (OSError, IndexError):
+        return None
+
+
+def _holder_alive(holder: dict) -> bool:
+    """Whether the process that wrote a lock still runs (on this machine; another machine's is taken as alive)."""
+    if holder.get("host") != platform.node():
+        return True
+    pid = holder.get("pid")
+    if not isinstance(pid, int):
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        pass  # it runs, as another user
+    start = holder.get("start")
+    return start is None or _process_start(pid) in (None, start)
+
+
+def _read_lock(lock: Path) -> dict | None:
+    try:
+        holder = json.loads(lock.read_text())
+    except (OSError, json.JSONDecodeError):
+        return None
+    return holder if isinstance(holder, dict) else None
+
+
+def lock_path(checkpoint: Path) -> Path:
+    """The lock a training run holds beside its checkpoint (``seed3.ckpt.lock``)."""
+    return checkpoint.with_name(checkpoint.name + ".lock")
+
+
+def _claim(checkpoint: Path) -> tuple[Path | None, dict | None]:
+    """Claim a run for this process: ``(lock, None)``, or ``(None, holder)`` where a live sweep trains it.
+
+    A lock whose process has ended (a sweep killed mid-run) is stale and is taken over: its run
+    continues from the checkpoint, as before locks existed.
+    """
+    lock = lock_path(checkpoint)
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    me = {"pid": os.getpid(), "host": platform.node(), "start": _process_start(os.getpid()),
+          "since": now_iso()}
+    for _ in range(3):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            holder = _read_lock(lock)
+            if holder is None:  # being written this instant, released, or left half written by a crash
+                time.sleep(0.2)
+                holder = _read_lock(lock)
+            if holder is not None and _holder_alive(holder):
+                return None, holder
+            lock.unlink(missing_ok=True)
+            continue
+        with os.fdopen(fd, "w") as f:
+            json.dump(me, f)
+        return lock, None
+    raise RuntimeError(f"could not claim {lock}: other processes keep replacing it; is a sweep of this run "
+                       "starting and stopping in a loop?")
 
 
 def curve_budgets(world: World) -> tuple[int, ...]:
@@ -313,15 +395,35 @@ class Job:
     analyse: bool = False  # run the MuJoCo-Image analyses on the model right after training (model_analysis.analyse_run)
 
 
-def run_job(job: Job) -> Run:
+def run_job(job: Job) -> Run | Skipped:
     """One run (one torch thread), where the executor puts it: train, evaluate, keep its weights on this disk.
 
-    The run comes back with its model on the CPU; the sweep writes its record.
+    The run comes back with its model on the CPU; the sweep writes its record. A run that
+    another sweep recorded after this one was planned, or that a live sweep is training now
+    (it holds the run's lock), comes back as :class:`Skipped`.
     """
+    world = job.world
+    if not job.write:
+        return _run_job(job, None)
+    if not job.overwrite and record_path(world.preset, world.record_world, job.method, job.seed,
+                                         job.results_root).exists():
+        return Skipped(world.record_world, job.method, job.seed, "another sweep recorded it after this one started")
+    checkpoint = checkpoint_path(world.preset, world.record_world, job.method, job.seed)
+    lock, holder = _claim(checkpoint)
+    if lock is None:
+        return Skipped(world.record_world, job.method, job.seed,
+                       f"another sweep is training it (process {holder.get('pid')} on {holder.get('host')}, since "
+                       f"{holder.get('since', '?')}; if none is, delete {lock_path(checkpoint)})")
+    try:
+        return _run_job(job, checkpoint)
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def _run_job(job: Job, checkpoint: Path | None) -> Run:
     torch.set_num_threads(1)
     world = job.world
     started, t0 = now_iso(), time.perf_counter()
-    checkpoint = checkpoint_path(world.preset, world.record_world, job.method, job.seed) if job.write else None
     if checkpoint is not None and job.overwrite:  # a run asked for anew starts anew
         _drop_checkpoints(checkpoint)
     data = world.demonstrations(progress=False, verbose=False)
@@ -426,6 +528,10 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
     runs: list[Run] = []
     with tqdm(total=len(jobs), desc=f"sweep {names} ({worlds[0].preset})", disable=not progress) as bar:
         for run in executor.map(run_job, jobs):
+            if isinstance(run, Skipped):
+                tqdm.write(f"{run.method} seed {run.seed} on {run.world}: skipped, {run.reason}", file=sys.stderr)
+                bar.update()
+                continue
             job = jobs[position[(run.world, run.seed, run.method)]]
             if job.write:  # as soon as the run is back, so an interrupted sweep loses only runs in flight
                 try:
@@ -447,6 +553,6 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
     return sorted(runs, key=lambda run: position[(run.world, run.seed, run.method)])
 
 
-__all__ = ["Run", "Job", "TrainedModel", "MissingModelError", "UnknownMethodError", "train_method", "run_one",
+__all__ = ["Run", "Job", "Skipped", "TrainedModel", "MissingModelError", "UnknownMethodError", "train_method", "run_one",
            "run_job", "keep_record", "sweep", "trained_model", "save_trained", "checkpoint_path", "model_path", "model_key",
            "training_code_hash", "training_metrics", "learning_curve", "curve_budgets", "check_methods", "check_seeds", "TIMING_KEYS"]
