@@ -214,6 +214,12 @@ def format_reward_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _actions_digest(record: dict, split: str) -> str | None:
+    """The digest of the actions a record trained (``"train"``) or validated (``"val"``) on; None in records
+    made before they kept it."""
+    return record["config"].get("demonstrations", {}).get(split, {}).get("actions_sha256")
+
+
 def demonstration_sets(preset: str | None = None, tasks=None, root: Path | None = None) -> list[dict]:
     """Per task, the demonstration sets its records trained on, told apart by their actions' digest.
 
@@ -228,7 +234,7 @@ def demonstration_sets(preset: str | None = None, tasks=None, root: Path | None 
     for task in tasks:
         sets: dict = {}
         for record in load_records(name, task, root=root):
-            digest = record["config"].get("demonstrations", {}).get("train", {}).get("actions_sha256")
+            digest = _actions_digest(record, "train")
             row = sets.setdefault(digest and digest[:12], {"task": task, "digest": digest and digest[:12],
                                                            "cpus": [], "runs": {}})
             cpu = record["provenance"].get("machine", {}).get("cpu_model", "CPU not recorded")
@@ -628,7 +634,7 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
     demonstration_settings = world_class(task).demonstration_settings
     records = {world: load_records(name, world, root=root) for world in worlds}
     by_world = {world: {(r["method"], r["seed"]): r["metrics"] for r in recs} for world, recs in records.items()}
-    val_digest = {world: {(r["method"], r["seed"]): _validation_digest(r) for r in recs}
+    val_digest = {world: {(r["method"], r["seed"]): _actions_digest(r, "val") for r in recs}
                   for world, recs in records.items()}
     # every record of a variant holds the same overrides (they name its world)
     changed = {world: set(recs[0]["config"].get("overrides") or {}) if recs else set() for world, recs in records.items()}
@@ -656,11 +662,6 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
                 else [m["val_action_mse"] for m in preset_runs],
             })
     return rows
-
-
-def _validation_digest(record: dict) -> str | None:
-    """The digest of a record's validation actions (None in records made before they kept it)."""
-    return record["config"].get("demonstrations", {}).get("val", {}).get("actions_sha256")
 
 
 def format_variant_rows(rows: list[dict]) -> str:

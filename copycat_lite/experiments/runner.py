@@ -461,8 +461,7 @@ def _drop_checkpoints(checkpoint: Path) -> None:
 def _set_aside(checkpoint: Path) -> list[Path]:
     """Rename a run's checkpoints out of its way, never deleting them: ``seed4.ckpt.superseded-<time>``."""
     stamp = time.strftime("%Y%m%dT%H%M%S")
-    moved = [path.replace(path.with_name(f"{path.name}.superseded-{stamp}")) for path in _checkpoint_files(checkpoint)]
-    return moved
+    return [path.replace(path.with_name(f"{path.name}.superseded-{stamp}")) for path in _checkpoint_files(checkpoint)]
 
 
 def keep_record(job: Job, run: Run) -> Path:
