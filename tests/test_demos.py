@@ -150,27 +150,31 @@ def test_the_repeat_baseline_compares_copying_a_t_minus_1_with_the_mean_action(d
 
 
 def test_a_second_writer_of_the_same_folder_is_refused_while_the_first_lives(tmp_path):
-    import os
     import subprocess
     import sys
 
     from copycat_lite.data import DemonstrationWriter
+    from copycat_lite.locks import hold
 
     path = tmp_path / "set.demos"
-    sleeper = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(30)"])
+    lock = tmp_path / "set.demos.lock"
+    writer_process = subprocess.Popen(  # a live writer holds the folder's lock
+        [sys.executable, "-c", "import sys, time; from copycat_lite.locks import hold; lock = hold(sys.argv[1]); "
+         "print('held', flush=True); time.sleep(60)", str(lock)], stdout=subprocess.PIPE, text=True)
     try:
-        (tmp_path / "set.demos.lock").write_text(str(sleeper.pid))  # a live writer holds the lock
-        with pytest.raises(DemonstrationFileError, match=f"pid {sleeper.pid}"):
+        assert writer_process.stdout.readline() == "held\n"
+        with pytest.raises(DemonstrationFileError, match=f"process {writer_process.pid} .*Wait for it"):
             DemonstrationWriter(path, 2, (4, 4, 3), 1)
+        assert not (tmp_path / "set.demos.partial").exists()
     finally:
-        sleeper.kill()
-        sleeper.wait()
-    # its process is gone: the stale lock is taken over, and released when the set is finished
+        writer_process.kill()
+        writer_process.wait()
+    # its process is gone, so its lock is too (the kernel released it): the next writer takes it, and frees it
     with DemonstrationWriter(path, 1, (4, 4, 3), 1) as writer:
-        assert (tmp_path / "set.demos.lock").read_text() == str(os.getpid())
         writer.append(np.zeros((4, 4, 3), np.uint8), np.zeros(1, np.float32), 0, 0)
         writer.finish()
-    assert path.exists() and not (tmp_path / "set.demos.lock").exists()
+    assert path.exists()
+    hold(lock).release()
 
 
 def test_the_actions_digest_tells_two_collections_apart(synthetic_demos):

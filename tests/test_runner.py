@@ -91,60 +91,56 @@ def test_a_run_another_sweep_recorded_after_this_one_was_planned_is_skipped_not_
     assert "BCSO seed 0 on toy: skipped, another sweep recorded it" in capsys.readouterr().err
 
 
-def _lock(results, holder):
-    import json
-
+def _lock_file(results):
     from copycat_lite.experiments.runner import lock_path
 
-    lock = lock_path(checkpoint_path("smoke", "toy", "BCSO", 0))
-    lock.parent.mkdir(parents=True, exist_ok=True)
-    lock.write_text(holder if isinstance(holder, str) else json.dumps(holder))
-    return lock
+    return lock_path(checkpoint_path("smoke", "toy", "BCSO", 0))
 
 
 def test_a_run_a_live_sweep_is_training_is_left_to_it(results, capsys):
     import os
-    import platform
 
-    from copycat_lite.experiments.runner import _process_start
+    from copycat_lite.locks import hold
 
-    me = {"pid": os.getpid(), "host": platform.node(), "start": _process_start(os.getpid()), "since": "now"}
-    lock = _lock(results, me)  # this test's own process: alive, so the lock is another sweep's live claim
-    before = lock.read_text()
-    runs = run(results)
-    assert [r.method for r in runs] == ["BCOH"]
-    assert [r["method"] for r in load_records("smoke", "toy", root=results)] == ["BCOH"]
-    assert lock.read_text() == before  # the other sweep's lock is left alone
-    err = capsys.readouterr().err
-    assert "BCSO seed 0 on toy: skipped, another sweep is training it" in err and str(lock) in err
-    lock.unlink()
-    assert [r.method for r in run(results)] == ["BCSO"]  # once it is gone, the next sweep trains it
+    other = hold(_lock_file(results))  # another sweep's claim (a second lock on the same file, as another process)
+    try:
+        runs = run(results)
+        assert [r.method for r in runs] == ["BCOH"]
+        assert [r["method"] for r in load_records("smoke", "toy", root=results)] == ["BCOH"]
+        assert other.is_locked  # the other sweep's lock is left alone
+        err = capsys.readouterr().err
+        assert "BCSO seed 0 on toy: skipped, another sweep is training it" in err
+        assert f"process {os.getpid()} on " in err and str(_lock_file(results)) in err
+    finally:
+        other.release()
+    assert [r.method for r in run(results)] == ["BCSO"]  # once it is released, the next sweep trains it
 
 
-@pytest.mark.parametrize("holder", ["ended", "reused pid", "garbage"])
-def test_a_stale_lock_is_taken_over_and_the_run_trains(results, holder):
-    import os
-    import platform
+@pytest.mark.parametrize("leftover", ["killed", "garbage"])
+def test_a_lock_file_no_process_holds_does_not_stop_the_run(results, leftover):
+    import signal
     import subprocess
     import sys
 
-    from copycat_lite.experiments.runner import _process_start
+    from copycat_lite.locks import LockHeld, hold, read_holder
 
-    if holder == "ended":  # a sweep killed mid-run: its process is gone
-        child = subprocess.Popen([sys.executable, "-c", "pass"])
-        child.wait()
-        holder = {"pid": child.pid, "host": platform.node(), "start": "1", "since": "then"}
-    elif holder == "reused pid":  # its pid now names a later process (this one), started at another time
-        start = _process_start(os.getpid())
-        if start is None:
-            pytest.skip("no /proc here to tell processes of one pid apart")
-        holder = {"pid": os.getpid(), "host": platform.node(), "start": str(int(start) - 1), "since": "then"}
+    lock = _lock_file(results)
+    if leftover == "killed":  # a sweep killed mid-run: the kernel released its lock, its file stays
+        holder = subprocess.Popen([sys.executable, "-c", "import sys, time; from copycat_lite.locks import hold; "
+                                   "lock = hold(sys.argv[1]); print('held', flush=True); time.sleep(60)", str(lock)],
+                                  stdout=subprocess.PIPE, text=True)
+        assert holder.stdout.readline() == "held\n"
+        with pytest.raises(LockHeld, match=f"process {holder.pid} "):
+            hold(lock)
+        holder.send_signal(signal.SIGKILL)
+        holder.wait()
+        assert read_holder(lock)["pid"] == holder.pid
     else:
-        holder = "{not json"
-    lock = _lock(results, holder)
+        lock.parent.mkdir(parents=True, exist_ok=True)
+        lock.write_text("{not json")
     runs = run(results)
     assert [r.method for r in runs] == ["BCSO", "BCOH"]
-    assert not lock.exists()  # released when the run ended
+    hold(lock).release()  # released when the run ended
 
 
 def test_parallel_workers_give_the_same_runs(results, tmp_path):

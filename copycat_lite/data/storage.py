@@ -31,6 +31,7 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from ..locks import LockHeld, describe_holder, hold
 from .demonstrations import DemonstrationFileError, Demonstrations
 
 FORMAT_VERSION = 1
@@ -152,8 +153,13 @@ class DemonstrationWriter:
         self.n_rows, self.rows, self.meta = int(n_rows), 0, dict(meta or {})
         self.state_keys = tuple(sorted(state_specs or {}))
         self.partial = self.path.with_name(self.path.name + ".partial")
-        self.lock = self.path.with_name(self.path.name + ".lock")
-        _take_lock(self.lock, self.path)
+        try:  # one writer per folder: a second process collecting the same set would destroy the first's
+            self.lock = hold(self.path.with_name(self.path.name + ".lock"))
+        except LockHeld as held:
+            raise DemonstrationFileError(
+                f"another process ({describe_holder(held.holder)}) is collecting these demonstrations into "
+                f"{self.path}. Wait for it to finish (its result will then be reused), or stop it and run again."
+            ) from None
         if self.partial.exists():  # left by an interrupted run: never resumed, always redone
             shutil.rmtree(self.partial)
         self.partial.mkdir(parents=True)
@@ -218,50 +224,13 @@ class DemonstrationWriter:
         if self.path.exists():
             shutil.rmtree(self.path)
         os.replace(self.partial, self.path)
-        self.lock.unlink(missing_ok=True)
+        self.lock.release()
         return self.path
 
     def abort(self) -> None:
         self.arrays = {}
         shutil.rmtree(self.partial, ignore_errors=True)
-        self.lock.unlink(missing_ok=True)
-
-
-def _take_lock(lock: Path, path: Path) -> None:
-    """One writer per demonstration folder: a second process collecting the same set would destroy the first's.
-
-    The lock file holds the writer's pid; a lock whose process is gone (a killed run) is taken over.
-    """
-    lock.parent.mkdir(parents=True, exist_ok=True)
-    for _ in range(2):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            try:
-                pid = int(lock.read_text().strip() or 0)
-            except (OSError, ValueError):
-                pid = 0
-            if pid and pid != os.getpid() and _alive(pid):
-                raise DemonstrationFileError(
-                    f"another process (pid {pid}) is collecting these demonstrations into {path}. Wait for it to "
-                    "finish (its result will then be reused), or stop it and run again."
-                ) from None
-            lock.unlink(missing_ok=True)  # stale: its writer is gone
-            continue
-        with os.fdopen(fd, "w") as handle:
-            handle.write(str(os.getpid()))
-        return
-    raise DemonstrationFileError(f"could not take the lock {lock}; delete it if no collection is running")
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
+        self.lock.release()
 
 
 def _load_folder(path: Path, expect: Mapping[str, Any] | None, verify: bool) -> Demonstrations:

@@ -10,9 +10,10 @@ environment (:class:`~copycat_lite.experiments.worlds.World` says how). A sweep:
   interrupted sweep resumes; each record is written by its run as soon as it ends,
   under ``data/results/<preset>/<world>/<method>/seed<k>.json`` (a record that another
   sweep wrote meanwhile is kept, with a warning, and the sweep goes on);
-* lets two sweeps share a grid: a run holds a lock beside its checkpoint while it trains, and a
-  run that another live sweep is training, or that another sweep recorded after this one was
-  planned, is skipped with a message (:class:`Skipped`), never trained twice;
+* lets two sweeps share a grid: a run holds an OS file lock beside its checkpoint while it trains
+  (:mod:`copycat_lite.locks`; the kernel releases it if the sweep dies), and a run that another
+  live sweep is training, or that another sweep recorded after this one was planned, is skipped
+  with a message (:class:`Skipped`), never trained twice;
 * keeps each run's training state in ``.cache/checkpoints/`` while it trains (a run
   stopped part-way, by Ctrl-C or SIGTERM, continues from there) and its trained
   weights in ``.cache/models/`` for the analyses;
@@ -34,10 +35,7 @@ demonstrations' validation part.
 from __future__ import annotations
 
 import inspect
-import json
 import numbers
-import os
-import platform
 import shlex
 import sys
 import time
@@ -53,6 +51,7 @@ from ..augment import shift_augmentation
 from ..data import Demonstrations, HistoryBatches, config_hash
 from ..devices import describe
 from ..evaluate import Evaluation
+from ..locks import LockHeld, describe_holder, hold
 from ..methods import ABLATIONS, KNOWN_METHODS, METHODS, Method, method_class, train_dagger
 from ..paths import checkpoint_path, model_path
 from ..records import git_commit, machine_description, now_iso, process_peak_rss_mb, record_path, write_record
@@ -167,71 +166,9 @@ class Skipped:
     reason: str
 
 
-def _process_start(pid: int) -> str | None:
-    """When a process started (clock ticks since boot, from /proc), to tell it from a later one of the same pid."""
-    try:
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[19]
-    except (OSError, IndexError):
-        return None
-
-
-def _holder_alive(holder: dict) -> bool:
-    """Whether the process that wrote a lock still runs (on this machine; another machine's is taken as alive)."""
-    if holder.get("host") != platform.node():
-        return True
-    pid = holder.get("pid")
-    if not isinstance(pid, int):
-        return False
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        pass  # it runs, as another user
-    start = holder.get("start")
-    return start is None or _process_start(pid) in (None, start)
-
-
-def _read_lock(lock: Path) -> dict | None:
-    try:
-        holder = json.loads(lock.read_text())
-    except (OSError, json.JSONDecodeError):
-        return None
-    return holder if isinstance(holder, dict) else None
-
-
 def lock_path(checkpoint: Path) -> Path:
-    """The lock a training run holds beside its checkpoint (``seed3.ckpt.lock``)."""
+    """The lock a training run holds beside its checkpoint (``seed3.ckpt.lock``, see :mod:`copycat_lite.locks`)."""
     return checkpoint.with_name(checkpoint.name + ".lock")
-
-
-def _claim(checkpoint: Path) -> tuple[Path | None, dict | None]:
-    """Claim a run for this process: ``(lock, None)``, or ``(None, holder)`` where a live sweep trains it.
-
-    A lock whose process has ended (a sweep killed mid-run) is stale and is taken over: its run
-    continues from the checkpoint, as before locks existed.
-    """
-    lock = lock_path(checkpoint)
-    lock.parent.mkdir(parents=True, exist_ok=True)
-    me = {"pid": os.getpid(), "host": platform.node(), "start": _process_start(os.getpid()),
-          "since": now_iso()}
-    for _ in range(3):
-        try:
-            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
-        except FileExistsError:
-            holder = _read_lock(lock)
-            if holder is None:  # being written this instant, released, or left half written by a crash
-                time.sleep(0.2)
-                holder = _read_lock(lock)
-            if holder is not None and _holder_alive(holder):
-                return None, holder
-            lock.unlink(missing_ok=True)
-            continue
-        with os.fdopen(fd, "w") as f:
-            json.dump(me, f)
-        return lock, None
-    raise RuntimeError(f"could not claim {lock}: other processes keep replacing it; is a sweep of this run "
-                       "starting and stopping in a loop?")
 
 
 def curve_budgets(world: World) -> tuple[int, ...]:
@@ -409,15 +346,15 @@ def run_job(job: Job) -> Run | Skipped:
                                          job.results_root).exists():
         return Skipped(world.record_world, job.method, job.seed, "another sweep recorded it after this one started")
     checkpoint = checkpoint_path(world.preset, world.record_world, job.method, job.seed)
-    lock, holder = _claim(checkpoint)
-    if lock is None:
+    try:
+        lock = hold(lock_path(checkpoint))
+    except LockHeld as held:
         return Skipped(world.record_world, job.method, job.seed,
-                       f"another sweep is training it (process {holder.get('pid')} on {holder.get('host')}, since "
-                       f"{holder.get('since', '?')}; if none is, delete {lock_path(checkpoint)})")
+                       f"another sweep is training it ({describe_holder(held.holder)}; lock {held.path})")
     try:
         return _run_job(job, checkpoint)
     finally:
-        lock.unlink(missing_ok=True)
+        lock.release()
 
 
 def _run_job(job: Job, checkpoint: Path | None) -> Run:
