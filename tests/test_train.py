@@ -209,3 +209,29 @@ def test_a_run_interrupted_during_a_validation_redoes_it_and_keeps_its_snapshot(
     assert resumed.snapshots[20]["best_iteration"] == straight.snapshots[20]["best_iteration"]
     assert all(torch.equal(straight.snapshots[20]["state_dict"][k], v) for k, v in resumed.snapshots[20]["state_dict"].items())
     assert all(torch.equal(expected[k], v) for k, v in method.state_dict().items())
+
+
+def test_replaying_a_curve_at_zero_tolerance_stops_where_training_stopped(synthetic_demos):
+    from copycat_lite.experiments.reports import replay_early_stop
+
+    demos = synthetic_demos((30, 20))
+    method, generator = fresh("BCSO")
+    settings = {**SETTINGS, "iterations": 400, "learning_rate": 5e-2, "early_stop_patience": 3, "lr_patience": 1}
+    result = train(method, HistoryBatches(demos, 2), HistoryBatches(demos, 2), generator=generator, progress=False,
+                   **settings)
+    assert result.iterations < 400  # it stopped by itself, so the replay has a stop to find
+    curve = [[r["iteration"], r["loss"], r["lr"]] for r in result.val_log]
+    assert replay_early_stop(curve, 3) == {"stop": result.iterations, "best": result.best_iteration}
+
+
+def test_a_tolerance_stops_a_creeping_curve_and_keeps_the_lowest_loss_so_far():
+    from copycat_lite.experiments.reports import replay_early_stop
+
+    creeping = [[i * 10, 1.0 - 1e-5 * i, 1e-3] for i in range(1, 21)]  # ever lower, by 0.001% a validation
+    assert replay_early_stop(creeping, 3) == {"stop": None, "best": 200}  # the recipe never stops it
+    assert replay_early_stop(creeping, 3, tolerance=1e-3) == {"stop": 40, "best": 40}  # 3 stale after the first
+    dip = [[10, 1.0, 0], [20, 0.5, 0], [30, 0.4999, 0], [40, 0.6, 0], [50, 0.4998, 0]]
+    assert replay_early_stop(dip, 3, tolerance=1e-3) == {"stop": 50, "best": 50}  # 0.4998 is lowest, not a gain
+    assert replay_early_stop(dip, 3) == {"stop": None, "best": 50}
+    with pytest.raises(ValueError, match="relative gain"):
+        replay_early_stop(dip, 3, tolerance=-0.1)

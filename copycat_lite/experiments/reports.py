@@ -508,6 +508,61 @@ def convergence_rows(preset: str | None = None, tasks=None, methods=MUJOCO_METHO
     return rows
 
 
+def replay_early_stop(val_curve, patience: int, tolerance: float = 0.0) -> dict:
+    """Where a run would have stopped had early stopping asked for a relative gain of ``tolerance``.
+
+    ``val_curve`` is a record's ``[[iteration, validation loss, lr], ...]``. Training counts a
+    validation as stale unless it is below the best so far (:func:`copycat_lite.train.train`); here
+    it is stale unless it is below ``best * (1 - tolerance)``, and the run stops at the
+    ``patience``-th stale validation in a row. The kept weights stay those of the lowest loss so
+    far (``best``), as in training. Until the earlier stop the run is the same run (the LR schedule
+    has its own threshold), so a replay needs no training. ``tolerance=0`` replays the recipe.
+    Returns ``{"stop": iteration or None (ran to the curve's end), "best": iteration}``.
+    """
+    if not 0.0 <= tolerance < 1.0:
+        raise ValueError(f"tolerance is a relative gain in [0, 1), not {tolerance}")
+    best, best_at, floor, stale = float("inf"), None, float("inf"), 0
+    for iteration, loss, *_ in val_curve:
+        if loss < best:
+            best, best_at = loss, int(iteration)
+        if loss < floor * (1.0 - tolerance):
+            floor, stale = loss, 0
+        else:
+            stale += 1
+        if stale >= patience:
+            return {"stop": int(iteration), "best": best_at}
+    return {"stop": None, "best": best_at}
+
+
+def tolerance_rows(preset: str | None = None, tasks=None, tolerances=(0.0, 1e-4, 3e-4, 1e-3),
+                   methods=MUJOCO_METHODS, root: Path | None = None) -> list[dict]:
+    """Each recorded run replayed (:func:`replay_early_stop`) at each tolerance: one row per run and tolerance.
+
+    ``same_stop`` / ``same_best``: whether the replay stops where the run stopped (or, if it ran
+    its budget, runs it too) and keeps the weights it kept, so that its record would stand
+    unchanged. DAgger is left aside, as in :func:`convergence_rows`, and so is a run that selected
+    on another term than its loss (its record's curve is the loss).
+    """
+    name, tasks = _record_tasks(preset, tasks)
+    rows = []
+    for task in tasks:
+        for record in load_records(name, task, root=root):
+            m = record["metrics"]
+            if (record["method"] not in methods or record["method"] == "DAgger" or not m.get("val_curve")
+                    or record["config"]["mujoco"].get("select_on", "loss") != "loss"):  # the curve holds the loss
+                continue
+            budget = record["config"]["mujoco"]["iterations"]
+            for tolerance in tolerances:
+                replay = replay_early_stop(m["val_curve"], record["config"]["mujoco"]["early_stop_patience"],
+                                           tolerance)
+                stop = replay["stop"] if replay["stop"] is not None else m["val_curve"][-1][0]
+                rows.append({"task": task, "method": record["method"], "seed": record["seed"],
+                             "tolerance": tolerance, "budget": budget, "stop": stop, "best": replay["best"],
+                             "same_stop": stop == m["iterations_run"], "same_best": replay["best"] == m["best_iteration"],
+                             "best_share": replay["best"] / budget})
+    return rows
+
+
 COST_PARTS = ("train_s", "eval_s", "curve_eval_s")  # training (with its validations), evaluation, learning curve
 
 
