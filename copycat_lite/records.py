@@ -39,6 +39,10 @@ ARCHIVES: dict[str, tuple[str, str]] = {
     "lite-expert1": ("lite", "HalfCheetah-v5 with the converged lite recipe on the demonstrations of the first TRPO "
                              "expert (seed 0, 400k steps, return 1540, upright 1.7% of its steps: it ran on its back; "
                              "data/experts/archive/HalfCheetah-v5-expert1/), BCSO, BCOH and OURS, seeds 0-4"),
+    "lite-hopper1": ("lite", "Hopper-v5 with the converged lite recipe on the first machine's collection and in bf16 "
+                             "autocast (an AMX CPU; digests not yet recorded), BCSO, BCOH and OURS seeds 0-4, HD and "
+                             "Keyframe seeds 0-1; the grid re-runs them on one collection, in the precision of the rest "
+                             "of its Hopper column"),
 }
 
 

@@ -132,8 +132,15 @@ def test_an_archived_record_set_is_read_like_a_preset_and_names_its_preset():
     with pytest.raises(UnknownPresetError):  # nothing writes into an archive
         write_record(world="toy", method="BCSO", preset="lite-recipe1", seed=0, metrics={}, config={},
                      command="test", started="now", wall_s=0.0)
-    assert set(ARCHIVES) == {"lite-recipe1", "lite-expert1"}
+    assert set(ARCHIVES) == {"lite-recipe1", "lite-expert1", "lite-hopper1"}
     first_expert = load_records("lite-expert1", "HalfCheetah-v5")
     assert {(r["method"], r["seed"]) for r in first_expert} == {(m, s) for m in ("BCSO", "BCOH", "OURS") for s in range(5)}
     assert load_records("lite", "HalfCheetah-v5", "BCSO") == [] or all(  # the grid's own are the new expert's
         r["config"]["expert"]["upright_share"] > 0.5 for r in load_records("lite", "HalfCheetah-v5"))
+
+
+def test_hoppers_first_collection_is_archived_with_its_precision():
+    first = load_records("lite-hopper1", "Hopper-v5")
+    assert {(r["method"], r["seed"]) for r in first} == (
+        {(m, s) for m in ("BCSO", "BCOH", "OURS") for s in range(5)} | {(m, s) for m in ("HD", "Keyframe") for s in (0, 1)})
+    assert all(r["config"]["precision"] == "bf16" for r in first)  # what set it apart from the grid's Hopper runs
