@@ -165,6 +165,16 @@ def main(argv: list[str] | None = None) -> int:
         parser.error(str(err))
     except ValueError as err:  # a bad grid or setting value, found by the runner
         parser.error(str(err))
+    except KeyboardInterrupt as err:  # Ctrl-C, or SIGTERM (`kill <pid>`: interrupt_on_sigterm)
+        if args.cmd != "sweep":
+            raise
+        from .paths import cache_dir
+
+        why = str(err) or "Ctrl-C"
+        print(f"\nsweep stopped ({why}). Every run recorded so far is kept; a run that was training kept its "
+              f"checkpoint under {cache_dir() / 'checkpoints'} and continues from it when the same command runs "
+              "again.", file=sys.stderr)
+        return 130
 
 
 def _sweep(args, parser) -> int:

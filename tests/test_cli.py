@@ -53,3 +53,15 @@ def test_an_archived_record_set_is_a_table_and_variants_preset(capsys):
     assert "| BCSO | 194 ± 50 (n=3) |" in capsys.readouterr().out  # the first recipe's Hopper grid
     assert main(["variants", "--preset", "lite-recipe1", "--world", "Hopper-v5"]) == 0
     assert "iterations=12000" in capsys.readouterr().out
+
+
+def test_a_stopped_sweep_says_what_it_kept_in_one_message_and_exit_status_130(tmp_cache, monkeypatch, capsys):
+    def stopped(*args, **kwargs):
+        raise KeyboardInterrupt("signal 15")  # what interrupt_on_sigterm raises on `kill <pid>`
+
+    monkeypatch.setattr("copycat_lite.experiments.runner.sweep", stopped)
+    monkeypatch.setattr("copycat_lite.experiments.executors.interrupt_on_sigterm", lambda: None)  # pytest keeps its own
+    assert main(["sweep", "--worlds", "toy", "--preset", "smoke"]) == 130
+    err = capsys.readouterr().err
+    assert "sweep stopped (signal 15)" in err and "continues from it when the same command runs again" in err
+    assert str(tmp_cache) in err and "Traceback" not in err
