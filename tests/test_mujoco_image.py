@@ -233,6 +233,8 @@ def test_mismatched_task_and_version_are_refused(tmp_path, collected):
 
 
 def test_interrupted_collection_leaves_nothing_that_looks_complete(tmp_path):
+    from copycat_lite.locks import hold
+
     class FailingExpert(LinearExpert):
         def act(self, state, deterministic=True):
             if self.calls == 25:
@@ -243,7 +245,9 @@ def test_interrupted_collection_leaves_nothing_that_looks_complete(tmp_path):
     with pytest.raises(KeyboardInterrupt):
         experiment.collect_mujoco_demonstrations("Hopper-v5", small_settings(), FailingExpert("Hopper-v5"), path,
                                                  progress=False)
-    assert not path.exists() and not list(tmp_path.iterdir())
+    # nothing but the writer's lock file, released (filelock keeps the file; copycat_lite.locks)
+    assert not path.exists() and [p.name for p in tmp_path.iterdir()] == ["hopper.demos.lock"]
+    hold(tmp_path / "hopper.demos.lock").release()
     # A partial folder left by a killed process is refused too.
     partial = tmp_path / "killed.demos"
     partial.mkdir()
