@@ -483,28 +483,35 @@ def ablation_cost(preset: str | None, task: str, seeds=None, root: Path | None =
     return rows
 
 
-def convergence_rows(preset: str | None = None, tasks=None, methods=MUJOCO_METHODS, share: float = 0.8,
-                     root: Path | None = None) -> list[dict]:
-    """Did each run stop by its own early stopping? One row per record, DAgger's aside.
+def _early_stopped_records(preset, tasks, methods, root):
+    """(task, record) of every recorded run of ``methods`` that early stopping ended, DAgger's aside.
 
     DAgger's metrics are its last round's, a fixed ``dagger_round_iterations`` continuation
     that early stopping cannot end; its round 0 is BCOH's run on the same demonstrations.
+    """
+    name, tasks = _record_tasks(preset, tasks)
+    for task in tasks:
+        for record in load_records(name, task, root=root):
+            if record["method"] in methods and record["method"] != "DAgger":
+                yield task, record
+
+
+def convergence_rows(preset: str | None = None, tasks=None, methods=MUJOCO_METHODS, share: float = 0.8,
+                     root: Path | None = None) -> list[dict]:
+    """Did each run stop by its own early stopping? One row per record, DAgger's aside
+    (:func:`_early_stopped_records`).
 
     ``budget`` is the iterations the run was allowed, ``best_share`` its best validation
     iteration over that budget, ``converged`` whether that share is at most ``share`` (the
     issue's 80%) and the run stopped before its budget.
     """
-    name, tasks = _record_tasks(preset, tasks)
     rows = []
-    for task in tasks:
-        for record in load_records(name, task, root=root):
-            if record["method"] not in methods or record["method"] == "DAgger":
-                continue
-            m, budget = record["metrics"], record["config"]["mujoco"]["iterations"]
-            rows.append({"task": task, "method": record["method"], "seed": record["seed"], "budget": budget,
-                         "best_iteration": m["best_iteration"], "iterations_run": m["iterations_run"],
-                         "best_share": m["best_iteration"] / budget,
-                         "converged": m["best_iteration"] <= share * budget and m["iterations_run"] < budget})
+    for task, record in _early_stopped_records(preset, tasks, methods, root):
+        m, budget = record["metrics"], record["config"]["mujoco"]["iterations"]
+        rows.append({"task": task, "method": record["method"], "seed": record["seed"], "budget": budget,
+                     "best_iteration": m["best_iteration"], "iterations_run": m["iterations_run"],
+                     "best_share": m["best_iteration"] / budget,
+                     "converged": m["best_iteration"] <= share * budget and m["iterations_run"] < budget})
     return rows
 
 
@@ -543,23 +550,20 @@ def tolerance_rows(preset: str | None = None, tasks=None, tolerances=(0.0, 1e-4,
     unchanged. DAgger is left aside, as in :func:`convergence_rows`, and so is a run that selected
     on another term than its loss (its record's curve is the loss).
     """
-    name, tasks = _record_tasks(preset, tasks)
     rows = []
-    for task in tasks:
-        for record in load_records(name, task, root=root):
-            m = record["metrics"]
-            if (record["method"] not in methods or record["method"] == "DAgger" or not m.get("val_curve")
-                    or record["config"]["mujoco"].get("select_on", "loss") != "loss"):  # the curve holds the loss
-                continue
-            budget = record["config"]["mujoco"]["iterations"]
-            for tolerance in tolerances:
-                replay = replay_early_stop(m["val_curve"], record["config"]["mujoco"]["early_stop_patience"],
-                                           tolerance)
-                stop = replay["stop"] if replay["stop"] is not None else m["val_curve"][-1][0]
-                rows.append({"task": task, "method": record["method"], "seed": record["seed"],
-                             "tolerance": tolerance, "budget": budget, "stop": stop, "best": replay["best"],
-                             "same_stop": stop == m["iterations_run"], "same_best": replay["best"] == m["best_iteration"],
-                             "best_share": replay["best"] / budget})
+    for task, record in _early_stopped_records(preset, tasks, methods, root):
+        m = record["metrics"]
+        if not m.get("val_curve") or record["config"]["mujoco"].get("select_on", "loss") != "loss":
+            continue  # the record's curve is the loss
+        budget = record["config"]["mujoco"]["iterations"]
+        for tolerance in tolerances:
+            replay = replay_early_stop(m["val_curve"], record["config"]["mujoco"]["early_stop_patience"],
+                                       tolerance)
+            stop = replay["stop"] if replay["stop"] is not None else m["val_curve"][-1][0]
+            rows.append({"task": task, "method": record["method"], "seed": record["seed"],
+                         "tolerance": tolerance, "budget": budget, "stop": stop, "best": replay["best"],
+                         "same_stop": stop == m["iterations_run"], "same_best": replay["best"] == m["best_iteration"],
+                         "best_share": replay["best"] / budget})
     return rows
 
 
