@@ -25,6 +25,7 @@ import time
 from pathlib import Path
 
 from .data import DemonstrationFileError
+from .devices import PRECISIONS
 from .presets import ALL_TASKS, EXTRA_TASKS, UnknownPresetError, get_preset
 from .records import record_set, record_set_preset
 
@@ -77,6 +78,10 @@ def build_parser() -> argparse.ArgumentParser:
                             "`analyse` can do it later from the kept weights)")
     sweep.add_argument("--device", default=None, help="auto (CUDA if present, else CPU), cpu, cuda or cuda:N "
                                                       "(default: the preset's, auto)")
+    sweep.add_argument("--precision", choices=PRECISIONS, default=None,
+                       help="fp32 or bf16 in place of the preset's auto (bf16 where the CPU or GPU has it): the "
+                            "machine's choice, not a variant, e.g. fp32 to finish a grid begun in fp32; every record "
+                            "names its precision")
     sweep.add_argument("--executor", choices=("local", "ray"), default="local",
                        help="local: --workers processes on this machine; ray: one Ray task per run (one CPU, or one "
                             "GPU where runs train on CUDA)")
@@ -187,7 +192,8 @@ def _sweep(args, parser) -> int:
 
     torch.set_num_threads(1)
     methods = check_methods(args.methods or tuple(METHODS))
-    worlds = [make_world(name, args.preset, parse_overrides(name, args.overrides, args.preset), device=args.device)
+    worlds = [make_world(name, args.preset, parse_overrides(name, args.overrides, args.preset), device=args.device,
+                         precision=args.precision)
               for name in args.worlds]
     if args.executor == "ray":
         if args.workers is not None:

@@ -9,6 +9,7 @@ BAD = [
     (["sweep", "--worlds", "toy", "--preset", "huge"], "Valid presets are: smoke, lite, paper"),
     (["sweep", "--worlds", "toy", "--methods", "GAIL"], "unknown method(s) GAIL; the methods are: BCSO"),
     (["sweep", "--worlds", "toy", "--seeds", "-1"], "a seed is a whole number >= 0"),
+    (["sweep", "--worlds", "toy", "--precision", "fp16"], "argument --precision: invalid choice: 'fp16'"),
     (["sweep", "--worlds", "toy", "--workers", "0"], "expected a whole number >= 1"),
     (["sweep", "--worlds", "toy", "--set", "iterations=abc"], "iterations must be a whole number"),
     (["sweep", "--worlds", "toy", "--set", "seeds=3"], "KEY one of"),
@@ -65,3 +66,10 @@ def test_a_stopped_sweep_says_what_it_kept_in_one_message_and_exit_status_130(tm
     err = capsys.readouterr().err
     assert "sweep stopped (signal 15)" in err and "continues from it when the same command runs again" in err
     assert str(tmp_cache) in err and "Traceback" not in err
+
+
+def test_sweep_precision_is_the_machines_choice_for_the_grids_own_runs(tmp_cache, monkeypatch):
+    seen = []
+    monkeypatch.setattr("copycat_lite.experiments.runner.sweep", lambda worlds, *a, **k: seen.extend(worlds) or [])
+    assert main(["sweep", "--worlds", "toy", "Hopper-v5", "--preset", "smoke", "--precision", "bf16"]) == 0
+    assert [(w.record_world, w.precision) for w in seen] == [("toy", "bf16"), ("Hopper-v5", "bf16")]

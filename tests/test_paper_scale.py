@@ -112,6 +112,12 @@ def test_records_name_the_device_precision_and_backbone(tmp_path, monkeypatch):
     (record,) = load_records("smoke", "toy", root=tmp_path / "r")
     assert record["config"]["device"] == "cpu" and record["config"]["precision"] == "fp32"
     assert record["config"]["toy"]["backbone"] == "cnn"
+    # sweep --precision: the machine's choice, recorded, in the grid's own folder (not a variant's)
+    bf16 = dataclasses.replace(world, machine_precision="bf16")
+    sweep([bf16], ("BCSO",), executor=LocalExecutor(1), results_root=tmp_path / "b", progress=False)
+    (record,) = load_records("smoke", "toy", root=tmp_path / "b")
+    assert record["config"]["precision"] == "bf16" and record["world"] == "toy"
+    assert record["config"]["toy"]["precision"] == settings.precision  # the preset's own setting, unchanged
 
 
 # -- the Ray executor ---------------------------------------------------------------------

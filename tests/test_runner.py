@@ -207,6 +207,14 @@ def test_the_device_is_the_machines_choice_never_a_variant_and_seeds_and_worlds_
     with pytest.raises(ValueError, match="KEY one of"):
         parse_overrides("toy", ["device=cpu"])
     assert make_world("toy", "smoke", device="cpu").record_world == "toy"
+    machine = make_world("Hopper-v5", "smoke", precision="bf16")  # sweep --precision: not a variant either
+    assert machine.record_world == "Hopper-v5" and machine.precision == "bf16"
+    assert machine.fingerprint() == make_world("Hopper-v5", "smoke").fingerprint()
+    assert machine.sweep_command().endswith("--precision bf16")
+    from copycat_lite.devices import DeviceError
+
+    with pytest.raises(DeviceError, match="unknown precision"):
+        make_world("Hopper-v5", "smoke", precision="fp16")
     variant = make_world("Hopper-v5", "smoke", {"demo_seed": 7})
     assert variant.record_config()["demo_seed"] == 7 == variant.record_config()["mujoco"]["demo_seed"]
     assert "--set demo_seed=7" in variant.sweep_command()

@@ -65,6 +65,9 @@ class World:
     preset: str
     settings: Any  # ToySettings or MujocoSettings (with a variant's overrides applied)
     overrides: tuple[tuple[str, Any], ...] = ()  # a variant's changed settings, sorted by key
+    # the machine's choice of precision (``sweep --precision``), in place of ``settings.precision``: like the
+    # device it is not a variant, so a grid begun in fp32 can be finished in fp32 on a CPU whose ``auto`` is bf16
+    machine_precision: str | None = None
 
     settings_key: ClassVar[str]  # the record config's key of the settings ("toy", "mujoco")
     # settings a variant may not change: they name the grid, size the machine, or only feed a notebook
@@ -89,8 +92,8 @@ class World:
 
     @property
     def precision(self) -> str:
-        """``fp32`` or ``bf16`` on this machine (``settings.precision`` resolved for :attr:`device`)."""
-        return resolve_precision(self.settings.precision, self.device)
+        """``fp32`` or ``bf16`` on this machine (``settings.precision``, or the machine's choice, resolved for :attr:`device`)."""
+        return resolve_precision(self.machine_precision or self.settings.precision, self.device)
 
     def with_settings(self, **changes) -> "World":
         """The same world with some settings changed, for live experiments in a notebook.
@@ -179,6 +182,8 @@ class World:
             parts.append("--seeds " + " ".join(map(str, seeds)))
         if self.overrides:
             parts.append("--set " + " ".join(f"{k}={v}" for k, v in self.overrides))
+        if self.machine_precision:
+            parts.append(f"--precision {self.machine_precision}")
         return " ".join(parts + ([extra] if extra else []))
 
     def fingerprint(self) -> dict:
@@ -470,13 +475,15 @@ def world_class(name: str) -> type[World]:
 
 
 def make_world(name: str, preset: str | None = None, overrides: dict | None = None,
-               device: str | None = None) -> World:
+               device: str | None = None, precision: str | None = None) -> World:
     """World ``name`` of ``preset`` (default ``$COPYCAT_PRESET``, else lite), optionally a variant of it.
 
     ``overrides`` (``{"iterations": 12000}``; see :func:`parse_overrides`) must change
     a setting the world lets a variant change; one :class:`ValueError` otherwise.
     ``device`` (``auto``, ``cpu``, ``cuda``, ...) replaces the preset's; it is the machine's
-    choice, not a variant, so it never names a record folder.
+    choice, not a variant, so it never names a record folder. ``precision`` (``auto``, ``fp32``,
+    ``bf16``) is the machine's choice in the same way: it replaces the preset's ``auto`` for
+    these runs, every record names the precision it ran in, and the folder stays the grid's.
     """
     cls = world_class(name)
     preset = preset_name(preset)
@@ -492,8 +499,9 @@ def make_world(name: str, preset: str | None = None, overrides: dict | None = No
         raise ValueError(f"{', '.join(unchanged)}: already the {preset} preset's value; a variant must change a setting")
     settings = replace(base, **overrides, **({} if device is None else {"device": device}))
     # a bad name is one clear error now; whether the device exists is checked where the run executes
-    resolve_precision(settings.precision, resolve_device(settings.device, available=False))
-    return cls(name=name, preset=preset, settings=settings, overrides=tuple(sorted(overrides.items())))
+    resolve_precision(precision or settings.precision, resolve_device(settings.device, available=False))
+    return cls(name=name, preset=preset, settings=settings, overrides=tuple(sorted(overrides.items())),
+               machine_precision=precision)
 
 
 def parse_overrides(world: str, pairs, preset: str | None = None) -> dict[str, Any]:
