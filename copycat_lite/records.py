@@ -43,6 +43,11 @@ ARCHIVES: dict[str, tuple[str, str]] = {
                              "autocast (an AMX CPU; digests not yet recorded), BCSO, BCOH and OURS seeds 0-4, HD and "
                              "Keyframe seeds 0-1; the grid re-runs them on one collection, in the precision of the rest "
                              "of its Hopper column"),
+    "lite-walker1": ("lite", "Walker2d-v5 runs of the converged lite recipe made on other machines' collections: "
+                             "seed 0 of BCSO, BCOH and OURS in bf16 on an AMX CPU and seed 1 of BCSO and BCOH in fp32 "
+                             "(neither kept its CPU model or its demonstrations' digest), BCSO seed 2 and OURS seeds "
+                             "1-2 on an AMD EPYC (digest 34c6f2fd, fp32); the grid re-runs them on the collection of "
+                             "the rest of its Walker2d column (digest 53c88b0c, fp32)"),
 }
 
 

@@ -329,6 +329,29 @@ def test_a_column_whose_seeds_trained_on_other_demonstrations_is_named(tmp_path)
     assert text.startswith(f"{TASK}: 3 demonstration sets.") and "digest not recorded (Xeon): BCOH 2" in text
 
 
+def test_rerun_pairs_match_an_archived_run_with_the_grids_run_of_the_same_method_and_seed(tmp_path):
+    from copycat_lite.records import write_record
+
+    def record(root, method, seed, mean_return, mse, digest):
+        write_record(world=TASK, method=method, preset="smoke", seed=seed, root=root, command="test", started="now",
+                     wall_s=0.0, config={"demonstrations": {"train": {"rows": 10, "actions_sha256": digest * 64}}},
+                     metrics={"mean_return": mean_return, "val_action_mse": mse})
+
+    staging = tmp_path / "staging"  # nothing writes into an archive: its records are made as a preset's and moved
+    record(staging, "OURS", 0, 70.0, 0.050, "a")
+    record(staging, "BCSO", 2, 370.0, 0.052, "a")
+    record(staging, "BCSO", 3, 210.0, 0.051, "a")  # not re-made yet: no pair
+    (staging / "smoke").rename(tmp_path / "lite-hopper1")
+    record(tmp_path, "BCSO", 2, 117.0, 0.051, "b")
+    record(tmp_path, "OURS", 0, 160.0, 0.051, "b")
+    record(tmp_path, "BCOH", 0, 120.0, 0.048, "b")  # only in the grid: no pair
+    rows = reports.rerun_pairs("lite-hopper1", TASK, "smoke", root=tmp_path)
+    assert [(r["method"], r["seed"]) for r in rows] == [("BCSO", 2), ("OURS", 0)]  # the methods' order, then seeds
+    assert (rows[0]["return_first"], rows[0]["return_now"]) == (370.0, 117.0)
+    assert (rows[1]["val_mse_first"], rows[1]["val_mse_now"]) == (0.050, 0.051)
+    assert (rows[0]["digest_first"], rows[0]["digest_now"]) == ("a" * 12, "b" * 12)
+
+
 def test_a_reward_table_of_both_papers_tables_marks_the_methods_a_table_lacks(tmp_path):
     for seed in range(2):
         _fake_record(tmp_path, "HD", seed, 100.0)

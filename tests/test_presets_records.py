@@ -132,7 +132,7 @@ def test_an_archived_record_set_is_read_like_a_preset_and_names_its_preset():
     with pytest.raises(UnknownPresetError):  # nothing writes into an archive
         write_record(world="toy", method="BCSO", preset="lite-recipe1", seed=0, metrics={}, config={},
                      command="test", started="now", wall_s=0.0)
-    assert set(ARCHIVES) == {"lite-recipe1", "lite-expert1", "lite-hopper1"}
+    assert set(ARCHIVES) == {"lite-recipe1", "lite-expert1", "lite-hopper1", "lite-walker1"}
     first_expert = load_records("lite-expert1", "HalfCheetah-v5")
     assert {(r["method"], r["seed"]) for r in first_expert} == {(m, s) for m in ("BCSO", "BCOH", "OURS") for s in range(5)}
     assert load_records("lite", "HalfCheetah-v5", "BCSO") == [] or all(  # the grid's own are the new expert's
@@ -144,3 +144,15 @@ def test_hoppers_first_collection_is_archived_with_its_precision():
     assert {(r["method"], r["seed"]) for r in first} == (
         {(m, s) for m in ("BCSO", "BCOH", "OURS") for s in range(5)} | {(m, s) for m in ("HD", "Keyframe") for s in (0, 1)})
     assert all(r["config"]["precision"] == "bf16" for r in first)  # what set it apart from the grid's Hopper runs
+
+
+def test_walker2ds_other_collections_are_archived_and_every_grid_column_is_one_collection():
+    first = load_records("lite-walker1", "Walker2d-v5")
+    assert {(r["method"], r["seed"]) for r in first} == (
+        {("BCSO", s) for s in (0, 1, 2)} | {("BCOH", s) for s in (0, 1)} | {("OURS", s) for s in (0, 1, 2)})
+    digest = lambda r: r["config"].get("demonstrations", {}).get("train", {}).get("actions_sha256")  # noqa: E731
+    assert all(digest(r) != "53c88b0c6f184ba3" for r in first)  # none of them on the grid's collection
+    # the grid's own MuJoCo-Image columns: each trained on one demonstration set, in one precision
+    for task in ("Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Ant-v5", "Reacher-v5", "Humanoid-v5"):
+        sets = {(digest(r), r["config"]["precision"]) for r in load_records("lite", task)}
+        assert len(sets) <= 1 and None not in {d for d, _ in sets}, (task, sets)

@@ -260,6 +260,28 @@ def format_demonstration_sets(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def rerun_pairs(archive: str, task: str, preset: str | None = None, root: Path | None = None) -> list[dict]:
+    """Each run of an archived record set that ``preset``'s grid has made again: the same method and seed.
+
+    An archive such as ``lite-hopper1`` holds a column's first runs, made on another collection (and
+    precision); the grid re-makes them on one. A pair says how far a re-collection alone moves one
+    run, to be read against a column's seed-to-seed spread. One row per pair, in method order:
+    ``method``, ``seed``, ``return_first``, ``return_now``, ``val_mse_first``, ``val_mse_now``, and
+    the training sets' digests ``digest_first`` and ``digest_now`` (None where not recorded).
+    """
+    first = {(r["method"], r["seed"]): r for r in load_records(record_set(archive), task, root=root)}
+    now = {(r["method"], r["seed"]): r for r in load_records(record_set(preset), task, root=root)}
+    rows = []
+    for method, seed in sorted(set(first) & set(now), key=lambda k: (method_order(k[0]), k[1])):
+        a, b = first[method, seed], now[method, seed]
+        digests = [_actions_digest(r, "train") for r in (a, b)]
+        rows.append({"method": method, "seed": seed,
+                     "return_first": a["metrics"]["mean_return"], "return_now": b["metrics"]["mean_return"],
+                     "val_mse_first": a["metrics"]["val_action_mse"], "val_mse_now": b["metrics"]["val_action_mse"],
+                     "digest_first": digests[0] and digests[0][:12], "digest_now": digests[1] and digests[1][:12]})
+    return rows
+
+
 # the paper's ordering claims of Table 3 (Sec. 5.2): (a, b, what it says) with a scoring higher than b
 TABLE3_CLAIMS = (
     ("BCOH", "BCSO", "a history helps: BCOH > BCSO"),
