@@ -150,7 +150,9 @@ def test_walker2ds_other_collections_are_archived_and_every_grid_column_is_one_c
     first = load_records("lite-walker1", "Walker2d-v5")
     assert {(r["method"], r["seed"]) for r in first} == (
         {("BCSO", s) for s in (0, 1, 2)} | {("BCOH", s) for s in (0, 1)} | {("OURS", s) for s in (0, 1, 2)})
-    digest = lambda r: r["config"].get("demonstrations", {}).get("train", {}).get("actions_sha256")  # noqa: E731
+    from copycat_lite.experiments.reports import _actions_digest
+
+    digest = lambda r: _actions_digest(r, "train")  # noqa: E731
     assert all(digest(r) != "53c88b0c6f184ba3" for r in first)  # none of them on the grid's collection
     # the grid's own MuJoCo-Image columns: each trained on one demonstration set, in one precision
     for task in ("Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Ant-v5", "Reacher-v5", "Humanoid-v5"):

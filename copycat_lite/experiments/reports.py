@@ -220,6 +220,12 @@ def _actions_digest(record: dict, split: str) -> str | None:
     return record["config"].get("demonstrations", {}).get(split, {}).get("actions_sha256")
 
 
+def _training_set(record: dict) -> str | None:
+    """The name tables give a record's training set: its actions' digest, 12 hex digits (None if not kept)."""
+    digest = _actions_digest(record, "train")
+    return digest and digest[:12]
+
+
 def demonstration_sets(preset: str | None = None, tasks=None, root: Path | None = None) -> list[dict]:
     """Per task, the demonstration sets its records trained on, told apart by their actions' digest.
 
@@ -234,8 +240,8 @@ def demonstration_sets(preset: str | None = None, tasks=None, root: Path | None 
     for task in tasks:
         sets: dict = {}
         for record in load_records(name, task, root=root):
-            digest = _actions_digest(record, "train")
-            row = sets.setdefault(digest and digest[:12], {"task": task, "digest": digest and digest[:12],
+            digest = _training_set(record)
+            row = sets.setdefault(digest, {"task": task, "digest": digest,
                                                            "cpus": [], "runs": {}})
             cpu = record["provenance"].get("machine", {}).get("cpu_model", "CPU not recorded")
             if cpu not in row["cpus"]:
@@ -274,11 +280,10 @@ def rerun_pairs(archive: str, task: str, preset: str | None = None, root: Path |
     rows = []
     for method, seed in sorted(set(first) & set(now), key=lambda k: (method_order(k[0]), k[1])):
         a, b = first[method, seed], now[method, seed]
-        digests = [_actions_digest(r, "train") for r in (a, b)]
         rows.append({"method": method, "seed": seed,
                      "return_first": a["metrics"]["mean_return"], "return_now": b["metrics"]["mean_return"],
                      "val_mse_first": a["metrics"]["val_action_mse"], "val_mse_now": b["metrics"]["val_action_mse"],
-                     "digest_first": digests[0] and digests[0][:12], "digest_now": digests[1] and digests[1][:12]})
+                     "digest_first": _training_set(a), "digest_now": _training_set(b)})
     return rows
 
 

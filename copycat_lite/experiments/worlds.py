@@ -91,9 +91,14 @@ class World:
         return resolve_device(self.settings.device)
 
     @property
+    def precision_choice(self) -> str:
+        """The precision asked for: the machine's choice (``sweep --precision``) if any, else ``settings.precision``."""
+        return self.machine_precision or self.settings.precision
+
+    @property
     def precision(self) -> str:
-        """``fp32`` or ``bf16`` on this machine (``settings.precision``, or the machine's choice, resolved for :attr:`device`)."""
-        return resolve_precision(self.machine_precision or self.settings.precision, self.device)
+        """``fp32`` or ``bf16`` on this machine (:attr:`precision_choice` resolved for :attr:`device`)."""
+        return resolve_precision(self.precision_choice, self.device)
 
     def with_settings(self, **changes) -> "World":
         """The same world with some settings changed, for live experiments in a notebook.
@@ -498,10 +503,11 @@ def make_world(name: str, preset: str | None = None, overrides: dict | None = No
     if unchanged:
         raise ValueError(f"{', '.join(unchanged)}: already the {preset} preset's value; a variant must change a setting")
     settings = replace(base, **overrides, **({} if device is None else {"device": device}))
+    world = cls(name=name, preset=preset, settings=settings, overrides=tuple(sorted(overrides.items())),
+                machine_precision=precision)
     # a bad name is one clear error now; whether the device exists is checked where the run executes
-    resolve_precision(precision or settings.precision, resolve_device(settings.device, available=False))
-    return cls(name=name, preset=preset, settings=settings, overrides=tuple(sorted(overrides.items())),
-               machine_precision=precision)
+    resolve_precision(world.precision_choice, resolve_device(settings.device, available=False))
+    return world
 
 
 def parse_overrides(world: str, pairs, preset: str | None = None) -> dict[str, Any]:
