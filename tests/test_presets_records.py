@@ -158,3 +158,25 @@ def test_walker2ds_other_collections_are_archived_and_every_grid_column_is_one_c
     for task in ("Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Ant-v5", "Reacher-v5", "Humanoid-v5"):
         sets = {(digest(r), r["config"]["precision"]) for r in load_records("lite", task)}
         assert len(sets) <= 1 and None not in {d for d, _ in sets}, (task, sets)
+
+
+def test_the_lessons_mujoco_readings_follow_the_committed_records():
+    # notebook 04 ("Reading the verdicts") and the README read these verdicts in words; if a re-made run
+    # changes one, this fails and the words must change with it
+    from copycat_lite.experiments.reports import claim_verdicts
+
+    def verdicts(task, seeds=None):
+        return {(r["a"], r["b"]): r["verdict"] for r in claim_verdicts("lite", tasks=[task], seeds=seeds)}
+
+    hopper = verdicts("Hopper-v5")
+    assert set(hopper.values()) == {"unclear"} and len(hopper) == 7  # no claim decided, all seven methods recorded
+    assert set(verdicts("Hopper-v5", seeds=[2, 3, 4]).values()) == {"unclear"}
+    walker, confirmation = verdicts("Walker2d-v5"), verdicts("Walker2d-v5", seeds=[2, 3, 4])
+    for claims in (walker, confirmation):  # a history helps, and residual prediction keeps it
+        assert claims[("BCOH", "BCSO")] == "yes" and claims[("OURS", "BCSO")] == "yes"
+    # OURS is not above BCOH: below it within 2 SE on all seeds, by more on the confirmation seeds
+    assert walker[("OURS", "BCOH")] == "unclear" and confirmation[("OURS", "BCOH")] == "no"
+    from copycat_lite.experiments.reports import reward_table
+
+    rows = {r["method"]: r for r in reward_table("lite", tasks=["Walker2d-v5"])}
+    assert all(rows[m]["mean"] > rows[m]["paper_mean"] / 2 for m in ("BCSO", "BCOH", "OURS"))  # issue 14's bar
