@@ -163,7 +163,7 @@ def test_walker2ds_other_collections_are_archived_and_every_grid_column_is_one_c
 def test_the_lessons_mujoco_readings_follow_the_committed_records():
     # notebook 04 ("Reading the verdicts") and the README read these verdicts in words; if a re-made run
     # changes one, this fails and the words must change with it
-    from copycat_lite.experiments.reports import claim_verdicts
+    from copycat_lite.experiments.reports import claim_verdicts, reward_table
 
     def verdicts(task, seeds=None):
         return {(r["a"], r["b"]): r["verdict"] for r in claim_verdicts("lite", tasks=[task], seeds=seeds)}
@@ -176,7 +176,5 @@ def test_the_lessons_mujoco_readings_follow_the_committed_records():
         assert claims[("BCOH", "BCSO")] == "yes" and claims[("OURS", "BCSO")] == "yes"
     # OURS is not above BCOH: below it within 2 SE on all seeds, by more on the confirmation seeds
     assert walker[("OURS", "BCOH")] == "unclear" and confirmation[("OURS", "BCOH")] == "no"
-    from copycat_lite.experiments.reports import reward_table
-
     rows = {r["method"]: r for r in reward_table("lite", tasks=["Walker2d-v5"])}
     assert all(rows[m]["mean"] > rows[m]["paper_mean"] / 2 for m in ("BCSO", "BCOH", "OURS"))  # issue 14's bar
