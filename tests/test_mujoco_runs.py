@@ -510,3 +510,34 @@ def test_variant_rows_tell_when_the_validation_rows_differ(tmp_path):
     assert not rows["eval_every=300"]["same_validation_rows"]
     assert rows["eval_every=300"]["preset_returns"] == [11.0]
     assert "(other rows)" in reports.format_variant_rows([rows["eval_every=200"]])
+
+
+def test_daggers_round_0_is_bcohs_run_of_the_same_seed(smoke, monkeypatch):
+    # lesson 04 reads DAgger against BCOH seed by seed as "what its later rounds did": that holds only if
+    # round 0 trains exactly as BCOH does (the same initial weights, batches and validations)
+    from types import SimpleNamespace
+
+    def round_0_only(method, demos, fit, *args, **kwargs):
+        result = fit(method, demos)
+        return SimpleNamespace(method=method, train_results=[result], expert_queries=0, rounds=[])
+
+    world = hopper().with_settings(curve_budgets=(10,))  # BCOH also keeps a learning-curve snapshot; round 0 does not
+    assert runner.curve_budgets(world) == (10,)
+    bcoh, bcoh_result, _ = runner.train_method(world, "BCOH", 0, progress=False)
+    assert bcoh_result.val_log and list(bcoh_result.snapshots) == [10]
+    monkeypatch.setattr(runner, "train_dagger", round_0_only)
+    dagger, dagger_result, _ = runner.train_method(world, "DAgger", 0, progress=False)
+    assert dagger_result.val_log == bcoh_result.val_log and dagger_result.best_iteration == bcoh_result.best_iteration
+    for (name, a), (_, b) in zip(bcoh.state_dict().items(), dagger.state_dict().items(), strict=True):
+        assert torch.equal(a, b), name
+
+
+def test_paired_seeds_put_two_methods_side_by_side_on_the_seeds_both_have(tmp_path):
+    from copycat_lite.records import write_record
+
+    for method, seed, mean_return, mse in [("BCOH", 0, 500.0, 0.010), ("BCOH", 1, 540.0, 0.012),
+                                           ("DAgger", 1, 470.0, 0.013), ("DAgger", 2, 520.0, 0.011)]:
+        write_record(world=TASK, method=method, preset="smoke", seed=seed, root=tmp_path, command="test",
+                     started="now", wall_s=0.0, config={}, metrics={"mean_return": mean_return, "val_action_mse": mse})
+    rows = reports.paired_seeds("smoke", TASK, "DAgger", "BCOH", root=tmp_path)  # seed 1 only: the one both have
+    assert rows == [{"seed": 1, "return_a": 470.0, "return_b": 540.0, "val_mse_a": 0.013, "val_mse_b": 0.012}]

@@ -163,7 +163,7 @@ def test_walker2ds_other_collections_are_archived_and_every_grid_column_is_one_c
 def test_the_lessons_mujoco_readings_follow_the_committed_records():
     # notebook 04 ("Reading the verdicts") and the README read these verdicts in words; if a re-made run
     # changes one, this fails and the words must change with it
-    from copycat_lite.experiments.reports import claim_verdicts, reward_table
+    from copycat_lite.experiments.reports import claim_verdicts, paired_seeds, reward_table
 
     def verdicts(task, seeds=None):
         return {(r["a"], r["b"]): r["verdict"] for r in claim_verdicts("lite", tasks=[task], seeds=seeds)}
@@ -178,3 +178,12 @@ def test_the_lessons_mujoco_readings_follow_the_committed_records():
     assert walker[("OURS", "BCOH")] == "unclear" and confirmation[("OURS", "BCOH")] == "no"
     rows = {r["method"]: r for r in reward_table("lite", tasks=["Walker2d-v5"])}
     assert all(rows[m]["mean"] > rows[m]["paper_mean"] / 2 for m in ("BCSO", "BCOH", "OURS"))  # issue 14's bar
+    # the four baselines all land below BCOH; HD below it by 2 SE, FCA and Keyframe undecided, DAgger reversed
+    baselines = ("HD", "FCA", "Keyframe", "DAgger")
+    assert all(rows[m]["seeds"] >= 4 and rows[m]["mean"] < rows["BCOH"]["mean"] for m in baselines)
+    assert walker[("BCOH", "HD")] == "yes" and walker[("DAgger", "BCOH")] == "no"
+    assert walker[("BCOH", "FCA")] == "unclear" and walker[("OURS", "Keyframe")] == "unclear"
+    # DAgger's later rounds end above the validation loss of its round 0 (BCOH's run) on every seed of every task
+    for task in ("Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"):
+        pairs = paired_seeds("lite", task, "DAgger", "BCOH")
+        assert len(pairs) >= 4 and all(r["val_mse_a"] > r["val_mse_b"] for r in pairs), task

@@ -287,6 +287,19 @@ def rerun_pairs(archive: str, task: str, preset: str | None = None, root: Path |
     return rows
 
 
+def paired_seeds(preset: str | None, task: str, a: str, b: str, root: Path | None = None) -> list[dict]:
+    """Methods ``a`` and ``b`` seed by seed, on the seeds both have recorded on ``task``.
+
+    For a reading that pairs two methods' runs rather than their means: DAgger's round 0 trains as
+    BCOH does, with the same seed, so DAgger against BCOH on one seed shows what its later rounds
+    did. One row per common seed: ``seed``, ``return_a``, ``return_b``, ``val_mse_a``, ``val_mse_b``.
+    """
+    runs = {m: {r["seed"]: r["metrics"] for r in load_records(record_set(preset), task, m, root=root)} for m in (a, b)}
+    return [{"seed": seed, "return_a": runs[a][seed]["mean_return"], "return_b": runs[b][seed]["mean_return"],
+             "val_mse_a": runs[a][seed]["val_action_mse"], "val_mse_b": runs[b][seed]["val_action_mse"]}
+            for seed in sorted(set(runs[a]) & set(runs[b]))]
+
+
 # the paper's ordering claims of Table 3 (Sec. 5.2): (a, b, what it says) with a scoring higher than b
 TABLE3_CLAIMS = (
     ("BCOH", "BCSO", "a history helps: BCOH > BCSO"),
