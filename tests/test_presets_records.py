@@ -180,10 +180,10 @@ def test_the_lessons_mujoco_readings_follow_the_committed_records():
     assert all(rows[m]["mean"] > rows[m]["paper_mean"] / 2 for m in ("BCSO", "BCOH", "OURS"))  # issue 14's bar
     # the four baselines all land below BCOH; HD below it by 2 SE, FCA and Keyframe undecided, DAgger reversed
     baselines = ("HD", "FCA", "Keyframe", "DAgger")
-    assert all(rows[m]["seeds"] >= 4 and rows[m]["mean"] < rows["BCOH"]["mean"] for m in baselines)
+    assert all(rows[m]["seeds"] == 5 and rows[m]["mean"] < rows["BCOH"]["mean"] for m in baselines)
     assert walker[("BCOH", "HD")] == "yes" and walker[("DAgger", "BCOH")] == "no"
     assert walker[("BCOH", "FCA")] == "unclear" and walker[("OURS", "Keyframe")] == "unclear"
     # DAgger's later rounds end above the validation loss of its round 0 (BCOH's run) on every seed of every task
     for task in ("Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"):
         pairs = paired_seeds("lite", task, "DAgger", "BCOH")
-        assert len(pairs) >= 4 and all(r["val_mse_a"] > r["val_mse_b"] for r in pairs), task
+        assert len(pairs) == 5 and all(r["val_mse_a"] > r["val_mse_b"] for r in pairs), task
