@@ -233,13 +233,13 @@ def _cmdline(pid):
         return ""
 
 
-def _fake_record(root, method, seed, mean_return, best=1000, run=4000, budget=8000, curve=(), task=TASK):
+def _fake_record(root, method, seed, mean_return, best=1000, run=4000, budget=8000, curve=(), task=TASK, **metrics):
     from copycat_lite.records import write_record
 
     write_record(world=task, method=method, preset="smoke", seed=seed, root=root, command="test", started="now",
                  wall_s=0.0, config={"mujoco": {"iterations": budget, "dagger_round_iterations": 100}},
                  metrics={"mean_return": mean_return, "best_iteration": best, "iterations_run": run,
-                          "learning_curve": [{"budget": b, "mean_return": r} for b, r in curve]})
+                          "learning_curve": [{"budget": b, "mean_return": r} for b, r in curve], **metrics})
 
 
 def test_claim_verdicts_need_two_standard_errors_and_say_when_seeds_are_missing(tmp_path):
@@ -533,11 +533,8 @@ def test_daggers_round_0_is_bcohs_run_of_the_same_seed(smoke, monkeypatch):
 
 
 def test_paired_seeds_put_two_methods_side_by_side_on_the_seeds_both_have(tmp_path):
-    from copycat_lite.records import write_record
-
     for method, seed, mean_return, mse in [("BCOH", 0, 500.0, 0.010), ("BCOH", 1, 540.0, 0.012),
                                            ("DAgger", 1, 470.0, 0.013), ("DAgger", 2, 520.0, 0.011)]:
-        write_record(world=TASK, method=method, preset="smoke", seed=seed, root=tmp_path, command="test",
-                     started="now", wall_s=0.0, config={}, metrics={"mean_return": mean_return, "val_action_mse": mse})
+        _fake_record(tmp_path, method, seed, mean_return, val_action_mse=mse)
     rows = reports.paired_seeds("smoke", TASK, "DAgger", "BCOH", root=tmp_path)  # seed 1 only: the one both have
     assert rows == [{"seed": 1, "return_a": 470.0, "return_b": 540.0, "val_mse_a": 0.013, "val_mse_b": 0.012}]

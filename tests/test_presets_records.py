@@ -164,6 +164,7 @@ def test_the_lessons_mujoco_readings_follow_the_committed_records():
     # notebook 04 ("Reading the verdicts") and the README read these verdicts in words; if a re-made run
     # changes one, this fails and the words must change with it
     from copycat_lite.experiments.reports import claim_verdicts, paired_seeds, reward_table
+    from copycat_lite.presets import MAIN_TASKS
 
     def verdicts(task, seeds=None):
         return {(r["a"], r["b"]): r["verdict"] for r in claim_verdicts("lite", tasks=[task], seeds=seeds)}
@@ -184,6 +185,6 @@ def test_the_lessons_mujoco_readings_follow_the_committed_records():
     assert walker[("BCOH", "HD")] == "yes" and walker[("DAgger", "BCOH")] == "no"
     assert walker[("BCOH", "FCA")] == "unclear" and walker[("OURS", "Keyframe")] == "unclear"
     # DAgger's later rounds end above the validation loss of its round 0 (BCOH's run) on every seed of every task
-    for task in ("Hopper-v5", "Walker2d-v5", "HalfCheetah-v5"):
+    for task in MAIN_TASKS:
         pairs = paired_seeds("lite", task, "DAgger", "BCOH")
         assert len(pairs) == 5 and all(r["val_mse_a"] > r["val_mse_b"] for r in pairs), task
