@@ -188,3 +188,59 @@ def test_the_lessons_mujoco_readings_follow_the_committed_records():
     for task in MAIN_TASKS:
         pairs = paired_seeds("lite", task, "DAgger", "BCOH")
         assert len(pairs) == 5 and all(r["val_mse_a"] > r["val_mse_b"] for r in pairs), task
+
+
+def test_lesson_05s_mujoco_readings_follow_the_committed_analyses():
+    # notebook 05 ("Where the paper's ordering holds", the correlation and the summary) and the README read these
+    # analysis records in words; if a re-made run changes one of them, this fails and the words must change too
+    from scipy.stats import spearmanr
+
+    from copycat_lite.experiments.reports import analysis_world, ordering_verdicts
+
+    def analyses(task):
+        records = load_records("lite", analysis_world(task))
+        assert {r["method"] for r in records} >= {"BCSO", "BCOH", "OURS", "Keyframe", "HD", "FCA", "DAgger"}
+        return records, {(r["method"], r["seed"]): r["metrics"] for r in records}
+
+    def per_seed(by, method, key):
+        return [by[(method, s)][key] for s in range(5)]
+
+    def failed(metrics):  # the notebook's failed_probes: validation MSE over ten times the training MSE
+        return metrics["probe_prev_action_mse"] > 10 * metrics["probe_prev_action_train_mse"]
+
+    def verdicts(records):  # the paper's four neighbouring pairs: change KF<BCOH, OURS<KF; probe KF>BCOH, OURS>KF
+        return [next(w for w in ("too close to call", "holds", "REVERSED") if w in line) for line in ordering_verdicts(records)]
+
+    for task in ("Hopper-v5", "Walker2d-v5"):
+        records, by = analyses(task)
+        change = {m: per_seed(by, m, "intervention_change_rate") for m in ("BCOH", "Keyframe", "OURS")}
+        probe = {m: per_seed(by, m, "probe_prev_action_mse") for m in ("BCOH", "Keyframe", "OURS")}
+        # OURS's action moves least on every seed, under half as often as BCOH's; its memory is harder to probe
+        assert all(o < min(b, k) / 2 for o, b, k in zip(change["OURS"], change["BCOH"], change["Keyframe"])), task
+        assert all(o > b for o, b in zip(probe["OURS"], probe["BCOH"])), task
+        assert verdicts(records)[:2] == ["too close to call", "holds"], task  # Keyframe sits with BCOH
+        assert verdicts(records)[2] == "too close to call", task
+    _, hopper = analyses("Hopper-v5")
+    assert [s for s in range(5) if failed(hopper[("OURS", s)])] == [3]  # one failed OURS probe, none of BCOH's
+    assert not any(failed(hopper[("BCOH", s)]) for s in range(5))
+    ratios = [hopper[("OURS", s)]["probe_prev_action_mse"] / hopper[("BCOH", s)]["probe_prev_action_mse"] for s in (0, 1, 2, 4)]
+    assert 1.2 < min(ratios) and max(ratios) < 1.5  # "by about a third"
+    means = {m: sum(per_seed(hopper, m, "intervention_change_rate")) / 5 for m in ("BCOH", "FCA", "HD", "DAgger")}
+    assert max(means, key=means.get) == "FCA" and means["HD"] < 0.05  # FCA reacts most, HD hardly
+    walker_records, walker = analyses("Walker2d-v5")
+    assert verdicts(walker_records)[3] == "holds"
+    ratios = [walker[("OURS", s)]["probe_prev_action_mse"] / walker[("BCOH", s)]["probe_prev_action_mse"] for s in range(5)]
+    assert 2 < min(ratios) and max(ratios) < 3  # "between two and three times as hard to probe"
+    cheetah_records, cheetah = analyses("HalfCheetah-v5")
+    assert all(m["intervention_change_rate"] <= 0.05 for m in cheetah.values())  # the threshold sees nothing
+    assert verdicts(cheetah_records) == ["too close to call", "too close to call", "holds", "REVERSED"]
+    relative = {m: per_seed(cheetah, m, "intervention_relative_change") for m in ("BCOH", "Keyframe", "OURS")}
+    assert all(o < min(b, k) for o, b, k in zip(relative["OURS"], relative["BCOH"], relative["Keyframe"]))
+    # probe error against return, over all 35 runs of a task (section 5): none on Hopper and Walker2d, negative on HalfCheetah
+    for task, negative in (("Hopper-v5", False), ("Walker2d-v5", False), ("HalfCheetah-v5", True)):
+        _, by = analyses(task)
+        returns = {(r["method"], r["seed"]): r["metrics"]["mean_return"] for r in load_records("lite", task)}
+        keys = sorted(set(by) & set(returns))
+        assert len(keys) == 35
+        rho, p = spearmanr([by[k]["probe_prev_action_normalised_mse"] for k in keys], [returns[k] for k in keys])
+        assert (rho < 0 and p < 0.01) if negative else p > 0.05, (task, rho, p)
