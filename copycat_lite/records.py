@@ -48,6 +48,10 @@ ARCHIVES: dict[str, tuple[str, str]] = {
                              "(neither kept its CPU model or its demonstrations' digest), BCSO seed 2 and OURS seeds "
                              "1-2 on an AMD EPYC (digest 34c6f2fd, fp32); the grid re-runs them on the collection of "
                              "the rest of its Walker2d column (digest 53c88b0c, fp32)"),
+    "lite-humanoid1": ("lite", "Humanoid-v5's first run of the lite recipe, BCSO seed 0 (fp32, an Intel Xeon, digest "
+                               "e70046c6), on a collection whose expert actions came from sb3's torch forward pass, "
+                               "which gives other bits on another CPU; the grid's Humanoid column is collected with "
+                               "the exact forward pass (expert_inference exact-sum-1), the same on any CPU"),
 }
 
 

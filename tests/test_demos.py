@@ -184,3 +184,23 @@ def test_the_actions_digest_tells_two_collections_apart(synthetic_demos):
     drifted.actions[3, 1] = np.nextafter(drifted.actions[3, 1], np.float32(2))  # one bit of one action
     assert drifted.actions_digest() != one.actions_digest()
     assert synthetic_demos(seed=0, episode_lengths=(6, 6)).actions_digest() != one.actions_digest()
+
+
+def test_the_frames_digest_sees_one_pixel_and_reads_in_chunks():
+    from copycat_lite.data.demonstrations import Demonstrations
+
+    rng = np.random.default_rng(0)
+    frames = rng.integers(0, 255, size=(10, 4, 4, 3), dtype=np.uint8)
+    actions = rng.normal(size=(10, 2)).astype(np.float32)
+    starts = np.zeros(10, bool); starts[0] = True
+
+    def demos(f):
+        prev = np.vstack([np.zeros((1, 2), np.float32), actions[:-1]])
+        return Demonstrations(frames=f, actions=actions, prev_actions=prev, episode_starts=starts,
+                              timesteps=np.arange(10, dtype=np.int32), episode_index=np.zeros(10, np.int32), state={}, meta={})
+
+    one = demos(frames)
+    assert one.frames_digest() == one.frames_digest(chunk_rows=3) == demos(frames.copy()).frames_digest()
+    changed = frames.copy(); changed[7, 2, 1, 0] ^= 1
+    assert demos(changed).frames_digest() != one.frames_digest()
+    assert demos(changed).actions_digest() == one.actions_digest()  # the actions cannot tell these sets apart

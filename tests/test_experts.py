@@ -15,6 +15,8 @@ from copycat_lite.worlds.experts import (
     ExpertFileError,
     add_upright_share,
     evaluate_expert,
+    exact_mean_action,
+    policy_layers,
     is_upright,
     expert_paths,
     load_expert,
@@ -273,3 +275,55 @@ def test_every_committed_unfinished_run_can_be_resumed():
         # the curve is saved just before the progress file, so a stop between the two leaves one evaluation more
         assert len(np.load(work / "evaluations.npz")["timesteps"]) in (run["evaluations"], run["evaluations"] + 1)
         assert "--resume" in experts.train_command(task)
+
+
+@pytest.mark.parametrize("task", COMMITTED_EXPERTS)
+def test_the_exact_forward_pass_is_sb3s_policy_mean_to_float32_rounding(task):
+    expert = load_expert(task)
+    states = np.random.default_rng(0).normal(size=(64, expert.model.observation_space.shape[0])).astype(np.float32)
+    sb3, _ = expert.model.predict(expert.normalizer.normalize_obs(states), deterministic=True)
+    space = expert.model.action_space
+    exact = expert.act(states)
+    assert exact.dtype == np.float32 and exact.shape == (64, space.shape[0])
+    np.testing.assert_allclose(exact, np.clip(sb3, space.low, space.high), atol=1e-5)
+    assert np.array_equal(expert.act(states[3]), exact[3])  # one state or a batch: the same bits
+
+
+def test_the_exact_forward_pass_does_not_depend_on_the_order_of_its_sums():
+    # what differs between CPUs is how a dot product is split into partial sums (vector width, blocking);
+    # summing exactly makes every order give the same bits: here, the inputs taken in other orders
+    expert = load_expert("Humanoid-v5")
+    layers = expert.layers
+    rng = np.random.default_rng(1)
+    obs = expert.normalizer.normalize_obs(rng.normal(size=(8, layers[0][0].shape[1])).astype(np.float32)).astype(np.float32)
+    for _ in range(3):
+        perm = rng.permutation(layers[0][0].shape[1])
+        shuffled = [(layers[0][0][:, perm], layers[0][1]), *layers[1:]]
+        for row in obs:
+            assert np.array_equal(exact_mean_action(shuffled, row[perm]), exact_mean_action(layers, row))
+    # a float32 dot product summed in another order can differ in its last bits, which is why sb3's did
+    products = (layers[0][0].astype(np.float32) * obs[0]).astype(np.float32)
+    sums = {float(np.sum(products[0][p], dtype=np.float32)) for p in (rng.permutation(products.shape[1]) for _ in range(20))}
+    assert len(sums) > 1
+
+
+def test_a_policy_the_exact_pass_cannot_read_is_refused_with_the_command(tiny_expert_dir):
+    import torch
+
+    expert = load_expert("Hopper-v5", root=tiny_expert_dir)
+    assert len(policy_layers(expert.model.policy)) == 3  # 64 x 64 tanh, then the action layer
+    expert.model.policy.mlp_extractor.policy_net[1] = torch.nn.ReLU()
+    with pytest.raises(ExpertFileError, match="Linear > ReLU > Linear > Tanh > Linear.*experts train Hopper-v5"):
+        policy_layers(expert.model.policy, "Hopper-v5")
+
+
+def test_every_demonstration_set_names_how_its_expert_actions_were_computed(monkeypatch):
+    from copycat_lite.data import collect
+    from copycat_lite.presets import get_preset
+    from copycat_lite.worlds import experts
+
+    settings, expert = get_preset("lite").mujoco, load_expert("Hopper-v5")
+    config = collect.demo_config("Hopper-v5", settings, expert)
+    assert config["expert_inference"] == experts.EXPERT_INFERENCE
+    monkeypatch.setattr(experts, "EXPERT_INFERENCE", "another")
+    assert collect.demo_path(collect.demo_config("Hopper-v5", settings, expert)) != collect.demo_path(config)

@@ -456,6 +456,8 @@ def test_a_model_trained_on_another_experts_demonstrations_is_another_model(monk
     assert runner.model_key(world, "BCSO", 0) == key
     monkeypatch.setattr(type(world), "expert_identity", lambda self: {**identity, "model_sha256": "0" * 64})
     assert runner.model_key(world, "BCSO", 0) != key
+    monkeypatch.setattr(type(world), "expert_identity", lambda self: {**identity, "inference": "sb3-torch"})
+    assert runner.model_key(world, "BCSO", 0) != key  # the same expert's actions computed another way
 
 
 @pytest.mark.parametrize("task", ["Ant-v5", "Reacher-v5", "Humanoid-v5"])  # the appendix's tasks

@@ -132,7 +132,7 @@ def test_an_archived_record_set_is_read_like_a_preset_and_names_its_preset():
     with pytest.raises(UnknownPresetError):  # nothing writes into an archive
         write_record(world="toy", method="BCSO", preset="lite-recipe1", seed=0, metrics={}, config={},
                      command="test", started="now", wall_s=0.0)
-    assert set(ARCHIVES) == {"lite-recipe1", "lite-expert1", "lite-hopper1", "lite-walker1"}
+    assert set(ARCHIVES) == {"lite-recipe1", "lite-expert1", "lite-hopper1", "lite-walker1", "lite-humanoid1"}
     first_expert = load_records("lite-expert1", "HalfCheetah-v5")
     assert {(r["method"], r["seed"]) for r in first_expert} == {(m, s) for m in ("BCSO", "BCOH", "OURS") for s in range(5)}
     assert load_records("lite", "HalfCheetah-v5", "BCSO") == [] or all(  # the grid's own are the new expert's
@@ -144,6 +144,16 @@ def test_hoppers_first_collection_is_archived_with_its_precision():
     assert {(r["method"], r["seed"]) for r in first} == (
         {(m, s) for m in ("BCSO", "BCOH", "OURS") for s in range(5)} | {(m, s) for m in ("HD", "Keyframe") for s in (0, 1)})
     assert all(r["config"]["precision"] == "bf16" for r in first)  # what set it apart from the grid's Hopper runs
+
+
+def test_humanoids_first_run_is_archived_off_the_grid():
+    from copycat_lite.experiments.reports import _actions_digest
+
+    (first,) = load_records("lite-humanoid1", "Humanoid-v5")
+    assert (first["method"], first["seed"], _actions_digest(first, "train")[:8]) == ("BCSO", 0, "e70046c6")
+    assert "inference" not in first["config"]["expert"]  # made before the exact forward pass
+    assert all(r["config"]["expert"]["inference"] == "exact-sum-1" for r in load_records("lite", "Humanoid-v5"))
+    assert all(_actions_digest(r, "train") != _actions_digest(first, "train") for r in load_records("lite", "Humanoid-v5"))
 
 
 def test_walker2ds_other_collections_are_archived_and_every_grid_column_is_one_collection():

@@ -35,8 +35,10 @@ def test_sweep_writes_one_record_per_run_keeps_weights_and_resumes(results):
     train_demos, val_demos = WORLD.demonstrations(progress=False, verbose=False)
     for record in records:
         data = record["config"]["demonstrations"]
-        assert data["train"] == {"rows": len(train_demos), "actions_sha256": train_demos.actions_digest()}
+        assert data["train"] == {"rows": len(train_demos), "actions_sha256": train_demos.actions_digest(),
+                                 "frames_sha256": train_demos.frames_digest()}
         assert data["val"]["actions_sha256"] == val_demos.actions_digest() != data["train"]["actions_sha256"]
+        assert data["val"]["frames_sha256"] == val_demos.frames_digest() != data["train"]["frames_sha256"]
     assert all(model_path("smoke", "toy", m, 0).exists() for m in ("BCSO", "BCOH"))
     assert not checkpoint_path("smoke", "toy", "BCSO", 0).exists()  # dropped once the record was safe
     before = {p: p.read_text() for p in results.rglob("*.json")}

@@ -129,6 +129,7 @@ def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bo
 
 def demo_config(task: str, settings: MujocoSettings, expert: Expert) -> dict:
     """Everything that shapes a MuJoCo-Image demonstration set: its hash is the cache key."""
+    from ..worlds.experts import EXPERT_INFERENCE
     from ..worlds.mujoco_image import RENDERER_VERSION
 
     return {
@@ -143,6 +144,7 @@ def demo_config(task: str, settings: MujocoSettings, expert: Expert) -> dict:
         # only when used, so the cache keys (and demonstrations) of sets made before the setting existed stay valid
         **({"driver_noise": settings.driver_noise} if settings.driver_noise else {}),
         "expert_sha256": expert.info["files"]["model"]["sha256"],
+        "expert_inference": EXPERT_INFERENCE,  # how its actions were computed (the same bits on any CPU)
         "renderer_version": RENDERER_VERSION,
         "format_version": FORMAT_VERSION,
     }

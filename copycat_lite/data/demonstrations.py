@@ -131,14 +131,27 @@ class Demonstrations:
     def actions_digest(self) -> str:
         """A short sha256 of the actions and episode bookkeeping: which demonstrations these are.
 
-        Two collections with the same settings differ here when their rollouts did: MuJoCo and
-        the expert's network are deterministic on one machine, but floating point differs across
-        CPUs (AVX-512 or AVX2 paths), and a rollout that drifts by one bit diverges within an
-        episode. Records name the digest of the data they trained and validated on.
+        Two collections with the same settings differ here when their rollouts did. Sets made with
+        sb3's torch forward pass for the expert differed across CPUs (its float32 sums take AVX-512
+        or AVX2 paths, and a rollout that drifts by one bit diverges within an episode); the exact
+        forward pass (``expert_inference`` ``exact-sum-1``, every set's cache key names it) is meant
+        to give the same set on any CPU. Records name the digest of the data they trained and
+        validated on, and of its frames (:meth:`frames_digest`).
         """
         h = hashlib.sha256()
         for array in (self.actions, self.episode_starts, self.timesteps):
             h.update(np.ascontiguousarray(array).tobytes())
+        return h.hexdigest()[:16]
+
+    def frames_digest(self, chunk_rows: int = 4096) -> str:
+        """A short sha256 of the frames, read in chunks (a memory-mapped set is never loaded whole).
+
+        With :meth:`actions_digest` it says whether two sets are the same demonstrations pixel for
+        pixel: the actions can agree while the renderer draws other pixels elsewhere.
+        """
+        h = hashlib.sha256()
+        for start in range(0, len(self.frames), chunk_rows):
+            h.update(np.ascontiguousarray(self.frames[start:start + chunk_rows]).tobytes())
         return h.hexdigest()[:16]
 
     def subset(self, rows: slice) -> "Demonstrations":

@@ -229,10 +229,11 @@ def _training_set(record: dict) -> str | None:
 def demonstration_sets(preset: str | None = None, tasks=None, root: Path | None = None) -> list[dict]:
     """Per task, the demonstration sets its records trained on, told apart by their actions' digest.
 
-    The same collection settings give other demonstrations on another CPU where the expert's
-    trajectory is chaotic (float rounding differs; on Ant it changes where the expert falls),
-    and every record keeps the digest of its training set's actions (records made before that
-    have ``digest`` None). One row per (task, set): ``digest`` (12 hex digits), ``cpus`` (the
+    The same collection settings gave other demonstrations on another CPU where the expert's
+    trajectory is chaotic (float rounding differed in sb3's forward pass; on Ant it changed where
+    the expert falls; the exact forward pass, ``expert_inference`` ``exact-sum-1``, is meant to
+    end that), and every record keeps the digest of its training set's actions (records made
+    before that have ``digest`` None). One row per (task, set): ``digest`` (12 hex digits), ``cpus`` (the
     CPU models of its records) and ``runs`` (method -> seeds).
     """
     name, tasks = _record_tasks(preset, tasks)

@@ -452,17 +452,20 @@ class MujocoWorld(World):
         }
 
     def expert_identity(self) -> dict:
-        """Which expert made this world's demonstrations: its policy file's sha256 and measured return."""
-        from ..worlds.experts import read_expert_info
+        """Which expert made this world's demonstrations: its policy file's sha256, measured return, and how
+        its actions were computed (``inference``, :data:`~copycat_lite.worlds.experts.EXPERT_INFERENCE`)."""
+        from ..worlds.experts import EXPERT_INFERENCE, read_expert_info
 
         info = read_expert_info(self.task)
         evaluation = info["evaluation"]
         return {"model_sha256": info["files"]["model"]["sha256"], "mean_return": evaluation["mean_return"],
-                "upright_share": evaluation.get("upright_share")}
+                "upright_share": evaluation.get("upright_share"), "inference": EXPERT_INFERENCE}
 
     def fingerprint(self) -> dict:
-        # the demonstrations come from the committed expert: a model trained on another expert's is another model
-        return {**super().fingerprint(), "expert_sha256": self.expert_identity()["model_sha256"]}
+        # the demonstrations come from the committed expert, driven by its exact forward pass: a model trained on
+        # another expert's, or on actions computed another way, is another model
+        identity = self.expert_identity()
+        return {**super().fingerprint(), "expert_sha256": identity["model_sha256"], "expert_inference": identity["inference"]}
 
     def record_config(self) -> dict:
         return {**super().record_config(), "task": self.task, "demo_seed": self.settings.demo_seed,

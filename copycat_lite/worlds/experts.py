@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import math
 import os
 import shutil
 import signal
@@ -45,6 +46,11 @@ EXPERTS_DIR = DATA_DIR / "experts"
 # sessions (`experts train TASK --work-dir data/experts/unfinished`), until it is published beside the others
 UNFINISHED_DIR = EXPERTS_DIR / "unfinished"
 EXPERT_FORMAT_VERSION = 1
+# How a deterministic expert action is computed; every demonstration set's cache key names it.
+# "exact-sum-1": the policy network's forward pass with every dot product summed exactly (below), the
+# same bits on any CPU. Before it, sb3's own torch forward pass gave other bits on another CPU (its
+# matrix products and tanh take AVX-512 or AVX2 paths), and a chaotic rollout diverged from there.
+EXPERT_INFERENCE = "exact-sum-1"
 MIN_EVAL_EPISODES = 20
 
 # rl-baselines3-zoo's MuJoCo TRPO settings (normalised observations and rewards,
@@ -158,22 +164,80 @@ class Expert:
     model: Any  # sb3_contrib.TRPO
     normalizer: Any  # stable_baselines3 VecNormalize (evaluation mode)
     info: dict = field(default_factory=dict)
+    _layers: list | None = field(default=None, init=False, repr=False)
 
     def act(self, state: np.ndarray, deterministic: bool = True) -> np.ndarray:
-        """The expert's action for one state vector (or a batch), clipped to the action bounds."""
+        """The expert's action for one state vector (or a batch), clipped to the action bounds.
+
+        The deterministic action is the policy's mean, computed by :func:`exact_mean_action`: the
+        same bits on any CPU, so a collection made again elsewhere is the same collection. A sampled
+        action (``deterministic=False``) comes from sb3's own ``predict`` and its torch generator.
+        """
         state = np.asarray(state, np.float32)
         batch = state.ndim == 2
         obs = self.normalizer.normalize_obs(state if batch else state[None])
-        action, _ = self.model.predict(obs, deterministic=deterministic)
+        if deterministic:
+            action = np.stack([exact_mean_action(self.layers, row) for row in np.asarray(obs, np.float32)])
+        else:
+            action, _ = self.model.predict(obs, deterministic=False)
         space = self.model.action_space
         action = np.clip(action, space.low, space.high).astype(np.float32)
         return action if batch else action[0]
+
+    @property
+    def layers(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """The policy network as (weight, bias) pairs in float64, read once from the sb3 model."""
+        if self._layers is None:
+            self._layers = policy_layers(self.model.policy, self.task)
+        return self._layers
 
     @property
     def measured_return(self) -> tuple[float, float, int]:
         """(mean, std, episodes) of the recorded evaluation in the expert's JSON."""
         ev = self.info["evaluation"]
         return ev["mean_return"], ev["std_return"], ev["episodes"]
+
+
+def policy_layers(policy: Any, task: str = "the expert") -> list[tuple[np.ndarray, np.ndarray]]:
+    """An sb3 ``MlpPolicy``'s path from state to mean action, as (weight, bias) pairs in float64.
+
+    The path is ``mlp_extractor.policy_net`` (Linear and Tanh, alternating) then ``action_net``
+    (Linear): the deterministic action of a Gaussian policy. Anything else (another activation,
+    a squashed or non-Gaussian policy, a features extractor that is not a flatten) is refused.
+    """
+    import torch
+    from stable_baselines3.common.distributions import DiagGaussianDistribution
+    from stable_baselines3.common.torch_layers import FlattenExtractor
+
+    modules = [*policy.mlp_extractor.policy_net, policy.action_net]
+    kinds = ["Linear" if isinstance(m, torch.nn.Linear) else "Tanh" if isinstance(m, torch.nn.Tanh) else type(m).__name__
+             for m in modules]
+    expected = ["Linear", "Tanh"] * ((len(modules) - 1) // 2) + ["Linear"]
+    if (kinds != expected or not isinstance(policy.action_dist, DiagGaussianDistribution) or policy.squash_output
+            or not isinstance(policy.features_extractor, FlattenExtractor)):
+        raise ExpertFileError(f"The expert for {task} is not a Gaussian MLP of Linear and Tanh layers ({' > '.join(kinds)}); "
+                              f"its exact forward pass ({EXPERT_INFERENCE}) reads only that kind. Make one with: {train_command(task)}")
+    return [(m.weight.detach().cpu().double().numpy(), m.bias.detach().cpu().double().numpy())
+            for m in modules if isinstance(m, torch.nn.Linear)]
+
+
+def exact_mean_action(layers: list[tuple[np.ndarray, np.ndarray]], obs: np.ndarray) -> np.ndarray:
+    """The mean action of a Tanh MLP for one float32 observation, the same bits on every CPU.
+
+    Weights and activations are float32 numbers, so each product is exact in float64 (24 + 24
+    bits of mantissa fit in 53); ``math.fsum`` then rounds each neuron's sum of products and bias
+    once, whatever the order; ``math.tanh`` is the C library's; every layer's output is rounded to
+    float32, as the torch network rounds it. No step depends on vector width or summation order, the
+    two things that made sb3's forward pass give other bits on another CPU. The result agrees with
+    sb3's float32 forward pass to about 1e-6.
+    """
+    h = np.asarray(obs, np.float32).astype(np.float64)
+    for k, (weight, bias) in enumerate(layers):
+        products = weight * h  # exact
+        z = [math.fsum((*row, b)) for row, b in zip(products, bias)]
+        h = np.array([math.tanh(v) for v in z] if k < len(layers) - 1 else z, np.float64)
+        h = h.astype(np.float32).astype(np.float64)
+    return h.astype(np.float32)
 
 
 def read_expert_info(task: str, root: Path | None = None) -> dict:
