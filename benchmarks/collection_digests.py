@@ -20,7 +20,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import platform
+import shutil
 import tempfile
+from importlib import metadata
 from pathlib import Path
 
 os.environ.setdefault("MUJOCO_GL", "egl")
@@ -42,7 +45,21 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--record", action="store_true", help="add this CPU's digests to the reference file")
     args = parser.parse_args(argv)
-    os.environ["COPYCAT_CACHE"] = tempfile.mkdtemp(prefix="copycat-digests-")  # before the package reads it
+    cache = tempfile.mkdtemp(prefix="copycat-digests-")
+    os.environ["COPYCAT_CACHE"] = cache  # before the package reads it
+    try:
+        return compare(args.record)
+    finally:
+        shutil.rmtree(cache, ignore_errors=True)
+
+
+def libraries() -> dict[str, str]:
+    """The versions whose float code a collection runs: the C library (libm), MuJoCo and NumPy."""
+    libc = " ".join(platform.libc_ver()) or "unknown"
+    return {"libc": libc, **{name: metadata.version(name) for name in ("mujoco", "numpy")}}
+
+
+def compare(record: bool) -> int:
 
     from copycat_lite.data.collect import mujoco_demonstrations
     from copycat_lite.presets import ALL_TASKS, get_preset
@@ -51,13 +68,15 @@ def main(argv=None) -> int:
 
     smoke = get_preset("smoke").mujoco
     cpu = f"{machine_description()['cpu_model']} ({' '.join(cpu_features()) or 'features unknown'})"
+    libs = libraries()
     here = {}
     for task in ALL_TASKS:
         demos = mujoco_demonstrations(task, smoke, progress=False, verbose=False)
         here[task] = {"rows": len(demos), "actions_sha256": demos.actions_digest(), "frames_sha256": demos.frames_digest()}
     known = json.loads(REFERENCE.read_text()) if REFERENCE.exists() else []
-    others = [k for k in known if k["expert_inference"] == EXPERT_INFERENCE and k["cpu_model"] != cpu]
-    print(f"{cpu}, expert inference {EXPERT_INFERENCE}, smoke counts")
+    others = [k for k in known if k["expert_inference"] == EXPERT_INFERENCE
+              and (k["cpu_model"], k.get("libraries")) != (cpu, libs)]
+    print(f"{cpu}, {', '.join(f'{k} {v}' for k, v in libs.items())}, expert inference {EXPERT_INFERENCE}, smoke counts")
     mismatches = 0
     for task, mine in here.items():
         line = f"  {task:15s} {mine['rows']:4d} rows  actions {mine['actions_sha256']}  frames {mine['frames_sha256']}"
@@ -70,13 +89,14 @@ def main(argv=None) -> int:
             mismatches += not (same_actions and same_frames)
             verdict = "same" if same_actions and same_frames else (
                 "OTHER FRAMES (same actions: the renderer differs)" if same_actions else "OTHER ACTIONS")
-            line += f"\n      against {other['cpu_model']}: {verdict}"
+            line += f"\n      against {other['cpu_model']} ({other.get('libraries')}): {verdict}"
         print(line)
     if not others:
-        print("no other CPU's digests to compare with yet")
-    if args.record:
-        known = [k for k in known if not (k["cpu_model"] == cpu and k["expert_inference"] == EXPERT_INFERENCE)]
-        known.append({"cpu_model": cpu, "expert_inference": EXPERT_INFERENCE, "digests": here})
+        print("no other machine's digests to compare with yet")
+    if record:
+        known = [k for k in known if not ((k["cpu_model"], k.get("libraries")) == (cpu, libs)
+                                          and k["expert_inference"] == EXPERT_INFERENCE)]
+        known.append({"cpu_model": cpu, "libraries": libs, "expert_inference": EXPERT_INFERENCE, "digests": here})
         REFERENCE.parent.mkdir(parents=True, exist_ok=True)
         REFERENCE.write_text(json.dumps(known, indent=1) + "\n")
         print(f"recorded in {REFERENCE}")

@@ -287,6 +287,7 @@ def test_the_exact_forward_pass_is_sb3s_policy_mean_to_float32_rounding(task):
     assert exact.dtype == np.float32 and exact.shape == (64, space.shape[0])
     np.testing.assert_allclose(exact, np.clip(sb3, space.low, space.high), atol=1e-5)
     assert np.array_equal(expert.act(states[3]), exact[3])  # one state or a batch: the same bits
+    assert expert.act(states[:0]).shape == (0, space.shape[0])
 
 
 def test_the_exact_forward_pass_does_not_depend_on_the_order_of_its_sums():
@@ -311,7 +312,7 @@ def test_a_policy_the_exact_pass_cannot_read_is_refused_with_the_command(tiny_ex
     import torch
 
     expert = load_expert("Hopper-v5", root=tiny_expert_dir)
-    assert len(policy_layers(expert.model.policy)) == 3  # 64 x 64 tanh, then the action layer
+    assert len(policy_layers(expert.model.policy, "Hopper-v5")) == 3  # 64 x 64 tanh, then the action layer
     expert.model.policy.mlp_extractor.policy_net[1] = torch.nn.ReLU()
     with pytest.raises(ExpertFileError, match="Linear > ReLU > Linear > Tanh > Linear.*experts train Hopper-v5"):
         policy_layers(expert.model.policy, "Hopper-v5")

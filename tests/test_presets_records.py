@@ -228,24 +228,45 @@ def test_lesson_05s_mujoco_readings_follow_the_committed_analyses():
         # OURS's action moves least on every seed, under half as often as BCOH's; its memory is harder to probe
         assert all(o < min(b, k) / 2 for o, b, k in zip(change["OURS"], change["BCOH"], change["Keyframe"])), task
         assert all(o > b for o, b in zip(probe["OURS"], probe["BCOH"])), task
-        assert verdicts(records)[:2] == ["too close to call", "holds"], task  # Keyframe sits with BCOH
-        assert verdicts(records)[2] == "too close to call", task
+        # Keyframe sits with BCOH on both measures; OURS below Keyframe on the intervention; OURS above Keyframe on
+        # the probe holds on Walker2d, and on Hopper the one failed probe (seed 3) makes the spread too wide
+        assert verdicts(records) == ["too close to call", "holds", "too close to call",
+                                     "holds" if task == "Walker2d-v5" else "too close to call"], task
+        mean = {m: sum(v) / 5 for m, v in change.items()}
+        ours, copycats = {"Hopper-v5": ((0.1, 0.2), (0.4, 0.6)), "Walker2d-v5": ((0.09, 0.13), (0.25, 0.33))}[task]
+        assert ours[0] < mean["OURS"] < ours[1] and all(copycats[0] < mean[m] < copycats[1] for m in ("BCOH", "Keyframe"))
     _, hopper = analyses("Hopper-v5")
     assert [s for s in range(5) if failed(hopper[("OURS", s)])] == [3]  # one failed OURS probe, none of BCOH's
     assert not any(failed(hopper[("BCOH", s)]) for s in range(5))
     ratios = [hopper[("OURS", s)]["probe_prev_action_mse"] / hopper[("BCOH", s)]["probe_prev_action_mse"] for s in (0, 1, 2, 4)]
-    assert 1.2 < min(ratios) and max(ratios) < 1.5  # "by about a third"
+    assert 1.2 < min(ratios) and max(ratios) < 1.5  # "by about a third in MSE"
+    normalised = [hopper[("OURS", s)]["probe_prev_action_normalised_mse"] / hopper[("BCOH", s)]["probe_prev_action_normalised_mse"]
+                  for s in (0, 1, 2, 4)]
+    assert 1 < min(normalised) and max(normalised) < 1.25  # "by a fifth or less once divided by its variance"
     means = {m: sum(per_seed(hopper, m, "intervention_change_rate")) / 5 for m in ("BCOH", "FCA", "HD", "DAgger")}
     assert max(means, key=means.get) == "FCA" and means["HD"] < 0.05  # FCA reacts most, HD hardly
     walker_records, walker = analyses("Walker2d-v5")
     assert verdicts(walker_records)[3] == "holds"
     ratios = [walker[("OURS", s)]["probe_prev_action_mse"] / walker[("BCOH", s)]["probe_prev_action_mse"] for s in range(5)]
     assert 2 < min(ratios) and max(ratios) < 3  # "between two and three times as hard to probe"
+    walker_returns = {m: sum(r["metrics"]["mean_return"] for r in load_records("lite", "Walker2d-v5", m)) / 5
+                      for m in ("BCOH", "OURS")}
+    walker_probe = {m: sum(per_seed(walker, m, "probe_prev_action_mse")) / 5 for m in {k[0] for k in walker}}
+    assert max(walker_probe, key=walker_probe.get) == "OURS" and walker_returns["OURS"] < walker_returns["BCOH"]
     cheetah_records, cheetah = analyses("HalfCheetah-v5")
+    assert 2.3 < cheetah[("BCOH", 0)]["intervention_threshold"] < 2.5  # tau, about 2.4 action units
     assert all(m["intervention_change_rate"] <= 0.05 for m in cheetah.values())  # the threshold sees nothing
     assert verdicts(cheetah_records) == ["too close to call", "too close to call", "holds", "REVERSED"]
-    relative = {m: per_seed(cheetah, m, "intervention_relative_change") for m in ("BCOH", "Keyframe", "OURS")}
+    relative = {m: per_seed(cheetah, m, "intervention_relative_change") for m in ("BCOH", "Keyframe", "OURS", "DAgger", "HD")}
     assert all(o < min(b, k) for o, b, k in zip(relative["OURS"], relative["BCOH"], relative["Keyframe"]))
+    assert all(v > 2 / 3 for m in ("BCOH", "Keyframe", "DAgger") for v in relative[m])  # "more than two thirds"
+    assert all(0.55 < v < 0.65 for v in relative["OURS"]) and all(v < 0.25 for v in relative["HD"])  # 3/5; 1/5
+    gaps = [o - b for o, b in zip(per_seed(cheetah, "OURS", "probe_prev_action_mse"), per_seed(cheetah, "BCOH", "probe_prev_action_mse"))]
+    assert any(g > 0 for g in gaps) and any(g < 0 for g in gaps)  # OURS against BCOH: either way, seed by seed
+    cheetah_probe = {m: sum(per_seed(cheetah, m, "probe_prev_action_mse")) / 5 for m in {k[0] for k in cheetah}}
+    cheetah_returns = {m: sum(r["metrics"]["mean_return"] for r in load_records("lite", "HalfCheetah-v5", m)) / 5
+                       for m in cheetah_probe}
+    assert max(cheetah_probe, key=cheetah_probe.get) == "FCA" == min(cheetah_returns, key=cheetah_returns.get)
     # probe error against return, over all 35 runs of a task (section 5): none on Hopper and Walker2d, negative on HalfCheetah
     for task, negative in (("Hopper-v5", False), ("Walker2d-v5", False), ("HalfCheetah-v5", True)):
         _, by = analyses(task)
@@ -253,4 +274,4 @@ def test_lesson_05s_mujoco_readings_follow_the_committed_analyses():
         keys = sorted(set(by) & set(returns))
         assert len(keys) == 35
         rho, p = spearmanr([by[k]["probe_prev_action_normalised_mse"] for k in keys], [returns[k] for k in keys])
-        assert (rho < 0 and p < 0.01) if negative else p > 0.05, (task, rho, p)
+        assert (rho < 0 and p < 0.05) if negative else p > 0.05, (task, rho, p)

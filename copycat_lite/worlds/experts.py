@@ -164,20 +164,23 @@ class Expert:
     model: Any  # sb3_contrib.TRPO
     normalizer: Any  # stable_baselines3 VecNormalize (evaluation mode)
     info: dict = field(default_factory=dict)
-    _layers: list | None = field(default=None, init=False, repr=False)
+    _layers: list | None = field(default=None, init=False, repr=False, compare=False)
 
     def act(self, state: np.ndarray, deterministic: bool = True) -> np.ndarray:
         """The expert's action for one state vector (or a batch), clipped to the action bounds.
 
         The deterministic action is the policy's mean, computed by :func:`exact_mean_action`: the
-        same bits on any CPU, so a collection made again elsewhere is the same collection. A sampled
-        action (``deterministic=False``) comes from sb3's own ``predict`` and its torch generator.
+        same bits on any x86-64 CPU (with the same C library), so a collection made again elsewhere
+        is the same collection. A sampled action (``deterministic=False``, the ``stochastic_driver``
+        variant) comes from sb3's own ``predict`` and its torch generator: not CPU-independent.
         """
         state = np.asarray(state, np.float32)
         batch = state.ndim == 2
         obs = self.normalizer.normalize_obs(state if batch else state[None])
         if deterministic:
-            action = np.stack([exact_mean_action(self.layers, row) for row in np.asarray(obs, np.float32)])
+            obs = np.asarray(obs, np.float32)
+            action = np.stack([exact_mean_action(self.layers, row) for row in obs]) if len(obs) else (
+                np.zeros((0, self.model.action_space.shape[0]), np.float32))
         else:
             action, _ = self.model.predict(obs, deterministic=False)
         space = self.model.action_space
@@ -198,7 +201,7 @@ class Expert:
         return ev["mean_return"], ev["std_return"], ev["episodes"]
 
 
-def policy_layers(policy: Any, task: str = "the expert") -> list[tuple[np.ndarray, np.ndarray]]:
+def policy_layers(policy: Any, task: str) -> list[tuple[np.ndarray, np.ndarray]]:
     """An sb3 ``MlpPolicy``'s path from state to mean action, as (weight, bias) pairs in float64.
 
     The path is ``mlp_extractor.policy_net`` (Linear and Tanh, alternating) then ``action_net``
@@ -226,10 +229,12 @@ def exact_mean_action(layers: list[tuple[np.ndarray, np.ndarray]], obs: np.ndarr
 
     Weights and activations are float32 numbers, so each product is exact in float64 (24 + 24
     bits of mantissa fit in 53); ``math.fsum`` then rounds each neuron's sum of products and bias
-    once, whatever the order; ``math.tanh`` is the C library's; every layer's output is rounded to
-    float32, as the torch network rounds it. No step depends on vector width or summation order, the
-    two things that made sb3's forward pass give other bits on another CPU. The result agrees with
-    sb3's float32 forward pass to about 1e-6.
+    once, whatever the order; ``math.tanh`` is the C library's (glibc picks its variant by CPU
+    feature, FMA or not, and every CPU with AVX2 has FMA); every layer's output is rounded to float32,
+    as the torch network rounds it. No sum depends on vector width or summation order, the two things
+    that made sb3's forward pass give other bits on another CPU. The result agrees with sb3's float32
+    forward pass to about 1e-6. ``benchmarks/collection_digests.py`` checks a machine against the
+    others recorded.
     """
     h = np.asarray(obs, np.float32).astype(np.float64)
     for k, (weight, bias) in enumerate(layers):
