@@ -249,6 +249,13 @@ def summarise(values: Iterable[float]) -> Summary:
     return Summary(mean, std, n)
 
 
+def format_summary(s: Summary, digits: int = 1, scale: float = 1.0) -> str:
+    """``mean ± std`` at ``digits`` decimals; one seed has no spread to show, so its value stands alone
+    (``summarise`` gives it a std of 0, which printed would read as a spread of 0)."""
+    text = f"{scale * s.mean:.{digits}f}"
+    return text if s.n == 1 else f"{text} ± {scale * s.std:.{digits}f}"
+
+
 def summary_table(records: Iterable[Mapping[str, Any]], metrics: Iterable[str]) -> dict[str, dict[str, Summary]]:
     """``{method: {metric: Summary over seeds}}`` from records (or anything with ``method`` and ``metrics``)."""
     metrics = list(metrics)
@@ -274,7 +281,7 @@ def markdown_table(table: Mapping[str, Mapping[str, Summary]], labels: Mapping[s
     rows = []
     for method, cells in table.items():
         values = " | ".join(
-            f"{scale * s.mean:.{digits}f} ± {scale * s.std:.{digits}f}" + ("" if s.n == n_max else f" (n={s.n})")
+            format_summary(s, digits, scale) + ("" if s.n == n_max else f" (n={s.n})")
             if s.n else "n/a"
             for s, n_max in zip(cells.values(), [max(c.n for c in cells.values())] * len(cells))
         )

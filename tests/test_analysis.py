@@ -355,7 +355,7 @@ def test_toy_conditions_table_shows_nocrash_grid_from_the_records(tmp_path):
                     "new town, regular | new town, dense | new town & weather, regular | new town & weather, dense "
                     "| seeds |")
     assert rule.count("---") == 10
-    assert rows[0] == "| BCOH | 50.0 ± 0.0 | – | – | – | – | – | – | – | 1 |"  # the tables' method order
+    assert rows[0] == "| BCOH | 50.0 | – | – | – | – | – | – | – | 1 |"  # the tables' method order; one seed, no spread
     assert rows[1] == ("| OURS | 80.0 ± 14.1 | 50.0 ± 14.1 | 70.0 ± 14.1 | 40.0 ± 14.1 | 60.0 ± 14.1 | 30.0 ± 14.1 | "
                        "50.0 ± 14.1 | 20.0 ± 14.1 | 2 |")
     cells = reports.toy_conditions_rows("smoke", root=tmp_path, methods=["OURS"])
@@ -381,3 +381,18 @@ def test_reward_tables_show_returns_below_100_with_one_decimal():
     assert "| OURS | -9.0 ± 0.3 (n=2) | -62.0 ± 5.0 | 82 ± 18 (n=2) | 894 ± 5 |" in text  # Hopper's paper sets its scale
     assert "| BCSO | n/a | n/a | n/a | n/a |" in text
     assert reports.return_digits([None, -8.7, 99.9]) == 1 and reports.return_digits([-100.0]) == 0
+
+
+def test_one_seed_is_shown_without_a_spread():
+    """A cell of one seed has no standard deviation; "± 0" would read as a spread of zero (Humanoid's grid fills
+    cell by cell, so lesson 04 prints such cells)."""
+    from copycat_lite.experiments import reports
+    from copycat_lite.records import Summary, format_summary, markdown_table
+
+    assert format_summary(Summary(1089.6, 0.0, 1), 0) == "1090"
+    assert format_summary(Summary(0.0123, 0.004, 3), 2, scale=100) == "1.23 ± 0.40"
+    row = {"task": "Humanoid-v5", "method": "OURS", "mean": 1089.6, "std": 0.0, "seeds": 1,
+           "paper_mean": 372.0, "paper_std": 20.0}
+    assert "| OURS | 1090 (n=1) | 372 ± 20 |" in reports.format_reward_table([row])
+    table = markdown_table({"OURS": {"ret": Summary(5.0, 0.0, 1), "mse": Summary(2.0, 0.5, 2)}})
+    assert "| OURS | 5.0 (n=1) | 2.0 ± 0.5 | 2 |" in table

@@ -18,7 +18,7 @@ from ..methods import ABLATIONS, METHODS
 from ..paper import paper_table
 from ..paths import RESULTS_DIR
 from ..presets import EXTRA_TASKS, MAIN_TASKS, get_preset, preset_name
-from ..records import load_records, markdown_table, record_set, record_set_preset, summarise, summary_table
+from ..records import format_summary, load_records, markdown_table, record_set, record_set_preset, summarise, summary_table
 from ..worlds.toy import DENSITIES
 from .worlds import CONDITIONS, TOY, method_order, world_class
 
@@ -115,7 +115,8 @@ def toy_conditions_table(preset: str | None = None, world: str = TOY, methods=No
     def show(r, seeds):
         if not r["n"]:
             return "–"
-        return f"{100 * r['mean']:.1f} ± {100 * r['std']:.1f}" + ("" if r["n"] == seeds else f" (n={r['n']})")
+        spread = "" if r["n"] == 1 else f" ± {100 * r['std']:.1f}"  # one seed has no spread
+        return f"{100 * r['mean']:.1f}{spread}" + ("" if r["n"] == seeds else f" (n={r['n']})")
 
     head = "| method | " + " | ".join(f"{CONDITION_LABELS.get(c, c)}, {t}" for c, t in cells) + " | seeds |"
     lines = [head, "|---|" + "---|" * (len(cells) + 1)]
@@ -195,7 +196,8 @@ def format_reward_table(rows: list[dict]) -> str:
     def show(mean, std, n=None, k=0):
         if mean is None:
             return "n/a"
-        return f"{mean:.{k}f} ± {std:.{k}f}" + (f" (n={n})" if n is not None else "")
+        spread = "" if n == 1 else f" ± {std:.{k}f}"  # one seed has no spread (its std of 0 is not one)
+        return f"{mean:.{k}f}{spread}" + (f" (n={n})" if n is not None else "")
 
     head = "| method | " + " | ".join(f"{t} (ours) | {t} (paper)" for t in tasks) + " |"
     rule = "|---|" + "---|---|" * len(tasks)
@@ -769,8 +771,7 @@ def format_variant_rows(rows: list[dict]) -> str:
     def show(values, digits=0):
         if values is None:
             return "n/a"
-        s = summarise(values)
-        return f"{s.mean:.{digits}f} ± {s.std:.{digits}f}"
+        return format_summary(summarise(values), digits)
 
     # returns with the decimals the reward tables give the task (one below 100: Reacher's -9.3)
     k = return_digits([v for r in rows for v in (*r["returns"], *(r["preset_returns"] or ()))])
@@ -802,8 +803,7 @@ def _cell(values: list[float], scale: float = 1.0, digits: int = 2) -> str:
     values = [v for v in values if v is not None]
     if not values:
         return "n/a"
-    s = summarise(values)  # mean and sample std, as every other table
-    return f"{s.mean * scale:.{digits}f} ± {s.std * scale:.{digits}f}"
+    return format_summary(summarise(values), digits, scale)  # mean and sample std, as every other table
 
 
 def table4_markdown(records: list[dict], label: str) -> str:
