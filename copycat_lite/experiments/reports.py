@@ -18,7 +18,8 @@ from ..methods import ABLATIONS, METHODS
 from ..paper import paper_table
 from ..paths import RESULTS_DIR
 from ..presets import EXTRA_TASKS, MAIN_TASKS, get_preset, preset_name
-from ..records import format_summary, load_records, markdown_table, record_set, record_set_preset, summarise, summary_table
+from ..records import (Summary, format_summary, load_records, markdown_table, record_set, record_set_preset, summarise,
+                       summary_table)
 from ..worlds.toy import DENSITIES
 from .worlds import CONDITIONS, TOY, method_order, world_class
 
@@ -115,8 +116,8 @@ def toy_conditions_table(preset: str | None = None, world: str = TOY, methods=No
     def show(r, seeds):
         if not r["n"]:
             return "–"
-        spread = "" if r["n"] == 1 else f" ± {100 * r['std']:.1f}"  # one seed has no spread
-        return f"{100 * r['mean']:.1f}{spread}" + ("" if r["n"] == seeds else f" (n={r['n']})")
+        cell = format_summary(Summary(r["mean"], r["std"], r["n"]), 1, scale=100)
+        return cell + ("" if r["n"] == seeds else f" (n={r['n']})")
 
     head = "| method | " + " | ".join(f"{CONDITION_LABELS.get(c, c)}, {t}" for c, t in cells) + " | seeds |"
     lines = [head, "|---|" + "---|" * (len(cells) + 1)]
@@ -196,8 +197,9 @@ def format_reward_table(rows: list[dict]) -> str:
     def show(mean, std, n=None, k=0):
         if mean is None:
             return "n/a"
-        spread = "" if n == 1 else f" ± {std:.{k}f}"  # one seed has no spread (its std of 0 is not one)
-        return f"{mean:.{k}f}{spread}" + (f" (n={n})" if n is not None else "")
+        if n is None:  # the paper's cell: its std is the paper's own
+            return f"{mean:.{k}f} ± {std:.{k}f}"
+        return format_summary(Summary(mean, std, n), k) + f" (n={n})"
 
     head = "| method | " + " | ".join(f"{t} (ours) | {t} (paper)" for t in tasks) + " |"
     rule = "|---|" + "---|---|" * len(tasks)
