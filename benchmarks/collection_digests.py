@@ -12,7 +12,8 @@ prints its actions and frames digests, and compares them with the ones other CPU
 
 A mismatch names the task and whether the actions (the expert or the physics) or only the frames
 (the renderer) differ. A full collection made on a machine that matches here still has to be
-checked against the records' digests (``python -m copycat_lite table`` lists the sets of each task).
+checked against the records' digests: ``python -m copycat_lite collect TASK`` prints its four digests
+and whether the committed records trained on the same set (``table`` lists each task's sets).
 """
 
 from __future__ import annotations

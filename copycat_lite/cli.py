@@ -100,6 +100,8 @@ def build_parser() -> argparse.ArgumentParser:
     collect = sub.add_parser("collect", help="collect the preset's demonstrations into the cache")
     collect.add_argument("worlds", nargs="*", help=f"{WORLD_HELP} (default: the preset's MuJoCo tasks)")
     collect.add_argument("--preset", default=None, help=PRESET_HELP)
+    collect.add_argument("--no-check", action="store_true",
+                         help="skip comparing the sets' digests with the committed records' (it reads every frame once)")
 
     analyse = sub.add_parser("analyse", help="intervention, probes and attention of a preset's trained models; one "
                                              "record per (method, seed) under <world>-analysis/")
@@ -273,6 +275,7 @@ def _variants(args, parser) -> int:
 def _collect(args, parser) -> int:
     import numpy as np
 
+    from .experiments import reports
     from .experiments.worlds import make_world
 
     preset = get_preset(args.preset)
@@ -284,6 +287,15 @@ def _collect(args, parser) -> int:
         per_step = "" if rewards is None else f", mean reward per step {float(np.mean(rewards)):.2f}"
         print(f"  {name}: {len(train_demos)} + {len(val_demos)} transitions (train + validation), frames "
               f"{train_demos.frames.shape[1:]}{per_step}", flush=True)
+        if args.no_check:
+            continue
+        # the digests every run records: is this the set the committed records trained on? (a new machine, a new cache)
+        digests = {split: {"actions_sha256": d.actions_digest(), "frames_sha256": d.frames_digest()}
+                   for split, d in (("train", train_demos), ("val", val_demos))}
+        print("    digests: " + "; ".join(f"{split} actions {d['actions_sha256']}, frames {d['frames_sha256']}"
+                                          for split, d in digests.items()))
+        print("    " + reports.format_collection_match(name, preset.name,
+                                                       reports.collection_match(preset.name, name, digests)), flush=True)
     return 0
 
 

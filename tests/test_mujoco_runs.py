@@ -540,3 +540,41 @@ def test_paired_seeds_put_two_methods_side_by_side_on_the_seeds_both_have(tmp_pa
         _fake_record(tmp_path, method, seed, mean_return, val_action_mse=mse)
     rows = reports.paired_seeds("smoke", TASK, "DAgger", "BCOH", root=tmp_path)  # seed 1 only: the one both have
     assert rows == [{"seed": 1, "return_a": 470.0, "return_b": 540.0, "val_mse_a": 0.013, "val_mse_b": 0.012}]
+
+
+def test_a_collection_is_checked_against_the_four_digests_its_records_trained_on(tmp_path):
+    from copycat_lite.records import write_record
+
+    def digests(train_frames="f"):
+        return {"train": {"actions_sha256": "a" * 16, "frames_sha256": train_frames * 16},
+                "val": {"actions_sha256": "b" * 16, "frames_sha256": "c" * 16}}
+
+    def record(method, seed, kept):
+        config = {"demonstrations": {s: {"rows": 10, **d} for s, d in kept.items()}}
+        write_record(world=TASK, method=method, preset="smoke", seed=seed, root=tmp_path, command="test", started="now",
+                     wall_s=0.0, config=config, metrics={"mean_return": 1.0})
+
+    assert reports.format_collection_match(TASK, "smoke", reports.collection_match("smoke", TASK, digests(),
+                                                                                   root=tmp_path)).endswith("yet.")
+    record("BCSO", 0, digests())
+    record("OURS", 1, digests(train_frames="e"))  # the same actions, other pixels: another renderer
+    record("BCOH", 2, {"train": {"actions_sha256": "a" * 16}})  # a record from before frames' digests were kept
+    match = reports.collection_match("smoke", TASK, digests(), root=tmp_path)
+    assert match["records"] == 3 and match["same"] == [("BCSO", 0)] and match["unrecorded"] == [("BCOH", 2)]
+    assert match["other"] == [("OURS", 1)] and match["differs"] == [["train frames"]]
+    text = reports.format_collection_match(TASK, "smoke", match)
+    assert "the same demonstrations as 1 of its 3 smoke records" in text
+    assert "1 records trained on ANOTHER set (OURS 1; train frames differ)" in text and "BCOH 2" in text
+
+
+def test_collect_prints_the_digests_and_whether_the_committed_records_trained_on_them(tmp_cache, capsys):
+    from copycat_lite.cli import main
+
+    assert main(["collect", "--preset", "smoke", TASK]) == 0
+    out = capsys.readouterr().out
+    train, val = make_world(TASK, "smoke").demonstrations(progress=False, verbose=False)
+    assert f"train actions {train.actions_digest()}, frames {train.frames_digest()}" in out
+    assert f"val actions {val.actions_digest()}, frames {val.frames_digest()}" in out
+    assert f"{TASK}: " in out.splitlines()[-1]  # the comparison's line, whatever the committed smoke records hold
+    assert main(["collect", "--preset", "smoke", "--no-check", TASK]) == 0
+    assert "digests:" not in capsys.readouterr().out

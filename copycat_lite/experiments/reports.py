@@ -271,6 +271,58 @@ def format_demonstration_sets(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+DIGEST_KEYS = tuple((split, key) for split in ("train", "val") for key in ("actions_sha256", "frames_sha256"))
+
+
+def collection_match(preset: str | None, task: str, digests: dict, root: Path | None = None) -> dict:
+    """How a collection compares with the demonstrations a record set's runs of ``task`` trained on.
+
+    ``digests`` is what records keep, ``{split: {"actions_sha256": ..., "frames_sha256": ...}}``
+    for ``train`` and ``val``. A re-collection (a new machine, an emptied cache) is the same set
+    when all four digests equal a record's. Returns ``same`` and ``other`` (method, seed) pairs,
+    ``differs`` (for each ``other`` run, the digests that differ, as ``"train frames"``) and
+    ``unrecorded`` (runs made before records kept all four digests; they cannot say).
+    """
+    out = {"records": 0, "same": [], "other": [], "differs": [], "unrecorded": []}
+    for record in load_records(record_set(preset), task, root=root):
+        out["records"] += 1
+        kept = record["config"].get("demonstrations", {})
+        run = (record["method"], record["seed"])
+        recorded = {(s, k): kept.get(s, {}).get(k) for s, k in DIGEST_KEYS}
+        if None in recorded.values():
+            out["unrecorded"].append(run)
+            continue
+        differ = [f"{s} {k.split('_')[0]}" for (s, k), d in recorded.items() if d != digests[s][k]]
+        if differ:
+            out["other"].append(run)
+            out["differs"].append(differ)
+        else:
+            out["same"].append(run)
+    return out
+
+
+def format_collection_match(task: str, name: str, match: dict) -> str:
+    """One line: is this collection the set ``name``'s records of ``task`` trained on?"""
+    def runs(pairs):
+        return ", ".join(f"{m} {s}" for m, s in pairs)
+
+    if not match["records"]:
+        return f"{task}: no {name} records of this task to compare with yet."
+    parts = []
+    if match["same"]:
+        parts.append(f"the same demonstrations as {len(match['same'])} of its {match['records']} {name} records")
+    if match["other"]:
+        what = sorted({d for differ in match["differs"] for d in differ})
+        parts.append(f"{len(match['other'])} records trained on ANOTHER set ({runs(match['other'])}; "
+                     f"{', '.join(what)} differ): runs made on this one would mix two sets in a column, "
+                     "which `table` names. Collect on a CPU whose digests "
+                     "data/reference/collection_digests.json lists (benchmarks/collection_digests.py checks one)")
+    if match["unrecorded"]:
+        parts.append(f"{len(match['unrecorded'])} records keep no full digests to compare "
+                     f"({runs(match['unrecorded'])})")
+    return f"{task}: " + "; ".join(parts) + "."
+
+
 def rerun_pairs(archive: str, task: str, preset: str | None = None, root: Path | None = None) -> list[dict]:
     """Each run of an archived record set that ``preset``'s grid has made again: the same method and seed.
 
