@@ -563,7 +563,7 @@ def test_a_collection_is_checked_against_the_four_digests_its_records_trained_on
     assert match["records"] == 3 and match["same"] == [("BCSO", 0)] and match["unrecorded"] == [("BCOH", 2)]
     assert match["other"] == [("OURS", 1)] and match["differs"] == [["train frames"]]
     text = reports.format_collection_match(TASK, "smoke", match)
-    assert "the same demonstrations as 1 of its 3 smoke records" in text
+    assert "the same demonstrations as 1 of the 3 smoke records" in text
     assert "1 records trained on ANOTHER set (OURS 1; train frames differ)" in text and "BCOH 2" in text
 
 

@@ -310,7 +310,7 @@ def format_collection_match(task: str, name: str, match: dict) -> str:
         return f"{task}: no {name} records of this task to compare with yet."
     parts = []
     if match["same"]:
-        parts.append(f"the same demonstrations as {len(match['same'])} of its {match['records']} {name} records")
+        parts.append(f"the same demonstrations as {len(match['same'])} of the {match['records']} {name} records")
     if match["other"]:
         what = sorted({d for differ in match["differs"] for d in differ})
         parts.append(f"{len(match['other'])} records trained on ANOTHER set ({runs(match['other'])}; "
