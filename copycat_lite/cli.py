@@ -290,8 +290,7 @@ def _collect(args, parser) -> int:
         if args.no_check:
             continue
         # the digests every run records: is this the set the committed records trained on? (a new machine, a new cache)
-        digests = {split: {"actions_sha256": d.actions_digest(), "frames_sha256": d.frames_digest()}
-                   for split, d in (("train", train_demos), ("val", val_demos))}
+        digests = {"train": train_demos.digests(), "val": val_demos.digests()}
         print("    digests: " + "; ".join(f"{split} actions {d['actions_sha256']}, frames {d['frames_sha256']}"
                                           for split, d in digests.items()))
         print("    " + reports.format_collection_match(name, preset.name,

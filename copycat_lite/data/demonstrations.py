@@ -154,6 +154,10 @@ class Demonstrations:
             h.update(np.ascontiguousarray(self.frames[start:start + chunk_rows]).tobytes())
         return h.hexdigest()[:16]
 
+    def digests(self) -> dict:
+        """What a run record keeps of the set it trained or validated on: rows, and both digests."""
+        return {"rows": len(self), "actions_sha256": self.actions_digest(), "frames_sha256": self.frames_digest()}
+
     def subset(self, rows: slice) -> "Demonstrations":
         return Demonstrations(
             frames=self.frames[rows],

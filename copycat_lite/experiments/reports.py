@@ -218,10 +218,10 @@ def format_reward_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _actions_digest(record: dict, split: str) -> str | None:
-    """The digest of the actions a record trained (``"train"``) or validated (``"val"``) on; None in records
-    made before they kept it."""
-    return record["config"].get("demonstrations", {}).get(split, {}).get("actions_sha256")
+def _actions_digest(record: dict, split: str, key: str = "actions_sha256") -> str | None:
+    """The digest of the actions (or, ``key="frames_sha256"``, the frames) a record trained (``"train"``) or
+    validated (``"val"``) on; None in records made before they kept it."""
+    return record["config"].get("demonstrations", {}).get(split, {}).get(key)
 
 
 def _training_set(record: dict) -> str | None:
@@ -283,12 +283,11 @@ def collection_match(preset: str | None, task: str, digests: dict, root: Path | 
     ``differs`` (for each ``other`` run, the digests that differ, as ``"train frames"``) and
     ``unrecorded`` (runs made before records kept all four digests; they cannot say).
     """
-    out = {"records": 0, "same": [], "other": [], "differs": [], "unrecorded": []}
-    for record in load_records(record_set(preset), task, root=root):
-        out["records"] += 1
-        kept = record["config"].get("demonstrations", {})
+    records = load_records(record_set(preset), task, root=root)
+    out = {"records": len(records), "same": [], "other": [], "differs": [], "unrecorded": []}
+    for record in records:
         run = (record["method"], record["seed"])
-        recorded = {(s, k): kept.get(s, {}).get(k) for s, k in DIGEST_KEYS}
+        recorded = {(s, k): _actions_digest(record, s, k) for s, k in DIGEST_KEYS}
         if None in recorded.values():
             out["unrecorded"].append(run)
             continue

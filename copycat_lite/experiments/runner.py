@@ -374,8 +374,7 @@ def _run_job(job: Job, checkpoint: Path | None) -> Run:
         run = run_one(world, job.method, job.seed, data, checkpoint=checkpoint, progress=False)
     run.started, run.wall_s, run.machine = started, time.perf_counter() - t0, machine_description()
     run.metrics["process_peak_rss_mb"] = process_peak_rss_mb()  # the worker's peak so far: this run's, or above it
-    run.demonstrations = {split: {"rows": len(d), "actions_sha256": d.actions_digest(), "frames_sha256": d.frames_digest()}
-                          for split, d in zip(("train", "val"), data)}
+    run.demonstrations = {split: d.digests() for split, d in zip(("train", "val"), data)}
     if job.analyse:  # after the run's wall time is taken: the analysis record keeps its own
         run.analysis = analyse_run(world, run.model, data, job.seed)
     if job.write:
