@@ -578,3 +578,30 @@ def test_collect_prints_the_digests_and_whether_the_committed_records_trained_on
     assert f"{TASK}: " in out.splitlines()[-1]  # the comparison's line, whatever the committed smoke records hold
     assert main(["collect", "--preset", "smoke", "--no-check", TASK]) == 0
     assert "digests:" not in capsys.readouterr().out
+
+
+def test_a_run_whose_memory_stream_died_is_named_as_ignoring_its_history(smoke, tmp_path):
+    # Humanoid OURS seed 3's memory encoder ended with every ReLU of m_t dead: the analyses see an action that the
+    # intervention cannot move, and reports.history_blind_runs names the run (BCSO, which reads o_t alone, never)
+    from copycat_lite.experiments.model_analysis import mujoco_analysis
+    from copycat_lite.experiments.reports import analysis_world
+    from copycat_lite.records import write_record
+
+    world = hopper()
+    data = world.demonstrations(progress=False, verbose=False)
+    for method, seed, dead in (("OURS", 0, False), ("OURS", 1, True), ("BCSO", 0, False)):
+        torch.manual_seed(seed)
+        model = world.build_method(method).eval()
+        if dead:
+            with torch.no_grad():  # the memory encoder's last layer: every unit's ReLU input below 0 on every frame
+                layer = model.memory_encoder.fc[1]
+                layer.weight.zero_()
+                layer.bias.fill_(-1.0)
+        metrics = mujoco_analysis(model, data, world.settings, seed=0)
+        write_record(world=analysis_world(TASK), method=method, preset="smoke", seed=seed, root=tmp_path,
+                     command="test", started="now", wall_s=0.0, config={}, metrics={**metrics, "mean_return": 1.0})
+    rows = reports.history_blind_runs("smoke", tasks=[TASK], root=tmp_path)
+    assert [(r["method"], r["seed"]) for r in rows] == [("OURS", 1)]
+    assert rows[0]["states"] > 0 and rows[0]["probe_prev_action_normalised_mse"] > 0.9  # a constant feature: chance
+    assert "Hopper-v5 OURS seed 1" in reports.format_history_blind_runs(rows)
+    assert "every run" in reports.format_history_blind_runs([])

@@ -936,3 +936,43 @@ def analysis_table(preset: str, world: str, columns=ANALYSIS_COLUMNS) -> str:
             m["probe_prev_action_mse"] = 100 * m["probe_prev_action_mse"]
         scaled.append({"method": r["method"], "metrics": m})
     return markdown_table(summary_table(scaled, columns), ANALYSIS_LABELS, digits=2)
+
+
+def history_blind_runs(preset: str | None = None, tasks=None, root: Path | None = None) -> list[dict]:
+    """The MuJoCo-Image runs of a method with a history whose action ignores that history entirely.
+
+    Read from the analysis records: the intervention (lesson 5) replaces each validation state's past
+    frames and measures how far the (clipped) action moves; a run whose action moved by exactly 0 on every
+    one of those states does not read its past frames at all (a network that reads them, however little,
+    moves by some float on states whose actions are not all clipped). Its probe of a_{t-1} then sits at
+    chance (normalised MSE near 1). BCSO reads
+    ``o_t`` alone and is never listed. The usual cause is a stream whose ReLUs all died in training
+    (OURS's memory encoder is trained by the residual loss alone, so nothing revives it); such a run is
+    a run of its method all the same, and the tables keep it.
+    """
+    name, tasks = _record_tasks(preset, tasks)
+    rows = []
+    for task in tasks:
+        for record in sorted(load_records(name, analysis_world(task), root=root),
+                             key=lambda r: (method_order(r["method"]), r["seed"])):
+            m = record["metrics"]
+            if m.get("reads_history") and m.get("intervention_mean_change") == 0.0:
+                rows.append({"task": task, "method": record["method"], "seed": record["seed"],
+                             "states": m.get("intervention_states"), "mean_return": m.get("mean_return"),
+                             "feature_name": m.get("feature_name"),
+                             "probe_prev_action_normalised_mse": m.get("probe_prev_action_normalised_mse")})
+    return rows
+
+
+def format_history_blind_runs(rows: list[dict]) -> str:
+    """:func:`history_blind_runs` as one line per run, or a line saying there are none."""
+    if not rows:
+        return "every run of a method with a history moves its action when its history is replaced"
+    lines = []
+    for r in rows:
+        probe = r["probe_prev_action_normalised_mse"]
+        lines.append(f"{r['task']} {r['method']} seed {r['seed']}: its action does not move at all on any of the "
+                     f"{r['states']} states when its past frames are replaced ({r['feature_name']} carries nothing"
+                     f"{'' if probe is None else f'; probe of a_(t-1): {probe:.3f} of its variance'}); return "
+                     f"{r['mean_return']:.0f}")
+    return "\n".join(lines)
