@@ -645,6 +645,12 @@ def tolerance_rows(preset: str | None = None, tasks=None, tolerances=(0.0, 1e-4,
     its budget, runs it too) and keeps the weights it kept, so that its record would stand
     unchanged. DAgger is left aside, as in :func:`convergence_rows`, and so is a run that selected
     on another term than its loss (its record's curve is the loss).
+
+    A record's curve keeps each loss to 6 decimals, and on a plateau two validations can tie there
+    although training, in full precision, found the later one lower (Humanoid OURS seed 3: 37,000 and
+    39,000 both read 0.216197). The replay then names the earlier; ``best`` stays the replay's, and
+    ``same_best`` holds when the recorded best lies within the replayed part and ties with it on the
+    curve, since training's choice among values the curve cannot tell apart is the record's own.
     """
     rows = []
     for task, record in _early_stopped_records(preset, tasks, methods, root):
@@ -652,13 +658,17 @@ def tolerance_rows(preset: str | None = None, tasks=None, tolerances=(0.0, 1e-4,
         if not m.get("val_curve") or record["config"]["mujoco"].get("select_on", "loss") != "loss":
             continue  # the record's curve is the loss
         budget = record["config"]["mujoco"]["iterations"]
+        loss_at = {int(it): loss for it, loss, *_ in m["val_curve"]}
         for tolerance in tolerances:
             replay = replay_early_stop(m["val_curve"], record["config"]["mujoco"]["early_stop_patience"],
                                        tolerance)
             stop = replay["stop"] if replay["stop"] is not None else m["val_curve"][-1][0]
+            recorded = m["best_iteration"]
+            same_best = replay["best"] == recorded or (
+                recorded <= stop and loss_at.get(recorded) is not None and loss_at[recorded] == loss_at[replay["best"]])
             rows.append({"task": task, "method": record["method"], "seed": record["seed"],
                          "tolerance": tolerance, "budget": budget, "stop": stop, "best": replay["best"],
-                         "same_stop": stop == m["iterations_run"], "same_best": replay["best"] == m["best_iteration"],
+                         "same_stop": stop == m["iterations_run"], "same_best": same_best,
                          "best_share": replay["best"] / budget})
     return rows
 
