@@ -275,3 +275,51 @@ def test_lesson_05s_mujoco_readings_follow_the_committed_analyses():
         assert len(keys) == 35
         rho, p = spearmanr([by[k]["probe_prev_action_normalised_mse"] for k in keys], [returns[k] for k in keys])
         assert (rho < 0 and p < 0.05) if negative else p > 0.05, (task, rho, p)
+
+
+def test_lesson_04s_table10_readings_follow_the_committed_records():
+    # notebook 04 ("Reading Table 10") and the README read these verdicts and numbers in words; if a re-made run
+    # changes one, this fails and the words must change with it
+    from pathlib import Path
+
+    from copycat_lite.experiments.reports import claim_verdicts, history_blind_runs, reward_table
+    from copycat_lite.presets import ALL_TASKS
+
+    def verdicts(task, seeds=None):
+        return {(r["a"], r["b"]): r["verdict"] for r in claim_verdicts("lite", tasks=[task], seeds=seeds)}
+
+    reacher, reacher_confirmation = verdicts("Reacher-v5"), verdicts("Reacher-v5", seeds=[2, 3, 4])
+    assert reacher[("OURS", "Keyframe")] == "no" and reacher_confirmation[("OURS", "Keyframe")] == "unclear"
+    assert all(v == "unclear" for k, v in reacher.items() if k != ("OURS", "Keyframe"))
+    ant, ant_confirmation = verdicts("Ant-v5"), verdicts("Ant-v5", seeds=[2, 3, 4])
+    assert set(ant.values()) == {"unclear"} and ant_confirmation[("Keyframe", "BCOH")] == "yes"
+
+    rows = {r["method"]: r for r in reward_table("lite", tasks=["Humanoid-v5"])}
+    assert all(r["seeds"] == 5 for r in rows.values())
+    assert rows["BCOH"]["mean"] > 2 * rows["BCSO"]["mean"]  # "BCOH more than doubles BCSO's return"
+    humanoid = verdicts("Humanoid-v5")
+    assert humanoid == {("OURS", "BCOH"): "no", ("OURS", "Keyframe"): "unclear", ("Keyframe", "BCOH"): "no",
+                        ("OURS", "BCSO"): "yes"}
+    # the confirmation seeds alone: the same, except OURS > BCSO undecided, with a difference of the same size
+    assert verdicts("Humanoid-v5", seeds=[2, 3, 4]) == {**humanoid, ("OURS", "BCSO"): "unclear"}
+    diffs = {seeds: next(r["diff"] for r in claim_verdicts("lite", tasks=["Humanoid-v5"], seeds=seeds)
+                         if (r["a"], r["b"]) == ("OURS", "BCSO")) for seeds in (None, (0, 1), (2, 3, 4))}
+    assert max(diffs.values()) < 1.2 * min(diffs.values())
+    # one run ignores its history, OURS seed 3 of Humanoid, of every MuJoCo-Image task; without seed 3 no verdict moves
+    assert [(r["task"], r["method"], r["seed"]) for r in history_blind_runs("lite", tasks=ALL_TASKS)] == \
+        [("Humanoid-v5", "OURS", 3)]
+    assert verdicts("Humanoid-v5", seeds=[0, 1, 2, 4]) == humanoid
+    ours = {r["seed"]: r["metrics"] for r in load_records("lite", "Humanoid-v5", "OURS")}
+    bcso = [r["metrics"]["val_action_mse"] for r in load_records("lite", "Humanoid-v5", "BCSO")]
+    assert min(bcso) - 1e-3 < ours[3]["val_action_mse"] < max(bcso) + 1e-3  # an action error as high as BCSO's
+    at_4500 = {s: next(loss for it, loss, _ in m["val_curve"] if it == 4500) for s, m in ours.items()}
+    assert at_4500[3] > 1.05 * max(v for s, v in at_4500.items() if s != 3)  # well above its siblings' by 4,500
+    readme = (Path(__file__).parents[1] / "README.md").read_text()
+    for method in ("BCSO", "BCOH", "Keyframe", "OURS"):
+        assert f"{rows[method]['mean']:,.0f} ± {rows[method]['std']:.0f}" in readme, method
+    # section 7's budget: τ = 1e-4 would keep other weights only in Humanoid's own grid, τ = 1e-3 in other tasks' too
+    from copycat_lite.experiments.reports import tolerance_rows
+
+    moved = {tol: {r["task"] for r in tolerance_rows("lite", tasks=ALL_TASKS, tolerances=(tol,)) if not r["same_best"]}
+             for tol in (0.0, 1e-4, 1e-3)}
+    assert moved[0.0] == set() and moved[1e-4] <= {"Humanoid-v5"} and moved[1e-3] - {"Humanoid-v5"}
