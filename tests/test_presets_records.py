@@ -309,9 +309,18 @@ def test_lesson_04s_table10_readings_follow_the_committed_records():
     assert [(r["task"], r["method"], r["seed"]) for r in history_blind_runs("lite", tasks=ALL_TASKS)] == \
         [("Humanoid-v5", "OURS", 3)]
     assert verdicts("Humanoid-v5", seeds=[0, 1, 2, 4]) == humanoid
+    (blind,) = history_blind_runs("lite", tasks=["Humanoid-v5"])
+    assert blind["states"] == 20000 and blind["probe_prev_action_normalised_mse"] > 0.99  # no better than the mean
+    without = next(r for r in claim_verdicts("lite", tasks=["Humanoid-v5"], seeds=[0, 1, 2, 4])
+                   if (r["a"], r["b"]) == ("OURS", "BCSO"))
+    assert 2.0 < without["diff"] / without["se"] < 2.2  # "holds by a hair"
     ours = {r["seed"]: r["metrics"] for r in load_records("lite", "Humanoid-v5", "OURS")}
     bcso = [r["metrics"]["val_action_mse"] for r in load_records("lite", "Humanoid-v5", "BCSO")]
     assert min(bcso) - 1e-3 < ours[3]["val_action_mse"] < max(bcso) + 1e-3  # an action error as high as BCSO's
+    # and yet it returns about as much as the other OURS seeds, and more than any BCSO seed
+    others = [m["mean_return"] for s, m in ours.items() if s != 3]
+    assert min(others) < ours[3]["mean_return"] < max(others)
+    assert ours[3]["mean_return"] > max(r["metrics"]["mean_return"] for r in load_records("lite", "Humanoid-v5", "BCSO"))
     at_4500 = {s: next(loss for it, loss, _ in m["val_curve"] if it == 4500) for s, m in ours.items()}
     assert at_4500[3] > 1.05 * max(v for s, v in at_4500.items() if s != 3)  # well above its siblings' by 4,500
     readme = (Path(__file__).parents[1] / "README.md").read_text()
@@ -322,4 +331,4 @@ def test_lesson_04s_table10_readings_follow_the_committed_records():
 
     moved = {tol: {r["task"] for r in tolerance_rows("lite", tasks=ALL_TASKS, tolerances=(tol,)) if not r["same_best"]}
              for tol in (0.0, 1e-4, 1e-3)}
-    assert moved[0.0] == set() and moved[1e-4] <= {"Humanoid-v5"} and moved[1e-3] - {"Humanoid-v5"}
+    assert moved[0.0] == set() and moved[1e-4] == {"Humanoid-v5"} and moved[1e-3] - {"Humanoid-v5"}

@@ -243,13 +243,14 @@ def test_a_best_the_rounded_curve_cannot_tell_from_an_earlier_one_is_still_the_r
     from copycat_lite.records import write_record
 
     curve = [[10, 0.3, 1e-3], [20, 0.216197, 1e-4], [30, 0.216198, 1e-4], [40, 0.216197, 1e-5], [50, 0.216199, 1e-5]]
-    for seed, best, patience in ((0, 40, 6), (1, 30, 6), (2, 40, 2)):  # 40 ties 20 on the curve; 30 is not lowest
+    # 40 ties 20 on the curve; 30 is not the lowest; 45 is on no validation (a record that does not match its curve)
+    for seed, best, patience in ((0, 40, 6), (1, 30, 6), (2, 40, 2), (3, 45, 6)):
         write_record(world="Hopper-v5", method="OURS", preset="smoke", seed=seed, root=tmp_path, command="test",
                      started="now", wall_s=0.0, config={"mujoco": {"iterations": 50, "early_stop_patience": patience}},
                      metrics={"val_curve": curve, "best_iteration": best, "iterations_run": 50})
     rows = {(r["seed"], r["tolerance"]): r for r in
             tolerance_rows("smoke", tasks=["Hopper-v5"], tolerances=(0.0, 0.5), root=tmp_path)}
     assert rows[(0, 0.0)]["best"] == 20 and rows[(0, 0.0)]["same_best"]  # a tie: the record's choice stands
-    assert not rows[(1, 0.0)]["same_best"]
+    assert not rows[(1, 0.0)]["same_best"] and not rows[(3, 0.0)]["same_best"]
     # a tolerance that stops the run before the recorded best keeps other weights, tie or not
     assert rows[(2, 0.5)]["stop"] == 30 and rows[(2, 0.5)]["best"] == 20 and not rows[(2, 0.5)]["same_best"]

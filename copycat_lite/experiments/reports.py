@@ -651,6 +651,9 @@ def tolerance_rows(preset: str | None = None, tasks=None, tolerances=(0.0, 1e-4,
     39,000 both read 0.216197). The replay then names the earlier; ``best`` stays the replay's, and
     ``same_best`` holds when the recorded best lies within the replayed part and ties with it on the
     curve, since training's choice among values the curve cannot tell apart is the record's own.
+    The same rounding could make the replay count as stale a validation that training counted as
+    progress, and so stop earlier than the run did; ``same_stop`` would then say so (no recorded
+    run does, at τ = 0).
     """
     rows = []
     for task, record in _early_stopped_records(preset, tasks, methods, root):
@@ -664,8 +667,8 @@ def tolerance_rows(preset: str | None = None, tasks=None, tolerances=(0.0, 1e-4,
                                        tolerance)
             stop = replay["stop"] if replay["stop"] is not None else m["val_curve"][-1][0]
             recorded = m["best_iteration"]
-            same_best = replay["best"] == recorded or (
-                recorded <= stop and loss_at.get(recorded) is not None and loss_at[recorded] == loss_at[replay["best"]])
+            tied = recorded is not None and recorded <= stop and loss_at.get(recorded) == loss_at[replay["best"]]
+            same_best = replay["best"] == recorded or tied
             rows.append({"task": task, "method": record["method"], "seed": record["seed"],
                          "tolerance": tolerance, "budget": budget, "stop": stop, "best": replay["best"],
                          "same_stop": stop == m["iterations_run"], "same_best": same_best,
@@ -955,10 +958,11 @@ def history_blind_runs(preset: str | None = None, tasks=None, root: Path | None 
     frames and measures how far the (clipped) action moves; a run whose action moved by exactly 0 on every
     one of those states does not read its past frames at all (a network that reads them, however little,
     moves by some float on states whose actions are not all clipped). Its probe of a_{t-1} then sits at
-    chance (normalised MSE near 1). BCSO reads
-    ``o_t`` alone and is never listed. The usual cause is a stream whose ReLUs all died in training
-    (OURS's memory encoder is trained by the residual loss alone, so nothing revives it); such a run is
-    a run of its method all the same, and the tables keep it.
+    chance (normalised MSE near 1). BCSO reads ``o_t`` alone and is never listed, and neither is a record
+    that does not say whether its method reads a history (``reads_history``, which every MuJoCo-Image
+    analysis record has). The usual cause is a stream whose ReLUs all died in training (OURS's memory
+    encoder is trained by the residual loss alone, so nothing revives it); such a run is a run of its
+    method all the same, and the tables keep it.
     """
     name, tasks = _record_tasks(preset, tasks)
     rows = []
@@ -980,9 +984,10 @@ def format_history_blind_runs(rows: list[dict]) -> str:
         return "every run of a method with a history moves its action when its history is replaced"
     lines = []
     for r in rows:
-        probe = r["probe_prev_action_normalised_mse"]
+        probe, ret = r["probe_prev_action_normalised_mse"], r["mean_return"]
+        probe_text = "" if probe is None else f"; probe of a_(t-1): {probe:.3f} of its variance"
+        return_text = "" if ret is None else f"; return {ret:.0f}"
         lines.append(f"{r['task']} {r['method']} seed {r['seed']}: its action does not move at all on any of the "
-                     f"{r['states']} states when its past frames are replaced ({r['feature_name']} carries nothing"
-                     f"{'' if probe is None else f'; probe of a_(t-1): {probe:.3f} of its variance'}); return "
-                     f"{r['mean_return']:.0f}")
+                     f"{r['states']} states when its past frames are replaced (it reads nothing from its "
+                     f"{r['feature_name']}{probe_text}){return_text}")
     return "\n".join(lines)
