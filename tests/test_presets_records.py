@@ -147,22 +147,22 @@ def test_hoppers_first_collection_is_archived_with_its_precision():
 
 
 def test_humanoids_first_run_is_archived_off_the_grid():
-    from copycat_lite.experiments.reports import _actions_digest
+    from copycat_lite.experiments.reports import _record_digest
 
     (first,) = load_records("lite-humanoid1", "Humanoid-v5")
-    assert (first["method"], first["seed"], _actions_digest(first, "train")[:8]) == ("BCSO", 0, "e70046c6")
+    assert (first["method"], first["seed"], _record_digest(first, "train")[:8]) == ("BCSO", 0, "e70046c6")
     assert "inference" not in first["config"]["expert"]  # made before the exact forward pass
     assert all(r["config"]["expert"]["inference"] == "exact-sum-1" for r in load_records("lite", "Humanoid-v5"))
-    assert all(_actions_digest(r, "train") != _actions_digest(first, "train") for r in load_records("lite", "Humanoid-v5"))
+    assert all(_record_digest(r, "train") != _record_digest(first, "train") for r in load_records("lite", "Humanoid-v5"))
 
 
 def test_walker2ds_other_collections_are_archived_and_every_grid_column_is_one_collection():
     first = load_records("lite-walker1", "Walker2d-v5")
     assert {(r["method"], r["seed"]) for r in first} == (
         {("BCSO", s) for s in (0, 1, 2)} | {("BCOH", s) for s in (0, 1)} | {("OURS", s) for s in (0, 1, 2)})
-    from copycat_lite.experiments.reports import _actions_digest
+    from copycat_lite.experiments.reports import _record_digest
 
-    digest = lambda r: _actions_digest(r, "train")  # noqa: E731
+    digest = lambda r: _record_digest(r, "train")  # noqa: E731
     assert all(digest(r) != "53c88b0c6f184ba3" for r in first)  # none of them on the grid's collection
     # the grid's own MuJoCo-Image columns: each trained on one demonstration set, in one precision
     for task in ("Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Ant-v5", "Reacher-v5", "Humanoid-v5"):
@@ -282,11 +282,14 @@ def test_lesson_04s_table10_readings_follow_the_committed_records():
     # changes one, this fails and the words must change with it
     from pathlib import Path
 
-    from copycat_lite.experiments.reports import claim_verdicts, history_blind_runs, reward_table
+    from copycat_lite.experiments.reports import claim_verdicts, history_blind_runs, reward_table, tolerance_rows
     from copycat_lite.presets import ALL_TASKS
 
+    def claims(task, seeds=None):
+        return {(r["a"], r["b"]): r for r in claim_verdicts("lite", tasks=[task], seeds=seeds)}
+
     def verdicts(task, seeds=None):
-        return {(r["a"], r["b"]): r["verdict"] for r in claim_verdicts("lite", tasks=[task], seeds=seeds)}
+        return {pair: r["verdict"] for pair, r in claims(task, seeds).items()}
 
     reacher, reacher_confirmation = verdicts("Reacher-v5"), verdicts("Reacher-v5", seeds=[2, 3, 4])
     assert reacher[("OURS", "Keyframe")] == "no" and reacher_confirmation[("OURS", "Keyframe")] == "unclear"
@@ -302,17 +305,16 @@ def test_lesson_04s_table10_readings_follow_the_committed_records():
                         ("OURS", "BCSO"): "yes"}
     # the confirmation seeds alone: the same, except OURS > BCSO undecided, with a difference of the same size
     assert verdicts("Humanoid-v5", seeds=[2, 3, 4]) == {**humanoid, ("OURS", "BCSO"): "unclear"}
-    diffs = {seeds: next(r["diff"] for r in claim_verdicts("lite", tasks=["Humanoid-v5"], seeds=seeds)
-                         if (r["a"], r["b"]) == ("OURS", "BCSO")) for seeds in (None, (0, 1), (2, 3, 4))}
+    diffs = {seeds: claims("Humanoid-v5", seeds)[("OURS", "BCSO")]["diff"] for seeds in (None, (0, 1), (2, 3, 4))}
     assert max(diffs.values()) < 1.2 * min(diffs.values())
     # one run ignores its history, OURS seed 3 of Humanoid, of every MuJoCo-Image task; without seed 3 no verdict moves
     assert [(r["task"], r["method"], r["seed"]) for r in history_blind_runs("lite", tasks=ALL_TASKS)] == \
         [("Humanoid-v5", "OURS", 3)]
-    assert verdicts("Humanoid-v5", seeds=[0, 1, 2, 4]) == humanoid
+    without_3 = claims("Humanoid-v5", seeds=[0, 1, 2, 4])
+    assert {pair: r["verdict"] for pair, r in without_3.items()} == humanoid
     (blind,) = history_blind_runs("lite", tasks=["Humanoid-v5"])
     assert blind["states"] == 20000 and blind["probe_prev_action_normalised_mse"] > 0.99  # no better than the mean
-    without = next(r for r in claim_verdicts("lite", tasks=["Humanoid-v5"], seeds=[0, 1, 2, 4])
-                   if (r["a"], r["b"]) == ("OURS", "BCSO"))
+    without = without_3[("OURS", "BCSO")]
     assert 2.0 < without["diff"] / without["se"] < 2.2  # "holds by a hair"
     ours = {r["seed"]: r["metrics"] for r in load_records("lite", "Humanoid-v5", "OURS")}
     bcso = [r["metrics"]["val_action_mse"] for r in load_records("lite", "Humanoid-v5", "BCSO")]
@@ -327,8 +329,6 @@ def test_lesson_04s_table10_readings_follow_the_committed_records():
     for method in ("BCSO", "BCOH", "Keyframe", "OURS"):
         assert f"{rows[method]['mean']:,.0f} ± {rows[method]['std']:.0f}" in readme, method
     # section 7's budget: τ = 1e-4 would keep other weights only in Humanoid's own grid, τ = 1e-3 in other tasks' too
-    from copycat_lite.experiments.reports import tolerance_rows
-
     moved = {tol: {r["task"] for r in tolerance_rows("lite", tasks=ALL_TASKS, tolerances=(tol,)) if not r["same_best"]}
              for tol in (0.0, 1e-4, 1e-3)}
     assert moved[0.0] == set() and moved[1e-4] == {"Humanoid-v5"} and moved[1e-3] - {"Humanoid-v5"}

@@ -218,15 +218,15 @@ def format_reward_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def _actions_digest(record: dict, split: str, key: str = "actions_sha256") -> str | None:
-    """The digest of the actions (or, ``key="frames_sha256"``, the frames) a record trained (``"train"``) or
-    validated (``"val"``) on; None in records made before they kept it."""
+def _record_digest(record: dict, split: str, key: str = "actions_sha256") -> str | None:
+    """A digest of the demonstrations a record trained (``"train"``) or validated (``"val"``) on: of their
+    actions (``key="actions_sha256"``) or frames (``"frames_sha256"``); None in records made before they kept it."""
     return record["config"].get("demonstrations", {}).get(split, {}).get(key)
 
 
 def _training_set(record: dict) -> str | None:
     """The name tables give a record's training set: its actions' digest, 12 hex digits (None if not kept)."""
-    digest = _actions_digest(record, "train")
+    digest = _record_digest(record, "train")
     return digest and digest[:12]
 
 
@@ -287,7 +287,7 @@ def collection_match(preset: str | None, task: str, digests: dict, root: Path | 
     out = {"records": len(records), "same": [], "other": [], "differs": [], "unrecorded": []}
     for record in records:
         run = (record["method"], record["seed"])
-        recorded = {(s, k): _actions_digest(record, s, k) for s, k in DIGEST_KEYS}
+        recorded = {(s, k): _record_digest(record, s, k) for s, k in DIGEST_KEYS}
         if None in recorded.values():
             out["unrecorded"].append(run)
             continue
@@ -666,9 +666,8 @@ def tolerance_rows(preset: str | None = None, tasks=None, tolerances=(0.0, 1e-4,
             replay = replay_early_stop(m["val_curve"], record["config"]["mujoco"]["early_stop_patience"],
                                        tolerance)
             stop = replay["stop"] if replay["stop"] is not None else m["val_curve"][-1][0]
-            recorded = m["best_iteration"]
-            tied = recorded is not None and recorded <= stop and loss_at.get(recorded) == loss_at[replay["best"]]
-            same_best = replay["best"] == recorded or tied
+            recorded = m["best_iteration"]  # the replay's best itself, or a later validation tied with it on the curve
+            same_best = recorded is not None and recorded <= stop and loss_at.get(recorded) == loss_at[replay["best"]]
             rows.append({"task": task, "method": record["method"], "seed": record["seed"],
                          "tolerance": tolerance, "budget": budget, "stop": stop, "best": replay["best"],
                          "same_stop": stop == m["iterations_run"], "same_best": same_best,
@@ -802,7 +801,7 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
     demonstration_settings = world_class(task).demonstration_settings
     records = {world: load_records(name, world, root=root) for world in worlds}
     by_world = {world: {(r["method"], r["seed"]): r["metrics"] for r in recs} for world, recs in records.items()}
-    val_digest = {world: {(r["method"], r["seed"]): _actions_digest(r, "val") for r in recs}
+    val_digest = {world: {(r["method"], r["seed"]): _record_digest(r, "val") for r in recs}
                   for world, recs in records.items()}
     # every record of a variant holds the same overrides (they name its world)
     changed = {world: set(recs[0]["config"].get("overrides") or {}) if recs else set() for world, recs in records.items()}
