@@ -223,7 +223,7 @@ def _sweep(args, parser) -> int:
 
 
 def _table(args, parser) -> int:
-    from .experiments import reports
+    from . import reports
     from .experiments.worlds import TOY, world_class
 
     name = record_set(args.preset)
@@ -259,7 +259,7 @@ def _table(args, parser) -> int:
 
 
 def _variants(args, parser) -> int:
-    from .experiments import reports
+    from . import reports
     from .experiments.worlds import world_class
 
     world_class(args.world)
@@ -275,7 +275,7 @@ def _variants(args, parser) -> int:
 def _collect(args, parser) -> int:
     import numpy as np
 
-    from .experiments import reports
+    from . import reports
     from .experiments.worlds import make_world
 
     preset = get_preset(args.preset)
@@ -301,7 +301,7 @@ def _collect(args, parser) -> int:
 def _analyse(args, parser) -> int:
     import torch
 
-    from .experiments import reports
+    from . import reports
     from .experiments.analyses import analyse
     from .experiments.worlds import TOY, make_world
     from .methods import METHODS

@@ -8,6 +8,7 @@ from functools import lru_cache
 from .paths import DATA_DIR
 
 PAPER_TABLES = DATA_DIR / "paper" / "tables.json"
+PAPER_METHODS = ("BCOH", "Keyframe", "OURS")  # the methods of the paper's Table 4 (its analyses)
 
 
 @lru_cache(maxsize=1)

@@ -21,7 +21,7 @@ from typing import Any, Iterable, Mapping
 
 from . import __version__
 from .paths import REPO_ROOT, RESULTS_DIR
-from .presets import UnknownPresetError, preset_name
+from .presets import UnknownPresetError, get_preset, preset_name
 
 REQUIRED_KEYS = ("world", "method", "preset", "seed", "metrics", "config", "provenance")
 PROVENANCE_KEYS = ("command", "git_commit", "package_version", "started", "wall_s", "machine")
@@ -71,6 +71,13 @@ def record_set_preset(name: str | None) -> str:
     return ARCHIVES[name][0] if name in ARCHIVES else name
 
 
+def record_tasks(name: str | None, tasks=None) -> tuple[str, tuple[str, ...]]:
+    """The record set to read (a preset's or an archive's) and the MuJoCo-Image tasks: ``tasks``, else its
+    preset's."""
+    name = record_set(name)
+    return name, tuple(get_preset(record_set_preset(name)).mujoco.tasks if tasks is None else tasks)
+
+
 def _safe_name(value: str, what: str) -> str:
     if not isinstance(value, str) or not value or any(c in value for c in "/\\") or value.startswith("."):
         raise RecordError(f"{what} must be a plain non-empty name without slashes, got {value!r}")
@@ -84,6 +91,11 @@ def record_path(preset: str, world: str, method: str, seed: int, root: Path | No
         raise RecordError(f"seed must be a non-negative integer, got {seed!r}")
     root = RESULTS_DIR if root is None else Path(root)
     return root / preset / _safe_name(world, "world") / _safe_name(method, "method") / f"seed{seed}.json"
+
+
+def analysis_world(world: str) -> str:
+    """The ``world`` an analysis record is filed under: ``toy-analysis``, ``Hopper-v5-analysis``, ..."""
+    return f"{world}-analysis"
 
 
 def git_commit() -> str:

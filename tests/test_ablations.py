@@ -228,7 +228,7 @@ def _toy_record(root, method, seed, success, wall=60.0, world="toy"):
 
 
 def test_ablation_rows_read_the_same_seeds_of_every_variant_beside_the_paper(tmp_path):
-    from copycat_lite.experiments import reports
+    from copycat_lite import reports
 
     for seed, (ours, memory) in enumerate([(0.8, 0.0), (0.9, 0.1), (0.7, 0.0), (0.2, 0.9)]):
         _toy_record(tmp_path, "OURS", seed, ours)
@@ -249,7 +249,7 @@ def test_ablation_rows_read_the_same_seeds_of_every_variant_beside_the_paper(tmp
 
 
 def test_the_ablation_task_is_where_ours_beats_bcoh_most_clearly_with_every_seed(tmp_path):
-    from copycat_lite.experiments import reports
+    from copycat_lite import reports
 
     from copycat_lite.presets import get_preset
 
@@ -283,7 +283,7 @@ def _lite_return(root, task, method, seed, value):
 
 
 def test_ablation_cost_estimates_from_the_method_each_variant_matches_in_size(tmp_path):
-    from copycat_lite.experiments import reports
+    from copycat_lite import reports
 
     task = "Hopper-v5"
     for seed, wall in enumerate([600.0, 1000.0]):

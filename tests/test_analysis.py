@@ -301,7 +301,7 @@ def test_mujoco_analysis_without_weights_names_the_sweep(tmp_cache):
 
 
 def test_ordering_verdicts_and_table4_follow_the_records():
-    from copycat_lite.experiments import reports
+    from copycat_lite import reports
 
     def record(method, seed, change, probe_mse):
         return {"method": method, "seed": seed, "metrics": {
@@ -332,7 +332,7 @@ def test_a_retrained_model_is_compared_with_its_record_without_timings():
 
 
 def test_toy_conditions_table_shows_nocrash_grid_from_the_records(tmp_path):
-    from copycat_lite.experiments import reports
+    from copycat_lite import reports
     from copycat_lite.records import write_record
 
     def record(method, seed, metrics):
@@ -369,7 +369,7 @@ def test_toy_conditions_table_shows_nocrash_grid_from_the_records(tmp_path):
 
 
 def test_reward_tables_show_returns_below_100_with_one_decimal():
-    from copycat_lite.experiments import reports
+    from copycat_lite import reports
 
     def row(task, method, mean, std, paper=None):
         return {"task": task, "method": method, "mean": mean, "std": std, "seeds": 2 if mean is not None else 0,
@@ -386,7 +386,7 @@ def test_reward_tables_show_returns_below_100_with_one_decimal():
 def test_one_seed_is_shown_without_a_spread():
     """A cell of one seed has no standard deviation; "± 0" would read as a spread of zero (Humanoid's grid fills
     cell by cell, so lesson 04 prints such cells)."""
-    from copycat_lite.experiments import reports
+    from copycat_lite import reports
     from copycat_lite.records import Summary, format_summary, markdown_table
 
     assert format_summary(Summary(1089.6, 0.0, 1), 0) == "1090"

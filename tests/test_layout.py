@@ -72,6 +72,55 @@ def test_the_cycle_finder_finds_a_circle():
     assert find_cycle({"a": {"b"}, "b": set()}) is None
 
 
+# The read side (reports) sits on top: it reads records, and nothing that writes them imports it.
+# Only the entry points that show reports to a person stand above it.
+READ_SIDE = "copycat_lite.reports"
+ABOVE_THE_READ_SIDE = {"copycat_lite.cli"}
+
+
+def test_nothing_on_the_write_side_imports_the_read_side():
+    graph = import_graph()
+    assert any(name.startswith(READ_SIDE + ".") for name in graph), "the walk sees the reports package"
+    upward = sorted(f"{name} -> {target}" for name, targets in graph.items()
+                    if not name.startswith(READ_SIDE) and name not in ABOVE_THE_READ_SIDE
+                    for target in targets if target == READ_SIDE or target.startswith(READ_SIDE + "."))
+    assert not upward, f"imports that run back up into the reports: {upward}"
+
+
+def test_the_reports_sit_above_the_runner():
+    """The runner is below the reports: some report module reaches it (through the world specs), never back."""
+    graph = import_graph()
+
+    def reaches(start: str, goal: str) -> bool:
+        seen, todo = set(), [start]
+        while todo:
+            node = todo.pop()
+            if node == goal:
+                return True
+            if node not in seen:
+                seen.add(node)
+                todo += sorted(graph.get(node, ()))
+        return False
+
+    assert reaches("copycat_lite.reports", "copycat_lite.experiments.worlds")
+    assert not reaches("copycat_lite.experiments.runner", "copycat_lite.reports")
+    assert not reaches("copycat_lite.experiments.analyses", "copycat_lite.reports")
+
+
+MODULE_LINE_LIMIT = 600
+LONGER_MODULES = {"copycat_lite.analysis.information"}  # the information estimators and the bound, one derivation
+
+
+def test_no_module_is_longer_than_the_limit():
+    too_long = {}
+    for path in PACKAGE.rglob("*.py"):
+        name = module_name(path)
+        lines = len(path.read_text().splitlines())
+        if lines > MODULE_LINE_LIMIT and name not in LONGER_MODULES:
+            too_long[name] = lines
+    assert not too_long, f"modules over {MODULE_LINE_LIMIT} lines (split them by concern): {too_long}"
+
+
 def test_the_toy_world_and_the_generic_layers_import_no_mujoco():
     code = ("import sys, copycat_lite.worlds.toy, copycat_lite.data, copycat_lite.train, copycat_lite.evaluate, "
             "copycat_lite.methods, copycat_lite.experiments.runner; "
@@ -98,3 +147,12 @@ def test_the_headless_default_is_set_before_anything_imports_mujoco():
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
     assert run.returncode == 0, run.stderr[-2000:]
     assert "(32, 32, 3)" in run.stdout
+
+
+def test_the_experts_package_loads_no_simulator_or_rl_library_until_asked():
+    """``copycat_lite.experts`` (policy and training) imports gymnasium, sb3 and MuJoCo only inside its functions."""
+    code = ("import sys, copycat_lite.experts, copycat_lite.experts.policy, copycat_lite.experts.training; "
+            "heavy = [m for m in ('mujoco', 'gymnasium', 'stable_baselines3', 'sb3_contrib') if m in sys.modules]; "
+            "assert not heavy, heavy")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr

@@ -8,7 +8,8 @@ import torch
 
 from copycat_lite.data import HistoryBatches
 from copycat_lite.data.collect import mujoco_demonstrations
-from copycat_lite.experiments import reports, runner
+from copycat_lite import reports
+from copycat_lite.experiments import runner
 from copycat_lite.experiments.runner import MissingModelError, UnknownMethodError, checkpoint_path, model_path, sweep
 from copycat_lite.experiments.worlds import make_world, parse_overrides
 from copycat_lite.methods import METHODS
@@ -411,7 +412,7 @@ def test_grid_cost_sums_the_records_and_estimates_missing_runs(tmp_path):
 
 def test_the_sweep_analyses_each_model_as_analyse_would_from_its_kept_weights(smoke, tmp_path):
     from copycat_lite.experiments.analyses import analyse
-    from copycat_lite.experiments.reports import analysis_world
+    from copycat_lite.reports import analysis_world
     from copycat_lite.records import read_record
     from copycat_lite.worlds.experts import read_expert_info
 
@@ -475,7 +476,7 @@ def test_an_appendix_task_trains_and_records_like_table3s(smoke, tmp_path, task)
 
 
 def test_variant_rows_show_small_returns_with_a_decimal():
-    from copycat_lite.experiments import reports
+    from copycat_lite import reports
 
     row = {"variant": "eval_every=500", "method": "OURS", "seeds": [0, 1], "is_variant": True,
            "same_validation_rows": True, "returns": [-8.7, -9.1], "preset_returns": [-9.3, -8.5],
@@ -489,7 +490,7 @@ def test_variant_rows_show_small_returns_with_a_decimal():
 def test_variant_rows_tell_when_the_validation_rows_differ(tmp_path):
     """A pair of records on another machine's collection (other validation digests), or of which
     only one keeps a digest, is marked as measured on other rows; the same digests are not."""
-    from copycat_lite.experiments import reports
+    from copycat_lite import reports
     from copycat_lite.records import write_record
 
     def record(world, seed, digest, overrides=None):
@@ -584,7 +585,7 @@ def test_a_run_whose_memory_stream_died_is_named_as_ignoring_its_history(smoke, 
     # Humanoid OURS seed 3's memory encoder ended with every ReLU of m_t dead: the analyses see an action that the
     # intervention cannot move, and reports.history_blind_runs names the run (BCSO, which reads o_t alone, never)
     from copycat_lite.experiments.model_analysis import mujoco_analysis
-    from copycat_lite.experiments.reports import analysis_world
+    from copycat_lite.reports import analysis_world
     from copycat_lite.records import write_record
 
     world = hopper()

@@ -147,22 +147,22 @@ def test_hoppers_first_collection_is_archived_with_its_precision():
 
 
 def test_humanoids_first_run_is_archived_off_the_grid():
-    from copycat_lite.experiments.reports import _record_digest
+    from copycat_lite.reports import record_digest
 
     (first,) = load_records("lite-humanoid1", "Humanoid-v5")
-    assert (first["method"], first["seed"], _record_digest(first, "train")[:8]) == ("BCSO", 0, "e70046c6")
+    assert (first["method"], first["seed"], record_digest(first, "train")[:8]) == ("BCSO", 0, "e70046c6")
     assert "inference" not in first["config"]["expert"]  # made before the exact forward pass
     assert all(r["config"]["expert"]["inference"] == "exact-sum-1" for r in load_records("lite", "Humanoid-v5"))
-    assert all(_record_digest(r, "train") != _record_digest(first, "train") for r in load_records("lite", "Humanoid-v5"))
+    assert all(record_digest(r, "train") != record_digest(first, "train") for r in load_records("lite", "Humanoid-v5"))
 
 
 def test_walker2ds_other_collections_are_archived_and_every_grid_column_is_one_collection():
     first = load_records("lite-walker1", "Walker2d-v5")
     assert {(r["method"], r["seed"]) for r in first} == (
         {("BCSO", s) for s in (0, 1, 2)} | {("BCOH", s) for s in (0, 1)} | {("OURS", s) for s in (0, 1, 2)})
-    from copycat_lite.experiments.reports import _record_digest
+    from copycat_lite.reports import record_digest
 
-    digest = lambda r: _record_digest(r, "train")  # noqa: E731
+    digest = lambda r: record_digest(r, "train")  # noqa: E731
     assert all(digest(r) != "53c88b0c6f184ba3" for r in first)  # none of them on the grid's collection
     # the grid's own MuJoCo-Image columns: each trained on one demonstration set, in one precision
     for task in ("Hopper-v5", "Walker2d-v5", "HalfCheetah-v5", "Ant-v5", "Reacher-v5", "Humanoid-v5"):
@@ -173,7 +173,7 @@ def test_walker2ds_other_collections_are_archived_and_every_grid_column_is_one_c
 def test_the_lessons_mujoco_readings_follow_the_committed_records():
     # notebook 04 ("Reading the verdicts") and the README read these verdicts in words; if a re-made run
     # changes one, this fails and the words must change with it
-    from copycat_lite.experiments.reports import claim_verdicts, paired_seeds, reward_table
+    from copycat_lite.reports import claim_verdicts, paired_seeds, reward_table
     from copycat_lite.presets import MAIN_TASKS
 
     def verdicts(task, seeds=None):
@@ -205,7 +205,7 @@ def test_lesson_05s_mujoco_readings_follow_the_committed_analyses():
     # analysis records in words; if a re-made run changes one of them, this fails and the words must change too
     from scipy.stats import spearmanr
 
-    from copycat_lite.experiments.reports import analysis_world, ordering_verdicts
+    from copycat_lite.reports import analysis_world, ordering_verdicts
 
     def analyses(task):
         records = load_records("lite", analysis_world(task))
@@ -282,7 +282,7 @@ def test_lesson_04s_table10_readings_follow_the_committed_records():
     # changes one, this fails and the words must change with it
     from pathlib import Path
 
-    from copycat_lite.experiments.reports import claim_verdicts, history_blind_runs, reward_table, tolerance_rows
+    from copycat_lite.reports import claim_verdicts, history_blind_runs, reward_table, tolerance_rows
     from copycat_lite.presets import ALL_TASKS
 
     def claims(task, seeds=None):

@@ -212,7 +212,7 @@ def test_a_run_interrupted_during_a_validation_redoes_it_and_keeps_its_snapshot(
 
 
 def test_replaying_a_curve_at_zero_tolerance_stops_where_training_stopped(synthetic_demos):
-    from copycat_lite.experiments.reports import replay_early_stop
+    from copycat_lite.reports import replay_early_stop
 
     demos = synthetic_demos((30, 20))
     method, generator = fresh("BCSO")
@@ -225,7 +225,7 @@ def test_replaying_a_curve_at_zero_tolerance_stops_where_training_stopped(synthe
 
 
 def test_a_tolerance_stops_a_creeping_curve_and_keeps_the_lowest_loss_so_far():
-    from copycat_lite.experiments.reports import replay_early_stop
+    from copycat_lite.reports import replay_early_stop
 
     creeping = [[i * 10, 1.0 - 1e-5 * i, 1e-3] for i in range(1, 21)]  # ever lower, by 0.001% a validation
     assert replay_early_stop(creeping, 3) == {"stop": None, "best": 200}  # the recipe never stops it
@@ -239,7 +239,7 @@ def test_a_tolerance_stops_a_creeping_curve_and_keeps_the_lowest_loss_so_far():
 
 def test_a_best_the_rounded_curve_cannot_tell_from_an_earlier_one_is_still_the_records(tmp_path):
     # records keep losses to 6 decimals: on a plateau training's best (in full precision) can tie an earlier one there
-    from copycat_lite.experiments.reports import tolerance_rows
+    from copycat_lite.reports import tolerance_rows
     from copycat_lite.records import write_record
 
     curve = [[10, 0.3, 1e-3], [20, 0.216197, 1e-4], [30, 0.216198, 1e-4], [40, 0.216197, 1e-5], [50, 0.216199, 1e-5]]

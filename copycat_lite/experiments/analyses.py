@@ -50,10 +50,10 @@ from ..analysis.intervention import (
 from ..analysis.lead import LeadFrames, evenly, lead_attribution, lead_frames
 from ..devices import describe
 from ..methods import METHODS, Method
-from ..records import git_commit, now_iso, record_path, write_record
+from ..paper import PAPER_METHODS
+from ..records import analysis_world, git_commit, now_iso, record_path, write_record
 from .model_analysis import (mujoco_analysis, mujoco_analysis_config, probe_config, probe_metrics, training_provenance,
                              training_record)
-from .reports import PAPER_METHODS, analysis_world
 from .runner import TIMING_KEYS, MissingModelError, TrainedModel, check_methods, check_seeds, model_path, trained_model
 from .worlds import ToyWorld, World, make_world
 

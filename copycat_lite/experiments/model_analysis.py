@@ -17,8 +17,7 @@ from ..data import HistoryBatches
 from ..devices import describe
 from ..methods import Method
 from ..paths import model_path, repo_relative
-from ..records import now_iso, read_record, record_path, write_record
-from .reports import analysis_world
+from ..records import analysis_world, now_iso, read_record, record_path, write_record
 from .worlds import World
 
 

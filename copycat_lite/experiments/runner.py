@@ -54,12 +54,12 @@ from ..evaluate import Evaluation
 from ..locks import LockHeld, describe_holder, hold
 from ..methods import ABLATIONS, KNOWN_METHODS, METHODS, Method, method_class, train_dagger
 from ..paths import checkpoint_path, model_path
-from ..records import git_commit, machine_description, now_iso, process_peak_rss_mb, record_path, write_record
+from ..records import (analysis_world, git_commit, machine_description, now_iso, process_peak_rss_mb, record_path,
+                       write_record)
 from ..seeding import DAGGER_ENV_SEED, seed_everything
 from ..train import CheckpointError, TrainResult, train
 from .executors import Executor, LocalExecutor
 from .model_analysis import analyse_run, keep_analysis_record
-from .reports import analysis_world
 from .worlds import ToyWorld, World
 
 # differ between machines and runs, not models

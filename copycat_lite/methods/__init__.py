@@ -36,6 +36,12 @@ def method_class(name: str) -> type[Method]:
                      f"{', '.join(ABLATIONS)}")
 
 
+def is_oracle(name: str) -> bool:
+    """Whether method ``name`` asks the expert for labels while it trains (DAgger); False for a name no
+    method has (a record of a method since removed is no oracle)."""
+    return name in KNOWN_METHODS and method_class(name).oracle
+
+
 def make_method(name: str, **sizes) -> Method:
     """Build a method by its table name (``BCSO``, ``BCOH``, ``OURS``, ``HD``, ``FCA``, ``Keyframe``, ``DAgger``)
     or an ablation's (:data:`ABLATIONS`)."""
@@ -46,6 +52,6 @@ def make_method(name: str, **sizes) -> Method:
 
 
 __all__ = [
-    "METHODS", "ABLATIONS", "Ablation", "KNOWN_METHODS", "method_class", "Method", "BCSO", "BCOH", "ResidualActionPrediction", "HistoricalDropout", "FightingCopycatAgents",
+    "METHODS", "ABLATIONS", "Ablation", "KNOWN_METHODS", "method_class", "is_oracle", "Method", "BCSO", "BCOH", "ResidualActionPrediction", "HistoricalDropout", "FightingCopycatAgents",
     "KeyframeFocused", "DAgger", "DAggerResult", "make_method", "residual_target", "keyframe_weights", "train_dagger",
 ]

@@ -16,7 +16,10 @@ A method is an ``nn.Module`` with
   that acts on ``a_{t-1}`` as well (the ablation's memory-only residual controller,
   ``a_t = a_{t-1} + r_t``) sets it, and its ``forward`` takes ``prev_action``: in a
   rollout the action executed one step before (zero at the reset), in the offline
-  analyses the demonstration's ``a_{t-1}``. ``act`` passes it on only to such a method.
+  analyses the demonstration's ``a_{t-1}``. ``act`` passes it on only to such a method;
+* ``oracle`` - False except for a method that asks the expert for labels while it trains
+  (DAgger): the runner trains it in rounds, the tables label it an oracle, and its
+  last round's curve is no early-stopped run.
 
 Histories always carry ``history_frames`` frames, frame 0 the current one; a method
 that reads only ``o_t`` simply ignores the rest. ``act`` clips to the world's action
@@ -39,6 +42,7 @@ class Method(nn.Module):
     name: str = "method"
     feature_name: str = "feature"
     reads_previous_action: bool = False
+    oracle: bool = False  # True for a method that queries the expert while it trains (DAgger): it trains in rounds
 
     def __init__(self, history_frames: int, action_dim: int):
         super().__init__()

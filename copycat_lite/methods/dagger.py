@@ -68,6 +68,7 @@ class DAgger(BCOH):
     """A BCOH network plus DAgger's budget; :func:`train_dagger` trains it."""
 
     name = "DAgger"
+    oracle = True
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
                  rounds: int = 4, query_budget: int = 1000, backbone: str = "cnn", head_hidden: int = 0):

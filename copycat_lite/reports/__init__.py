@@ -1,0 +1,98 @@
+"""Reports, the top floor: tables, verdicts, training sets, costs and early-stop replays, read from records.
+
+They read records (``data/results/``), never runs, and return data (rows as dicts, or a
+markdown table); notebooks format them. Nothing on the write side (the runner, the analyses,
+the executors) imports this package (``tests/test_layout.py``).
+
+* :mod:`.tables` - Table 3 / Table 10 beside the paper's, the toy world's tables, Table 4 and
+  the analysis tables, the variants, the learning curves, the ablations' rows;
+* :mod:`.verdicts` - the paper's claims (data: ``data/paper/claims.json``) checked at two
+  standard errors, Table 4's orderings, the runs that read no history;
+* :mod:`.training_sets` - which demonstrations each record trained on;
+* :mod:`.costs` - where each run's time went, and a grid's core-hours;
+* :mod:`.stopping` - did a run stop by its own early stopping, and replays of other rules.
+"""
+
+from ..paper import PAPER_METHODS
+from ..records import analysis_world
+from .costs import ABLATION_COST_LIKE, COST_PARTS, ablation_cost, cost_rows, grid_cost
+from .stopping import (
+                     convergence_rows,
+                     early_stopped_records,
+                     replay_early_stop,
+                     tolerance_rows,
+)
+from .tables import (
+                     ABLATION_REFERENCES,
+                     ANALYSIS_COLUMNS,
+                     ANALYSIS_LABELS,
+                     ATTENTION_COLUMNS,
+                     CONDITION_LABELS,
+                     MUJOCO_METHODS,
+                     PAPER_TASK_NAMES,
+                     TABLE10_METHODS,
+                     TOY_COLUMNS,
+                     TOY_LABELS,
+                     TOY_TRAFFICS,
+                     ablation_rows,
+                     analysis_table,
+                     condition_key,
+                     format_reward_table,
+                     format_variant_rows,
+                     learning_curve_rows,
+                     paper_rewards,
+                     paper_table4,
+                     record_tasks,
+                     return_digits,
+                     reward_table,
+                     reward_table_of,
+                     table4_markdown,
+                     task_digits,
+                     toy_conditions_rows,
+                     toy_conditions_table,
+                     toy_table,
+                     variant_rows,
+)
+from .training_sets import (
+                     DIGEST_KEYS,
+                     collection_match,
+                     demonstration_sets,
+                     format_collection_match,
+                     format_demonstration_sets,
+                     paired_seeds,
+                     record_digest,
+                     rerun_pairs,
+                     training_set,
+)
+from .verdicts import (
+                     ABLATION_CLAIMS,
+                     MIN_VERDICT_SEEDS,
+                     TABLE3_CLAIMS,
+                     TABLE10_CLAIMS,
+                     ablation_task,
+                     ablation_verdicts,
+                     claim_pair,
+                     claim_verdicts,
+                     format_history_blind_runs,
+                     format_verdicts,
+                     history_blind_runs,
+                     ordering_verdicts,
+                     paper_claims,
+                     two_sample_verdict,
+                     verdict_summary,
+)
+
+__all__ = [
+    "ABLATION_CLAIMS", "ABLATION_COST_LIKE", "ABLATION_REFERENCES", "ANALYSIS_COLUMNS", "ANALYSIS_LABELS",
+    "ATTENTION_COLUMNS", "CONDITION_LABELS", "COST_PARTS", "DIGEST_KEYS", "MIN_VERDICT_SEEDS", "MUJOCO_METHODS",
+    "PAPER_METHODS", "PAPER_TASK_NAMES", "TABLE10_CLAIMS", "TABLE10_METHODS", "TABLE3_CLAIMS", "TOY_COLUMNS",
+    "TOY_LABELS", "TOY_TRAFFICS", "ablation_cost", "ablation_rows", "ablation_task", "ablation_verdicts",
+    "analysis_table", "analysis_world", "claim_pair", "claim_verdicts", "collection_match", "condition_key",
+    "convergence_rows", "cost_rows", "demonstration_sets", "early_stopped_records", "format_collection_match",
+    "format_demonstration_sets", "format_history_blind_runs", "format_reward_table", "format_variant_rows",
+    "format_verdicts", "grid_cost", "history_blind_runs", "learning_curve_rows", "ordering_verdicts", "paired_seeds",
+    "paper_claims", "paper_rewards", "paper_table4", "record_digest", "record_tasks", "replay_early_stop",
+    "rerun_pairs", "return_digits", "reward_table", "reward_table_of", "table4_markdown", "task_digits",
+    "tolerance_rows", "toy_conditions_rows", "toy_conditions_table", "toy_table", "training_set",
+    "two_sample_verdict", "variant_rows", "verdict_summary",
+]

@@ -1,0 +1,124 @@
+"""What the recorded runs cost, from their records: where each run's time went, and a grid's core-hours."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..methods import ABLATIONS
+from ..presets import get_preset
+from ..records import load_records, record_set, record_set_preset, record_tasks
+from .tables import MUJOCO_METHODS
+
+# the recorded method whose network each ablation matches in size (its cost estimate); OURS's two streams otherwise
+ABLATION_COST_LIKE = {"Memory-only-residual": "BCOH", "Memory-only-learned": "BCOH"}
+
+
+def ablation_cost(preset: str | None, task: str, seeds=None, root: Path | None = None) -> list[dict]:
+    """Per ablation on a MuJoCo-Image task: its recorded runs, and the core-hours its missing seeds would take.
+
+    Estimated from the task's recorded runs of the method whose network the variant matches in
+    size (:data:`ABLATION_COST_LIKE`: BCOH's one stream, else OURS's two), median wall time per run.
+    """
+    name = record_set(preset)
+    seeds = tuple(get_preset(record_set_preset(name)).mujoco.seeds if seeds is None else seeds)
+    walls: dict[str, list[float]] = {}
+    recorded: dict[str, set[int]] = {}
+    for record in load_records(name, task, root=root):
+        walls.setdefault(record["method"], []).append(float(record["provenance"]["wall_s"]))
+        recorded.setdefault(record["method"], set()).add(record["seed"])
+    rows = []
+    for method in ABLATIONS:
+        missing = [s for s in seeds if s not in recorded.get(method, set())]
+        twin = ABLATION_COST_LIKE.get(method, "OURS")
+        like = walls.get(twin, [])
+        rows.append({"method": method, "task": task, "recorded": len(recorded.get(method, set()) & set(seeds)),
+                     "missing": len(missing), "like": twin, "like_runs": len(like),
+                     "estimated_core_h": len(missing) * float(np.median(like)) / 3600 if like else None})
+    return rows
+
+
+COST_PARTS = ("train_s", "eval_s", "curve_eval_s")  # training (with its validations), evaluation, learning curve
+
+
+def cost_rows(preset: str | None = None, tasks=None, methods=MUJOCO_METHODS, root: Path | None = None) -> list[dict]:
+    """Where each recorded run's time went, from its record: one row per run.
+
+    ``train_s`` is the training loop with its validations (DAgger: all its rounds, with the
+    expert's labelling between them), ``eval_s`` the closed-loop evaluation, ``curve_eval_s``
+    the learning curve's evaluations, ``other_s`` the rest of the run's wall time (loading the
+    demonstrations, building the model, saving). A run resumed from a checkpoint records the wall
+    time of its last process only, while its ``train_s`` counts all of its training: there
+    ``resumed`` is True and ``wall_s`` is the sum of the parts (its other time before the resume
+    is not known). ``overlapped`` is how many runs the sweep ran
+    at once: timings of runs that shared the CPU with others are not a quiet machine's.
+    ``precision`` is what the run trained in (``auto`` resolves to bf16 only on CPUs with native
+    bf16) and ``cpu_model`` the CPU's name where the record has it (records since 2026-12-17).
+    """
+    name, tasks = record_tasks(preset, tasks)
+    rows = []
+    for task in tasks:
+        for record in load_records(name, task, root=root):
+            if record["method"] not in methods:
+                continue
+            m, wall = record["metrics"], record["provenance"]["wall_s"]
+            parts = {"train_s": m.get("dagger_train_s", m["train_s"]), "eval_s": m["eval_s"],
+                     "curve_eval_s": m.get("curve_eval_s", 0.0)}
+            # a run resumed from a checkpoint: its wall_s is the last process's, its train_s all of training's
+            resumed = sum(parts.values()) > wall
+            wall = max(wall, sum(parts.values()))
+            rows.append({"task": task, "method": record["method"], "seed": record["seed"], "wall_s": wall, **parts,
+                         "resumed": resumed,
+                         "other_s": max(wall - sum(parts.values()), 0.0), "ms_per_iteration": m["ms_per_iteration"],
+                         "iterations_run": m["iterations_run"], "workers": record["config"]["mujoco"]["workers"],
+                         "precision": record["config"].get("precision"),
+                         "cpu_model": (record["provenance"].get("machine") or {}).get("cpu_model")})
+    return rows
+
+
+def grid_cost(preset: str | None = None, tasks=None, methods=MUJOCO_METHODS, seeds=None, workers: int | None = None,
+              root: Path | None = None) -> dict:
+    """What the recorded part of a grid cost and an estimate of what its missing runs will.
+
+    The estimate for a missing (task, method, seed) is the median wall time of that task and
+    method's recorded runs, else of the task's recorded runs of any method (labelled so: the
+    methods' steps differ by up to 2.4x, benchmarks/train_speed.py), else nothing (``unknown``).
+    Core-hours are summed wall times (each run holds one core); ``wall_h`` divides by ``workers``
+    (the preset's), as a sweep that keeps every worker busy would take.
+    """
+    name, tasks = record_tasks(preset, tasks)
+    settings = get_preset(record_set_preset(name)).mujoco
+    seeds = tuple(settings.seeds if seeds is None else seeds)
+    workers = settings.workers if workers is None else workers
+    rows = cost_rows(preset, tasks, methods, root)
+    done = {(r["task"], r["method"], r["seed"]): r for r in rows}
+    per_task = []
+    for task in tasks:
+        task_rows = [r for r in rows if r["task"] == task]
+        estimated, by_task_median, unknown = 0.0, 0, 0
+        for method in methods:
+            recorded = [r["wall_s"] for r in task_rows if r["method"] == method]
+            missing = [s for s in seeds if (task, method, s) not in done]
+            if not missing:
+                continue
+            if recorded:
+                estimated += len(missing) * float(np.median(recorded))
+            elif task_rows:
+                estimated += len(missing) * float(np.median([r["wall_s"] for r in task_rows]))
+                by_task_median += len(missing)
+            else:
+                unknown += len(missing)
+        recorded_s = {part: sum(r[part] for r in task_rows) for part in (*COST_PARTS, "other_s", "wall_s")}
+        per_task.append({"task": task, "runs_recorded": len(task_rows),
+                         "runs_missing": len(methods) * len(seeds) - sum(r["seed"] in seeds for r in task_rows),
+                         "recorded_core_h": recorded_s["wall_s"] / 3600,
+                         "share": {part: recorded_s[part] / max(recorded_s["wall_s"], 1e-9)
+                                   for part in (*COST_PARTS, "other_s")},
+                         "estimated_missing_core_h": estimated / 3600, "estimated_by_task_median": by_task_median,
+                         "unknown": unknown})
+    total_recorded = sum(t["recorded_core_h"] for t in per_task)
+    total_missing = sum(t["estimated_missing_core_h"] for t in per_task)
+    return {"tasks": per_task, "workers": workers, "recorded_core_h": total_recorded,
+            "estimated_missing_core_h": total_missing, "estimated_total_wall_h": (total_recorded + total_missing) / workers,
+            "unknown": sum(t["unknown"] for t in per_task)}
