@@ -65,7 +65,7 @@ def compare(record: bool) -> int:
     from copycat_lite.data.collect import mujoco_demonstrations
     from copycat_lite.presets import ALL_TASKS, get_preset
     from copycat_lite.records import machine_description
-    from copycat_lite.worlds.experts import EXPERT_INFERENCE
+    from copycat_lite.experts.policy import EXPERT_INFERENCE
 
     smoke = get_preset("smoke").mujoco
     cpu = f"{machine_description()['cpu_model']} ({' '.join(cpu_features()) or 'features unknown'})"

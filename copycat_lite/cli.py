@@ -19,7 +19,6 @@ or cache) is answered with one line and exit status 2, never a traceback.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -159,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     from .experiments.runner import MissingModelError, UnknownMethodError
     from .experiments.worlds import UnknownWorldError
-    from .worlds.experts import ExpertFileError
+    from .experts import ExpertFileError
 
     try:
         if args.cmd in READS_RECORDS:  # a preset's records or an archived set's (read-only)
@@ -325,15 +324,16 @@ def _analyse(args, parser) -> int:
 
 
 def _experts(args, parser) -> int:
-    from .worlds import experts
+    from . import experts
 
     argv_text = " ".join(sys.argv[1:])
+    if args.experts_cmd in ("train", "finalize"):
+        settings = experts.TrainingSettings(total_timesteps=args.steps, seed=args.seed, eval_every=args.eval_every,
+                                            patience_evals=args.patience, final_eval_episodes=args.final_episodes)
     if args.experts_cmd == "train":
         for task in args.tasks:
             command = f"python -m copycat_lite {argv_text}".strip()
-            info = experts.train_expert(task, args.steps, seed=args.seed, eval_every=args.eval_every,
-                                        patience_evals=args.patience, final_eval_episodes=args.final_episodes,
-                                        out_dir=args.out, command=command, resume=args.resume,
+            info = experts.train_expert(task, settings, out_dir=args.out, command=command, resume=args.resume,
                                         work_dir=None if args.work_dir is None else
                                         experts.run_dir(task, args.seed, args.work_dir))
             ev = info["evaluation"]
@@ -341,27 +341,9 @@ def _experts(args, parser) -> int:
                   f"(best at {info['selection']['best_step']} of {info['selection']['steps_trained']} steps, "
                   f"{info['provenance']['train_wall_s']:.0f} s)", flush=True)
     elif args.experts_cmd == "finalize":
-        from datetime import datetime
-
-        args.seed = experts.default_seed(args.task) if args.seed is None else args.seed
-        work_dir = experts.run_dir(args.task, args.seed, args.work_dir)
-        started_file = work_dir / "started.json"
-        started = args.started or (json.loads(started_file.read_text())["started"] if started_file.exists() else None)
-        if started is None:
-            parser.error("no started.json in the work folder: pass --started")
-        evaluations = work_dir / "evaluations.npz"
-        wall = args.train_wall_s
-        if wall is None:
-            wall = evaluations.stat().st_mtime - datetime.fromisoformat(started).timestamp()
-        budget = args.steps or experts.DEFAULT_STEPS[args.task]
-        info = experts.publish_expert(
-            args.task, work_dir, args.out, seed=args.seed, total_timesteps=budget, steps_trained=None,
-            train_wall_s=wall, started=started, command=args.command,
-            stopped=f"stopped by hand (process ended) before the budget; finalized from the best checkpoint by "
-                    f"python -m copycat_lite {argv_text}",
-            selection_rule=experts._selection_rule(5, args.eval_every, args.patience),
-            final_eval_episodes=args.final_episodes,
-        )
+        info = experts.finalize_expert(args.task, settings, work_root=args.work_dir, out_dir=args.out,
+                                       started=args.started, train_wall_s=args.train_wall_s, command=args.command,
+                                       finalized_by=f"python -m copycat_lite {argv_text}")
         ev = info["evaluation"]
         print(f"{args.task}: return {ev['mean_return']:.0f} ± {ev['std_return']:.0f} over {ev['episodes']} episodes "
               f"(best at {info['selection']['best_step']} of {info['selection']['steps_trained']} steps)", flush=True)

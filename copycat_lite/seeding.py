@@ -29,6 +29,6 @@ def seed_everything(seed: int) -> torch.Generator:
 # Environment seed ranges, named once: every world draws its episodes from these, so no two
 # purposes ever share an episode.
 DEMO_SEED = 0  # demonstration episodes: env seeds 0, 1, 2, ... (MujocoSettings.demo_seed may move them)
-EXPERT_EVAL_SEED = 10_000  # a MuJoCo expert's own evaluation (copycat_lite.worlds.experts)
+EXPERT_EVAL_SEED = 10_000  # a MuJoCo expert's own evaluation (copycat_lite.experts)
 DAGGER_ENV_SEED = 50_000  # DAgger's learner rollouts
 EVAL_SEED = 100_000  # closed-loop evaluation of trained policies: never seen in training

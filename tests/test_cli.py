@@ -35,7 +35,7 @@ def test_bad_input_is_one_line_and_exit_status_2(argv, message, tmp_cache, capsy
 
 def test_a_missing_expert_is_one_line_that_names_the_command_to_train_it(tmp_cache, tmp_path, monkeypatch, capsys):
     # an empty experts folder, so the test holds whichever experts are committed
-    monkeypatch.setattr("copycat_lite.worlds.experts.EXPERTS_DIR", tmp_path / "no-experts")
+    monkeypatch.setattr("copycat_lite.experts.policy.EXPERTS_DIR", tmp_path / "no-experts")
     with pytest.raises(SystemExit) as stopped:
         main(["sweep", "--worlds", "Ant-v5", "--preset", "smoke"])
     assert stopped.value.code == 2

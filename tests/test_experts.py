@@ -8,11 +8,12 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from copycat_lite.worlds.experts import (
+from copycat_lite.experts import (
     EXPERTS_DIR,
     PITCH_QPOS_INDEX,
     MIN_EVAL_EPISODES,
     ExpertFileError,
+    TrainingSettings,
     add_upright_share,
     evaluate_expert,
     exact_mean_action,
@@ -34,7 +35,7 @@ COMMITTED_EXPERTS = (*MAIN_TASKS, "Ant-v5", "Reacher-v5", "Humanoid-v5")
 def tiny_expert_dir(tmp_path_factory):
     """A TRPO 'expert' trained for one update: tests the machinery, not the skill."""
     out = tmp_path_factory.mktemp("experts")
-    train_expert("Hopper-v5", total_timesteps=2048, eval_every=10**9, final_eval_episodes=MIN_EVAL_EPISODES,
+    train_expert("Hopper-v5", TrainingSettings(total_timesteps=2048, eval_every=10**9, final_eval_episodes=MIN_EVAL_EPISODES),
                  out_dir=out, work_dir=out / "work", command="pytest", verbose=0)
     return out
 
@@ -149,7 +150,7 @@ def test_add_upright_share_checks_the_recorded_return(tmp_path, tiny_expert_dir)
 
 
 def test_the_train_command_remakes_each_committed_expert_with_its_seed():
-    from copycat_lite.worlds.experts import default_seed, expert_table
+    from copycat_lite.experts import default_seed, expert_table
 
     for row in expert_table():
         info = read_expert_info(row["task"])
@@ -187,15 +188,16 @@ def test_an_expert_rollout_holds_the_demonstrations_actions_row_for_row(tmp_cach
 
 def test_a_stopped_expert_run_resumes_where_its_last_evaluation_left_it(tmp_path, monkeypatch):
     work, out = tmp_path / "work", tmp_path / "out"  # Reacher: 50-step episodes keep the evaluations short
-    kw = dict(eval_every=1024, final_eval_episodes=MIN_EVAL_EPISODES, out_dir=out, work_dir=work, verbose=0)
-    first = train_expert("Reacher-v5", total_timesteps=2048, **kw)
+    settings = TrainingSettings(eval_every=1024, final_eval_episodes=MIN_EVAL_EPISODES)
+    kw = dict(out_dir=out, work_dir=work, verbose=0)
+    first = train_expert("Reacher-v5", dataclasses.replace(settings, total_timesteps=2048), **kw)
     assert first["selection"]["curve_steps"] == [1024, 2048]
     progress = json.loads((work / "progress.json").read_text())
     assert (progress["num_timesteps"], progress["evaluations"], progress["resumed"]) == (2048, 2, 0)
     with pytest.raises(ValueError, match="larger budget"):
-        train_expert("Reacher-v5", total_timesteps=2048, resume=True, **kw)
+        train_expert("Reacher-v5", dataclasses.replace(settings, total_timesteps=2048), resume=True, **kw)
     monkeypatch.setattr("copycat_lite.records.git_commit", lambda: "a-later-commit")
-    resumed = train_expert("Reacher-v5", total_timesteps=4096, resume=True, **kw)
+    resumed = train_expert("Reacher-v5", dataclasses.replace(settings, total_timesteps=4096), resume=True, **kw)
     assert resumed["selection"]["curve_steps"] == [1024, 2048, 3072, 4096]  # the curve carries on
     assert resumed["selection"]["curve_mean_return"][:2] == first["selection"]["curve_mean_return"]
     assert resumed["selection"]["steps_trained"] == 4096 and "resumed 1 time" in resumed["selection"]["stopped"]
@@ -207,7 +209,8 @@ def test_a_stopped_expert_run_resumes_where_its_last_evaluation_left_it(tmp_path
     assert resumed["provenance"]["git_commit"] == progress["git_commit"] == first["provenance"]["git_commit"] != "a-later-commit"
     load_expert("Reacher-v5", out)
     with pytest.raises(ExpertFileError, match="nothing to resume"):
-        train_expert("Reacher-v5", total_timesteps=8192, resume=True, **{**kw, "work_dir": tmp_path / "none"})
+        train_expert("Reacher-v5", dataclasses.replace(settings, total_timesteps=8192), resume=True,
+                     **{**kw, "work_dir": tmp_path / "none"})
 
 
 def test_a_named_work_folder_is_never_wiped_by_a_fresh_start(tmp_path):
@@ -215,7 +218,8 @@ def test_a_named_work_folder_is_never_wiped_by_a_fresh_start(tmp_path):
     work.mkdir(parents=True)
     (work / "progress.json").write_text("{}")  # a run kept on purpose (e.g. committed between sessions)
     with pytest.raises(ExpertFileError, match="is not empty: continue the run it holds with --resume"):
-        train_expert("Reacher-v5", total_timesteps=1024, work_dir=work, out_dir=tmp_path / "out", verbose=0)
+        train_expert("Reacher-v5", TrainingSettings(total_timesteps=1024), work_dir=work, out_dir=tmp_path / "out",
+                     verbose=0)
     assert (work / "progress.json").read_text() == "{}"
 
 
@@ -224,7 +228,7 @@ def test_a_fresh_start_in_the_cache_moves_the_earlier_run_aside(tmp_path, monkey
     work = run_dir("Reacher-v5")
     work.mkdir(parents=True)
     (work / "progress.json").write_text('{"num_timesteps": 123}')  # a run stopped part-way, not resumed
-    train_expert("Reacher-v5", total_timesteps=1024, eval_every=10**9, final_eval_episodes=MIN_EVAL_EPISODES,
+    train_expert("Reacher-v5", TrainingSettings(total_timesteps=1024, eval_every=10**9, final_eval_episodes=MIN_EVAL_EPISODES),
                  out_dir=tmp_path / "out", verbose=0)
     previous = work.with_name(work.name + "-previous")
     assert (previous / "progress.json").read_text() == '{"num_timesteps": 123}'
@@ -244,7 +248,7 @@ def test_the_cli_keeps_a_run_in_the_work_dir_it_is_given(tmp_path, capsys):
 
 
 def test_a_committed_unfinished_run_is_what_the_missing_expert_message_resumes(tmp_path, monkeypatch):
-    from copycat_lite.worlds import experts
+    from copycat_lite.experts import policy as experts
 
     monkeypatch.setattr(experts, "UNFINISHED_DIR", tmp_path / "unfinished")
     assert experts.train_command("Humanoid-v5") == "python -m copycat_lite experts train Humanoid-v5"
@@ -261,7 +265,7 @@ def test_a_committed_unfinished_run_is_what_the_missing_expert_message_resumes(t
 
 
 def test_every_committed_unfinished_run_can_be_resumed():
-    from copycat_lite.worlds import experts
+    from copycat_lite import experts
 
     runs = sorted(experts.UNFINISHED_DIR.glob("*-seed*")) if experts.UNFINISHED_DIR.exists() else []
     for work in runs:
@@ -321,10 +325,33 @@ def test_a_policy_the_exact_pass_cannot_read_is_refused_with_the_command(tiny_ex
 def test_every_demonstration_set_names_how_its_expert_actions_were_computed(monkeypatch):
     from copycat_lite.data import collect
     from copycat_lite.presets import get_preset
-    from copycat_lite.worlds import experts
+    from copycat_lite.experts import policy as experts
 
     settings, expert = get_preset("lite").mujoco, load_expert("Hopper-v5")
     config = collect.demo_config("Hopper-v5", settings, expert)
     assert config["expert_inference"] == experts.EXPERT_INFERENCE
     monkeypatch.setattr(experts, "EXPERT_INFERENCE", "another")
     assert collect.demo_path(collect.demo_config("Hopper-v5", settings, expert)) != collect.demo_path(config)
+
+
+def test_finalize_publishes_a_stopped_runs_best_checkpoint_as_its_settings_describe(tmp_path, tiny_expert_dir, capsys):
+    from copycat_lite.cli import main
+
+    root, out = tmp_path / "runs", tmp_path / "out"
+    shutil.copytree(tiny_expert_dir / "work", root / "Hopper-v5-seed0")  # a run stopped before it published
+    main(["experts", "finalize", "Hopper-v5", "--work-dir", str(root), "--out", str(out), "--steps", "4096",
+          "--eval-every", "1000", "--patience", "3", "--final-episodes", str(MIN_EVAL_EPISODES), "--train-wall-s", "2.5",
+          "--command", "python -m copycat_lite experts train Hopper-v5 --steps 4096"])
+    info = read_expert_info("Hopper-v5", out)
+    assert info["selection"]["rule"] == TrainingSettings(eval_every=1000, patience_evals=3).selection_rule
+    assert info["selection"]["rule"].startswith("best mean return of 5 deterministic episodes, evaluated every 1000 steps")
+    assert info["selection"]["stopped"].startswith("stopped by hand (process ended) before the budget; finalized from "
+                                                   "the best checkpoint by python -m copycat_lite ")
+    assert info["hyperparameters"]["seed"] == 0 and info["hyperparameters"]["total_timesteps_budget"] == 4096
+    assert info["provenance"]["train_wall_s"] == 2.5 and info["provenance"]["command"].endswith("--steps 4096")
+    assert info["evaluation"]["episodes"] == MIN_EVAL_EPISODES
+    assert f"Hopper-v5: return {info['evaluation']['mean_return']:.0f}" in capsys.readouterr().out
+    (root / "Hopper-v5-seed0" / "started.json").unlink()
+    with pytest.raises(SystemExit) as stopped:  # no start time: one line, exit status 2
+        main(["experts", "finalize", "Hopper-v5", "--work-dir", str(root), "--out", str(out)])
+    assert stopped.value.code == 2 and "no started.json in the work folder: pass --started" in capsys.readouterr().err

@@ -257,7 +257,7 @@ def test_interrupted_collection_leaves_nothing_that_looks_complete(tmp_path):
 
 
 def test_second_run_reuses_the_cache_and_says_so(tmp_cache, monkeypatch, capsys):
-    monkeypatch.setattr("copycat_lite.worlds.experts.load_expert", LinearExpert)
+    monkeypatch.setattr("copycat_lite.experts.policy.load_expert", LinearExpert)
     settings = small_settings(40)
     first = experiment.mujoco_demonstrations("Hopper-v5", settings, progress=False)
     assert "collected 40 Hopper-v5 demonstrations" in capsys.readouterr().out

@@ -414,7 +414,7 @@ def test_the_sweep_analyses_each_model_as_analyse_would_from_its_kept_weights(sm
     from copycat_lite.experiments.analyses import analyse
     from copycat_lite.reports import analysis_world
     from copycat_lite.records import read_record
-    from copycat_lite.worlds.experts import read_expert_info
+    from copycat_lite.experts import read_expert_info
 
     runs = run(tmp_path, ("BCOH", "OURS"))
     for made in runs:

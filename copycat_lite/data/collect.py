@@ -30,7 +30,7 @@ from .demonstrations import DemonstrationFileError, Demonstrations, with_previou
 from .storage import FORMAT_VERSION, DemonstrationWriter, config_hash, load_demonstrations, save_demonstrations
 
 if TYPE_CHECKING:  # MuJoCo loads only when a MuJoCo set is asked for
-    from ..worlds.experts import Expert
+    from ..experts.policy import Expert
 
 TOY_WORLD = "toy"
 MUJOCO_WORLD = "mujoco_image"  # the "world" every MuJoCo-Image set's meta names (part of its cache key)
@@ -129,7 +129,7 @@ def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bo
 
 def demo_config(task: str, settings: MujocoSettings, expert: Expert) -> dict:
     """Everything that shapes a MuJoCo-Image demonstration set: its hash is the cache key."""
-    from ..worlds.experts import EXPERT_INFERENCE
+    from ..experts.policy import EXPERT_INFERENCE
     from ..worlds.mujoco_image import RENDERER_VERSION
 
     return {
@@ -319,7 +319,7 @@ def collect_mujoco_demonstrations(task: str, settings: MujocoSettings, expert: E
 def mujoco_demonstrations(task: str, settings: MujocoSettings | None = None, progress: bool = True,
                           verbose: bool = True) -> Demonstrations:
     """The preset's demonstrations of ``task``: from the cache if there, else collected (and cached)."""
-    from ..worlds.experts import load_expert
+    from ..experts.policy import load_expert
 
     settings = settings or mujoco_settings()
     expert = load_expert(task)

@@ -339,7 +339,7 @@ def rates_by_traffic(evaluation: Evaluation) -> dict[str, float]:
 
 @lru_cache(maxsize=None)
 def _expert(task: str):
-    from ..worlds.experts import load_expert
+    from ..experts.policy import load_expert
 
     return load_expert(task)
 
@@ -453,8 +453,8 @@ class MujocoWorld(World):
 
     def expert_identity(self) -> dict:
         """Which expert made this world's demonstrations: its policy file's sha256, measured return, and how
-        its actions were computed (``inference``, :data:`~copycat_lite.worlds.experts.EXPERT_INFERENCE`)."""
-        from ..worlds.experts import EXPERT_INFERENCE, read_expert_info
+        its actions were computed (``inference``, :data:`~copycat_lite.experts.policy.EXPERT_INFERENCE`)."""
+        from ..experts.policy import EXPERT_INFERENCE, read_expert_info
 
         info = read_expert_info(self.task)
         evaluation = info["evaluation"]

@@ -1,8 +1,10 @@
 """Worlds that yield image observations; importing this registers them with gymnasium.
 
 * :mod:`.toy` - the copycat toy driving world and its scripted expert (numpy only);
-* :mod:`.mujoco_image` - gymnasium's MuJoCo tasks seen through a camera;
-* :mod:`.experts` - the TRPO experts on state that drive MuJoCo-Image (load, act, train).
+* :mod:`.mujoco_image` - gymnasium's MuJoCo tasks seen through a camera.
+
+The TRPO experts on state that drive MuJoCo-Image are :mod:`copycat_lite.experts`
+(load and act in ``experts.policy``, training in ``experts.training``).
 
 Registration uses entry-point strings, so importing this package (or the toy world)
 does not import MuJoCo: ``MujocoImageEnv`` and friends load on first use. MuJoCo reads
