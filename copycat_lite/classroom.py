@@ -146,7 +146,8 @@ def _default_hint(number: int, title: str | None) -> str:
     return f"{name}: replace this stub with your code"
 
 
-def _exercise_cells(nb: NotebookNode) -> list[tuple[int, list[str], list[_Region]]]:
+def exercise_cells(nb: NotebookNode) -> list[tuple[int, list[str], list[_Region]]]:
+    """``(cell index, source lines, solution regions)`` of each exercise cell, in order."""
     found = []
     for index, cell in enumerate(nb.cells):
         if cell.cell_type != "code":
@@ -164,7 +165,7 @@ def list_exercises(nb: NotebookNode) -> list[tuple[int, str]]:
     The title is the cell's first comment line outside its solution regions,
     or ``"(untitled)"``. Raises ``ValueError`` on unbalanced or nested markers.
     """
-    return [(index, _title(lines, regions) or "(untitled)") for index, lines, regions in _exercise_cells(nb)]
+    return [(index, _title(lines, regions) or "(untitled)") for index, lines, regions in exercise_cells(nb)]
 
 
 def make_student_copy(source_nb: NotebookNode) -> NotebookNode:
@@ -180,7 +181,7 @@ def make_student_copy(source_nb: NotebookNode) -> NotebookNode:
     nested, or not alone on their line.
     """
     student = copy.deepcopy(source_nb)
-    for number, (index, lines, regions) in enumerate(_exercise_cells(student), start=1):
+    for number, (index, lines, regions) in enumerate(exercise_cells(student), start=1):
         hint_default = _default_hint(number, _title(lines, regions))
         new_lines: list[str] = []
         start = 0

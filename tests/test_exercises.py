@@ -1,21 +1,31 @@
-"""Exercises that check themselves honestly: every check cell fails for wrong answers and passes for the solution.
+"""Each lesson runs once, top to bottom, and every check in it fails for wrong answers and passes for the solution.
 
-Each lesson runs top to bottom in one kernel (the ``smoke`` preset, as under nbmake).
-At each exercise, before its solution runs, the solution region is replaced by each
-wrong answer listed below in turn (the stub, trivially wrong values, the most likely
-mistakes: an off-by-one in the history, a_t for a_{t-1}, a copied frame, ...), and the
-exercise's check cell must fail; then the real solution and its check must pass, and
-the lesson goes on. Every lesson with exercises, 01 to 07, is listed.
+This is the lessons' one execution in a test run (the ``smoke`` preset): each lesson runs
+top to bottom in one kernel, as nbmake runs it, and nbmake's own run of the same lesson is
+deselected (``conftest.py``) when this test is collected beside it. At each exercise,
+before its solution runs,
+
+* the cell as the student copy has it (the solution replaced by its stub) must stop with
+  the stub's ``NotImplementedError``, in the cell or in its check: a student who runs the
+  copy top to bottom stops at the first stub and nowhere before (the cells before it are
+  the lesson's own, ``tests/test_classroom.py`` holds the copies to the lessons);
+* the solution region is replaced by each wrong answer listed below in turn (the stub,
+  trivially wrong values, the most likely mistakes: an off-by-one in the history, a_t for
+  a_{t-1}, a copied frame, ...), and the exercise's check cell must fail;
+
+then the real solution and its check must pass, and the lesson goes on. Every lesson with
+exercises, 01 to 07, is listed.
 """
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import nbformat
 import pytest
 
-from copycat_lite.classroom import _exercise_cells
+from copycat_lite.classroom import exercise_cells, make_student_copy
 
 NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
 STUB = 'raise NotImplementedError("the stub")'
@@ -324,36 +334,48 @@ def next_code_cell(nb, index: int) -> int:
     return next(i for i in range(index + 1, len(nb.cells)) if nb.cells[i].cell_type == "code")
 
 
-@pytest.mark.parametrize("name", sorted(WRONG_ANSWERS))
-def test_every_check_fails_for_wrong_answers_and_passes_for_the_solution(name, tmp_path, monkeypatch):
+LESSONS = sorted(WRONG_ANSWERS)
+
+
+@pytest.mark.parametrize("name", LESSONS)
+def test_lesson_runs_and_every_check_fails_for_wrong_answers(name, tmp_path, monkeypatch):
     from nbclient import NotebookClient
     from nbclient.exceptions import CellExecutionError
 
     monkeypatch.setenv("COPYCAT_PRESET", "smoke")
-    monkeypatch.setenv("COPYCAT_CACHE", str(tmp_path / "cache"))
+    if not os.environ.get("COPYCAT_CACHE"):  # CI shares one cache among the lessons, as under nbmake
+        monkeypatch.setenv("COPYCAT_CACHE", str(tmp_path / "cache"))
     nb = nbformat.read(NOTEBOOKS / f"{name}.ipynb", as_version=4)
-    exercises = _exercise_cells(nb)
+    student = make_student_copy(nb)
+    exercises = exercise_cells(nb)
     wrong = WRONG_ANSWERS[name]
     assert sorted(wrong) == list(range(1, len(exercises) + 1)), f"{name}: list wrong answers for every exercise"
     checks = {index: next_code_cell(nb, index) for index, _, _ in exercises}
     by_index = {index: (number, lines, regions) for number, (index, lines, regions) in enumerate(exercises, start=1)}
     client = NotebookClient(nb, timeout=600, kernel_name="python3", resources={"metadata": {"path": str(NOTEBOOKS)}})
-    passed_wrongly = []
+
+    def fails(trial_source: str, index: int) -> CellExecutionError | None:
+        """Run a trial exercise cell and its check cell; the error that stopped them, or None if both passed."""
+        try:
+            client.execute_cell(nbformat.v4.new_code_cell(trial_source), index)
+            client.execute_cell(nbformat.v4.new_code_cell(nb.cells[checks[index]].source), checks[index])
+        except CellExecutionError as error:
+            return error
+        return None
+
+    passed_wrongly, stubs_not_stopping = [], []
     with client.setup_kernel():
         for index, cell in enumerate(nb.cells):
             if cell.cell_type != "code":
                 continue
             if index in by_index:
                 number, lines, regions = by_index[index]
+                error = fails(student.cells[index].source, index)
+                if error is None or error.ename != "NotImplementedError":
+                    stubs_not_stopping.append(f"exercise {number}: {'ran' if error is None else error.ename}")
                 for answer in wrong[number]:
-                    trial = nbformat.v4.new_code_cell(with_answer(lines, regions, answer))
-                    check = nbformat.v4.new_code_cell(nb.cells[checks[index]].source)
-                    try:
-                        client.execute_cell(trial, index)
-                        client.execute_cell(check, checks[index])
-                    except CellExecutionError:
-                        continue  # the check (or the wrong answer itself) failed, as it must
-                    passed_wrongly.append(f"exercise {number}: {answer.splitlines()[0][:90]}")
+                    if fails(with_answer(lines, regions, answer), index) is None:
+                        passed_wrongly.append(f"exercise {number}: {answer.splitlines()[0][:90]}")
             client.execute_cell(cell, index)  # the real cell (an exercise's solution, its check): must pass
+    assert not stubs_not_stopping, f"{name}: student stubs that do not stop with NotImplementedError: {stubs_not_stopping}"
     assert not passed_wrongly, f"{name}: checks that pass wrong answers: {passed_wrongly}"
-

@@ -1,25 +1,42 @@
-"""Every generated student copy runs as a student receives it, and stops only at a stub.
+"""Every lesson has a student copy, and a student who runs it top to bottom stops first at a stub.
 
-This executes the real lessons (in the ``smoke`` preset), so it is the slowest test
-here: about as long as the notebooks themselves.
+Without running the lessons again: the lesson run (``tests/test_exercises.py``) executes
+every lesson and, at each exercise, runs the cell as the student copy has it and requires
+its stub's ``NotImplementedError``. What is left to show here is that everything a student
+runs before the first stub is the lesson's own code, which that run executes.
 """
 
+import ast
+
+import nbformat
 import pytest
 
 from copycat_lite import classroom
 from copycat_lite.paths import REPO_ROOT
 
+LESSONS = sorted((REPO_ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
 COPIES = sorted((REPO_ROOT / "notebooks" / "exercises").glob("[0-9][0-9]_*.ipynb"))
 
 
 def test_every_lesson_has_a_student_copy():
-    lessons = sorted((REPO_ROOT / "notebooks").glob("[0-9][0-9]_*.ipynb"))
-    assert [p.name for p in COPIES] == [p.name for p in lessons], f"run: {classroom.FIX_COMMAND}"
+    assert [p.name for p in COPIES] == [p.name for p in LESSONS], f"run: {classroom.FIX_COMMAND}"
 
 
 @pytest.mark.parametrize("copy", COPIES, ids=[p.stem for p in COPIES])
-def test_student_copy_fails_first_at_a_stub(copy, monkeypatch, tmp_path):
-    monkeypatch.setenv("COPYCAT_PRESET", "smoke")
-    monkeypatch.setenv("COPYCAT_CACHE", str(tmp_path / "cache"))
-    failed_cell = classroom.execute_student_copy(copy, timeout=600, kernel_name="python3")
-    assert failed_cell is not None, f"{copy.name} has no exercise stub"
+def test_a_student_copy_runs_the_lessons_code_until_its_first_stub(copy):
+    lesson = nbformat.read(REPO_ROOT / "notebooks" / copy.name, as_version=4)
+    student = nbformat.read(copy, as_version=4)
+    exercises = classroom.exercise_cells(lesson)
+    assert exercises, f"{copy.name} has no exercise stub"
+    first = exercises[0][0]
+    assert [c.get("id") for c in student.cells] == [c.get("id") for c in lesson.cells], f"run: {classroom.FIX_COMMAND}"
+    before = [(i, c.source) for i, c in enumerate(student.cells[:first]) if c.cell_type == "code"]
+    assert before == [(i, c.source) for i, c in enumerate(lesson.cells[:first]) if c.cell_type == "code"], (
+        f"{copy.name}: a code cell before the first exercise differs from the lesson's; run: {classroom.FIX_COMMAND}")
+    stub_cells = {index for index, _, _ in exercises}
+    for index in stub_cells:
+        source = student.cells[index].source
+        assert classroom.STUB_LINE in source and "raise NotImplementedError(" in source, (copy.name, index)
+        ast.parse(source)  # a stub cell is valid Python: it stops at its raise, not at a syntax error
+    assert not {i for i, c in enumerate(student.cells) if c.cell_type == "code"
+                and classroom.STUB_LINE in c.source} - stub_cells, f"{copy.name}: a stub outside the exercise cells"
