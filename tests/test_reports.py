@@ -1,0 +1,190 @@
+"""The read side on small fabricated records: what the lessons' readings of the committed records rest on.
+
+The lessons and the README read the committed records in words (which claims hold, which run ignores
+its history, which tolerance would keep other weights). The tests here hold the functions those readings
+come from to their behaviour, on records written into a temporary folder, so a re-made grid needs no
+test edit; ``tests/test_committed_records.py`` checks that the committed records read and every table
+renders. More of the read side is tested beside the runs that write it (``tests/test_mujoco_runs.py``:
+reward tables, verdicts on two and three seeds, demonstration sets, paired seeds, variants, costs;
+``tests/test_train.py``: early-stop replays; ``tests/test_analysis.py``: Table 4; ``tests/test_ablations.py``).
+"""
+
+import pytest
+
+from copycat_lite import reports
+from copycat_lite.records import analysis_world, load_records, read_record, write_record
+
+
+def _write(root, world, method, seed, metrics=None, config=None, preset="smoke", cpu="a test CPU"):
+    return write_record(world=world, method=method, preset=preset, seed=seed, metrics=metrics or {"mean_return": 1.0},
+                        config=config or {}, command="test", started="2026-12-18T00:00:00+00:00", wall_s=1.0,
+                        root=root, commit="test", machine={"cpu_model": cpu})
+
+
+def _returns(root, task, method, returns):
+    for seed, value in enumerate(returns):
+        _write(root, task, method, seed, {"mean_return": float(value)})
+
+
+# -- which demonstrations a record trained on ---------------------------------------------------------
+
+def test_record_digest_reads_each_split_and_digest_and_is_none_where_a_record_kept_none(tmp_path):
+    # the archives' notes (lite-humanoid1's "digest e70046c6", lite-walker1's "34c6f2fd") and the check that the
+    # grid re-made their runs on another set read these digests
+    kept = {"train": {"rows": 9, "actions_sha256": "a" * 64, "frames_sha256": "b" * 64},
+            "val": {"rows": 1, "actions_sha256": "c" * 64}}
+    new = read_record(_write(tmp_path, "Humanoid-v5", "BCSO", 0, config={"demonstrations": kept}))
+    old = read_record(_write(tmp_path, "Humanoid-v5", "BCSO", 1))  # made before records kept digests
+    assert reports.record_digest(new, "train") == "a" * 64
+    assert reports.record_digest(new, "train", "frames_sha256") == "b" * 64
+    assert reports.record_digest(new, "val") == "c" * 64 and reports.record_digest(new, "val", "frames_sha256") is None
+    assert reports.record_digest(old, "train") is None and reports.record_digest(old, "val") is None
+    assert reports.training_set(new) == "a" * 12 and reports.training_set(old) is None
+
+
+def test_an_archive_and_the_grid_that_re_made_its_run_name_their_own_demonstration_sets(tmp_path):
+    def record(root, seed, digest):
+        _write(root, "Humanoid-v5", "BCSO", seed, preset="lite",
+               config={"demonstrations": {"train": {"rows": 9, "actions_sha256": digest * 64}}})
+
+    staging = tmp_path / "staging"  # nothing writes into an archive: its records are made as a preset's and moved
+    record(staging, 0, "e")
+    (staging / "lite").rename(tmp_path / "lite-humanoid1")
+    for seed in range(3):
+        record(tmp_path, seed, "f")
+    first = reports.demonstration_sets("lite-humanoid1", tasks=["Humanoid-v5"], root=tmp_path)
+    grid = reports.demonstration_sets("lite", tasks=["Humanoid-v5"], root=tmp_path)
+    assert [(r["digest"], r["runs"]) for r in first] == [("e" * 12, {"BCSO": [0]})]
+    assert [(r["digest"], r["runs"]) for r in grid] == [("f" * 12, {"BCSO": [0, 1, 2]})]  # one set: nothing to name
+    assert reports.format_demonstration_sets(grid) == ""
+
+
+# -- the paper's claims ----------------------------------------------------------------------------
+
+def test_a_claim_is_reversed_where_the_difference_has_the_papers_opposite_sign_by_two_standard_errors(tmp_path):
+    # Walker2d: OURS above BCOH on the design seeds 0-1, well below on the confirmation seeds 2-4
+    _returns(tmp_path, "Walker2d-v5", "BCOH", [500, 500, 600, 610, 590])
+    _returns(tmp_path, "Walker2d-v5", "OURS", [700, 720, 400, 410, 390])
+
+    def claim(seeds=None, task="Walker2d-v5", pair=("OURS", "BCOH")):
+        rows = reports.claim_verdicts("smoke", tasks=[task], seeds=seeds, root=tmp_path)
+        return next(r for r in rows if (r["a"], r["b"]) == pair)
+
+    every = claim()  # -36 with a standard error of 80
+    assert every["verdict"] == "unclear" and every["diff"] == pytest.approx(-36) and every["n_a"] == 5
+    confirmation = claim(seeds=[2, 3, 4])  # -200 with a standard error of 8.2
+    assert confirmation["verdict"] == "no" and confirmation["diff"] == pytest.approx(-200)
+    assert confirmation["se"] == pytest.approx((100 / 3 + 100 / 3) ** 0.5)
+    assert (confirmation["n_a"], confirmation["n_b"]) == (3, 3)
+    assert claim(seeds=[0, 1, 2, 4])["n_a"] == 4  # a seed left out is left out of both methods
+    # on Hopper the paper has Keyframe above OURS (894 vs 951): there OURS above Keyframe by 2 SE reverses its ordering
+    _returns(tmp_path, "Hopper-v5", "OURS", [900, 910, 890])
+    _returns(tmp_path, "Hopper-v5", "Keyframe", [800, 810, 790])
+    hopper = claim(task="Hopper-v5", pair=("OURS", "Keyframe"))
+    assert hopper["diff"] == pytest.approx(100) and hopper["paper_diff"] < 0 and hopper["verdict"] == "no"
+    rows = reports.claim_verdicts("smoke", tasks=["Walker2d-v5"], seeds=[2, 3, 4], root=tmp_path)
+    line = next(t for t in reports.format_verdicts(rows).splitlines() if "OURS > BCOH" in t)
+    assert line.rstrip().endswith("no") and "-200" in line
+    assert reports.verdict_summary(rows).startswith("0 of 1 checked claims hold, 1 are reversed, 0 unclear")
+
+
+def test_two_sample_verdict_takes_the_papers_sign_and_needs_three_seeds_of_each():
+    import numpy as np
+
+    a, b = np.array([10.0, 11.0, 12.0]), np.array([0.0, 1.0, 2.0])
+    assert reports.two_sample_verdict(a, b, None, 2.0)["verdict"] == "yes"  # no paper number: the claim's a > b
+    assert reports.two_sample_verdict(a, b, 5.0, 2.0)["verdict"] == "yes"
+    assert reports.two_sample_verdict(a, b, -5.0, 2.0)["verdict"] == "no"
+    assert reports.two_sample_verdict(b, a, None, 2.0)["verdict"] == "no"
+    assert reports.two_sample_verdict(a, b, None, 20.0)["verdict"] == "unclear"  # 10 over an SE of 0.82
+    assert reports.two_sample_verdict(a[:2], b, None, 2.0)["verdict"] == "n/a"
+    assert reports.two_sample_verdict(a[:1], b, None, 2.0) == {"diff": None, "se": None, "verdict": "n/a"}
+
+
+# -- what the analysis records say -------------------------------------------------------------------
+
+def _analysis(root, task, method, seed, **metrics):
+    defaults = {"reads_history": method != "BCSO", "intervention_mean_change": 0.01, "intervention_states": 200,
+                "feature_name": "memory m_t", "probe_prev_action_normalised_mse": 0.5, "mean_return": 100.0 + seed}
+    _write(root, analysis_world(task), method, seed, {**defaults, **metrics})
+
+
+def test_history_blind_runs_name_only_a_history_reader_whose_action_never_moves(tmp_path):
+    _analysis(tmp_path, "Humanoid-v5", "OURS", 3, intervention_mean_change=0.0, probe_prev_action_normalised_mse=0.998)
+    _analysis(tmp_path, "Humanoid-v5", "OURS", 0, intervention_mean_change=1e-9)  # moves, however little
+    _analysis(tmp_path, "Humanoid-v5", "BCSO", 0, intervention_mean_change=0.0)  # reads o_t alone: 0 by construction
+    _analysis(tmp_path, "Humanoid-v5", "BCOH", 1, intervention_mean_change=0.0, reads_history=None)  # does not say
+    _analysis(tmp_path, "Ant-v5", "Keyframe", 2, intervention_mean_change=0.0)
+    _analysis(tmp_path, "Ant-v5", "BCOH", 4, intervention_mean_change=0.0)
+    rows = reports.history_blind_runs("smoke", tasks=["Humanoid-v5", "Ant-v5", "Reacher-v5"], root=tmp_path)
+    # by task, then in the methods' order, then by seed; a task without analysis records adds none
+    assert [(r["task"], r["method"], r["seed"]) for r in rows] == [
+        ("Humanoid-v5", "OURS", 3), ("Ant-v5", "BCOH", 4), ("Ant-v5", "Keyframe", 2)]
+    assert rows[0] == {"task": "Humanoid-v5", "method": "OURS", "seed": 3, "states": 200, "mean_return": 103.0,
+                       "feature_name": "memory m_t", "probe_prev_action_normalised_mse": 0.998}
+    text = reports.format_history_blind_runs(rows[:1])
+    assert text.startswith("Humanoid-v5 OURS seed 3:") and "200 states" in text and "0.998" in text
+    assert reports.history_blind_runs("smoke", tasks=["Reacher-v5"], root=tmp_path) == []
+
+
+def test_ordering_verdicts_say_when_a_method_or_a_measure_is_missing(tmp_path):
+    def analysis(method, seed, change, probe):
+        _write(tmp_path, analysis_world("Hopper-v5"), method, seed,
+               {"intervention_change_rate": change, "probe_prev_action_mse": probe})
+
+    for seed in range(3):
+        analysis("BCOH", seed, 0.5 + 0.01 * seed, 0.05 + 0.001 * seed)
+        analysis("OURS", seed, 0.1, None)  # a probe not measured
+    records = load_records("smoke", analysis_world("Hopper-v5"), root=tmp_path)
+    lines = reports.ordering_verdicts(records)
+    assert len(lines) == 4 and all("no records for one of them" in line for line in lines)  # Keyframe is in each pair
+    analysis("Keyframe", 0, 0.505, 0.0505)
+    analysis("Keyframe", 1, 0.505, None)
+    lines = reports.ordering_verdicts(load_records("smoke", analysis_world("Hopper-v5"), root=tmp_path))
+    assert "too close to call" in lines[0]  # change: Keyframe 0.505 vs BCOH 0.51 +- 0.01
+    assert "holds" in lines[1] and "over 3 and 2 seeds" in lines[1]  # change: OURS below Keyframe
+    assert "too close to call" in lines[2] and "over 1 and 3 seeds" in lines[2]  # a seed without a probe is left out
+    assert "undefined for one of them" in lines[3]  # OURS has no probe at all
+
+
+def test_analysis_tables_read_the_records_in_the_papers_units(tmp_path, monkeypatch):
+    monkeypatch.setattr("copycat_lite.records.RESULTS_DIR", tmp_path)  # analysis_table reads the records folder
+    for seed, change in enumerate((0.1, 0.3)):
+        _write(tmp_path, analysis_world("Hopper-v5"), "OURS", seed,
+               {"intervention_change_rate": change, "probe_prev_action_mse": 0.05, "reads_history": True,
+                "probe_prev_action_normalised_mse": 0.4, "probe_action_normalised_mse": 0.2})
+    table = reports.analysis_table("smoke", "Hopper-v5")
+    assert "| OURS | 20.00 ± 14.14 | 5.00 ± 0.00 | 0.40 ± 0.00 | 0.20 ± 0.00 | 2 |" in table  # change %, MSE x 1e-2
+    markdown = reports.table4_markdown(load_records("smoke", analysis_world("Hopper-v5")), "Hopper-v5")
+    assert "| OURS | 20.0 ± 14.1 | 5.00 ± 0.00 |" in markdown
+    assert reports.analysis_table("smoke", "Walker2d-v5") == "_no records_"
+
+
+# -- early stopping, replayed ------------------------------------------------------------------------
+
+def test_tolerance_rows_replay_each_run_that_stopped_on_its_loss_and_name_the_runs_another_rule_would_change(tmp_path):
+    # lesson 7's budget: at which tolerance would some task's runs keep other weights than their records'
+    def run(task, method, seed, curve, best, patience=3, select_on="loss"):
+        budget = int(curve[-1][0])
+        _write(tmp_path, task, method, seed, config={"mujoco": {"iterations": budget, "early_stop_patience": patience,
+                                                                 "select_on": select_on}},
+               metrics={"val_curve": curve, "best_iteration": best, "iterations_run": budget})
+
+    falling = [[10, 1.0, 1e-3], [20, 0.5, 1e-3], [30, 0.25, 1e-3]]
+    creeping = [[i * 10, 1.0 - 1e-5 * i, 1e-3] for i in range(1, 21)]  # ever lower, by 0.001% a validation
+    run("Hopper-v5", "OURS", 0, falling, best=30)
+    run("Walker2d-v5", "OURS", 0, creeping, best=200)
+    run("Hopper-v5", "DAgger", 0, creeping, best=200)  # the oracle's last round: no early stopping to replay
+    run("Hopper-v5", "BCSO", 0, creeping, best=200, select_on="action_mse")  # its curve is not what it selected on
+    _write(tmp_path, "Hopper-v5", "BCOH", 0, config={"mujoco": {"iterations": 30}},  # kept no curve
+           metrics={"best_iteration": 30, "iterations_run": 30})
+    rows = reports.tolerance_rows("smoke", tasks=["Hopper-v5", "Walker2d-v5"], tolerances=(0.0, 1e-3), root=tmp_path)
+    assert {(r["task"], r["method"]) for r in rows} == {("Hopper-v5", "OURS"), ("Walker2d-v5", "OURS")}
+    assert all(r["same_stop"] and r["same_best"] for r in rows if r["tolerance"] == 0.0)  # the recipe replays itself
+    walker = next(r for r in rows if r["task"] == "Walker2d-v5" and r["tolerance"] == 1e-3)
+    assert (walker["stop"], walker["best"], walker["same_stop"], walker["same_best"]) == (40, 40, False, False)
+    assert walker["best_share"] == pytest.approx(40 / 200)
+    moved = {tol: {r["task"] for r in rows if r["tolerance"] == tol and not r["same_best"]} for tol in (0.0, 1e-3)}
+    assert moved == {0.0: set(), 1e-3: {"Walker2d-v5"}}
+    conv = reports.convergence_rows("smoke", tasks=["Hopper-v5"], root=tmp_path)
+    assert {r["method"] for r in conv} == {"OURS", "BCSO", "BCOH"}  # DAgger aside here too
