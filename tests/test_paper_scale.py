@@ -128,7 +128,11 @@ def test_the_smoke_grid_through_ray_gives_the_local_executors_records(tmp_path, 
 
     monkeypatch.setenv("COPYCAT_CACHE", str(tmp_path / "cache"))
     worlds = [make_world("toy", "smoke"), make_world("Hopper-v5", "smoke")]
-    methods = tuple(METHODS)
+    # one method of each way a run trains: one frame (BCSO), two streams and a residual (OURS), an oracle that
+    # rolls out and asks the expert in its worker (DAgger); every method through local workers is
+    # tests/test_mujoco_runs.py's, so the executors need not both train all seven
+    methods = ("BCSO", "OURS", "DAgger")
+    assert set(methods) <= set(METHODS)
     local = sweep(worlds, methods, executor=LocalExecutor(2), results_root=tmp_path / "local", progress=False)
     ray = sweep(worlds, methods, executor=RayExecutor(num_cpus=2), results_root=tmp_path / "ray", progress=False)
     assert len(ray) == len(local) == len(methods) * (2 + 1)  # toy: two smoke seeds; Hopper: one
