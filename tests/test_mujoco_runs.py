@@ -520,7 +520,7 @@ def test_daggers_round_0_is_bcohs_run_of_the_same_seed(smoke, monkeypatch):
     # round 0 trains exactly as BCOH does (the same initial weights, batches and validations)
     from types import SimpleNamespace
 
-    def round_0_only(method, demos, fit, *args, **kwargs):
+    def round_0_only(world, method, demos, fit, *args, **kwargs):  # World.train_oracle, stopped after round 0
         result = fit(method, demos)
         return SimpleNamespace(method=method, train_results=[result], expert_queries=0, rounds=[])
 
@@ -528,7 +528,7 @@ def test_daggers_round_0_is_bcohs_run_of_the_same_seed(smoke, monkeypatch):
     assert runner.curve_budgets(world) == (10,)
     bcoh, bcoh_result, _ = runner.train_method(world, "BCOH", 0, progress=False)
     assert bcoh_result.val_log and list(bcoh_result.snapshots) == [10]
-    monkeypatch.setattr(runner, "train_dagger", round_0_only)
+    monkeypatch.setattr(type(world), "train_oracle", round_0_only)
     dagger, dagger_result, _ = runner.train_method(world, "DAgger", 0, progress=False)
     assert dagger_result.val_log == bcoh_result.val_log and dagger_result.best_iteration == bcoh_result.best_iteration
     for (name, a), (_, b) in zip(bcoh.state_dict().items(), dagger.state_dict().items(), strict=True):
@@ -584,7 +584,6 @@ def test_collect_prints_the_digests_and_whether_the_committed_records_trained_on
 def test_a_run_whose_memory_stream_died_is_named_as_ignoring_its_history(smoke, tmp_path):
     # Humanoid OURS seed 3's memory encoder ended with every ReLU of m_t dead: the analyses see an action that the
     # intervention cannot move, and reports.history_blind_runs names the run (BCSO, which reads o_t alone, never)
-    from copycat_lite.experiments.model_analysis import mujoco_analysis
     from copycat_lite.reports import analysis_world
     from copycat_lite.records import write_record
 
@@ -598,7 +597,7 @@ def test_a_run_whose_memory_stream_died_is_named_as_ignoring_its_history(smoke, 
                 layer = model.memory_encoder.fc[1]
                 layer.weight.zero_()
                 layer.bias.fill_(-1.0)
-        metrics = mujoco_analysis(model, data, world.settings, seed=0)
+        metrics = world.analysis_metrics(model, data, seed=0)
         write_record(world=analysis_world(TASK), method=method, preset="smoke", seed=seed, root=tmp_path,
                      command="test", started="now", wall_s=0.0, config={}, metrics={**metrics, "mean_return": 1.0})
     rows = reports.history_blind_runs("smoke", tasks=[TASK], root=tmp_path)

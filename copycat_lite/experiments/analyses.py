@@ -6,7 +6,8 @@ One record per (method, seed) under ``data/results/<preset>/<world>-analysis/``,
     python -m copycat_lite analyse --preset lite --world Hopper-v5    # the sweep's kept MuJoCo models
     python -m copycat_lite analyse --preset lite --world toy --table
 
-Where the models come from (:func:`copycat_lite.experiments.runner.trained_model`):
+Where the models come from (:func:`copycat_lite.experiments.runner.trained_model`; the world
+says which, ``World.retrain_for_analysis``):
 
 * **toy**: the runs are deterministic (seeded, one thread), so a model that is not kept
   in the cache (``.cache/models/<preset>/toy/``) is trained again exactly as the sweep
@@ -16,7 +17,9 @@ Where the models come from (:func:`copycat_lite.experiments.runner.trained_model
   skipped and listed (the command exits with status 3; run it again after the sweep);
   with no weights at all it stops with an error that names the sweep command.
 
-What each record holds (Table 4's two rows, and the attention analysis):
+What each record holds (Table 4's two rows, and the attention analysis), as the world's
+:meth:`~copycat_lite.experiments.worlds.World.analysis_metrics` makes it (the sweep's
+analyses are the same):
 
 * toy: the paper's intervention metric (:func:`~copycat_lite.analysis.intervention.toy_intervention_change`)
   on the validation demonstrations; probes of ``a_{t-1}`` and ``a_t``; Grad-CAM of the
@@ -36,28 +39,19 @@ from __future__ import annotations
 import shlex
 import sys
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
-import numpy as np
 from tqdm.auto import tqdm
 
-from ..analysis.attention import gradcam_layers
-from ..analysis.intervention import (
-    expert_residual_scale,
-    reads_history,
-    toy_intervention_change,
-)
-from ..analysis.lead import LeadFrames, evenly, lead_attribution, lead_frames
-from ..devices import describe
 from ..methods import METHODS, Method
 from ..paper import PAPER_METHODS
 from ..records import analysis_world, git_commit, now_iso, record_path, write_record
-from .model_analysis import (mujoco_analysis, mujoco_analysis_config, probe_config, probe_metrics, training_provenance,
-                             training_record)
+from .model_analysis import analysis_config, training_record
 from .runner import TIMING_KEYS, MissingModelError, TrainedModel, check_methods, check_seeds, model_path, trained_model
-from .worlds import ToyWorld, World, make_world
+from .worlds import MAX_ATTENTION_FRAMES, World, make_world  # noqa: F401  (MAX_ATTENTION_FRAMES: lesson 6 reads it here)
 
-MAX_ATTENTION_FRAMES = 2000  # validation frames Grad-CAM reads per model (evenly spaced if there are more)
+# analysed first: the paper's Table 4 methods, and BCSO, the reference
+FIRST_METHODS = ("BCSO", *PAPER_METHODS)
 
 
 # metrics runs record since issue 14 (records made before lack them; their other metrics still compare)
@@ -78,39 +72,12 @@ def toy_model(name: str, seed: int, preset: str | None = None, data=None, progre
     return trained_model(make_world("toy", preset), name, seed, train_if_missing=True, data=data, progress=progress)
 
 
-# -- analyses of one model --------------------------------------------------------
-
-def toy_analysis(world: ToyWorld, trained: TrainedModel, data, frames: LeadFrames) -> dict:
-    """Table 4's rows and the lead-car attribution for one toy model."""
-    train_demos, val_demos = data
-    train_b, val_b = world.batches(train_demos), world.batches(val_demos)
-    model = trained.model
-    intervention = toy_intervention_change(model, val_b, val_demos.state["speed"])
-    metrics = {
-        "reads_history": reads_history(model),
-        "intervention_change_rate": intervention["change_rate"],
-        "intervention_eligible_states": intervention["eligible_states"],
-        "intervention_changed_states": intervention["changed_states"],
-        **probe_metrics(model, train_b, val_b, trained.seed),
-    }
-    braking = evenly(np.flatnonzero(frames.braking), MAX_ATTENTION_FRAMES)  # the expert brakes for the lead car
-    for i, stream in enumerate(gradcam_layers(model)):  # the first stream's keys carry no suffix (a memory-only
-        suffix = "" if i == 0 else f"_{stream}"  # ablation has only its memory stream)
-        found = lead_attribution(model, frames, braking, score="brake", stream=stream)
-        for key in ("attribution_share", "neighbourhood_share", "pointing_rate", "frames_without_attribution"):
-            metrics[f"lead_{key}{suffix}"] = found[key]
-        metrics.update(lead_pixel_share=found["pixel_share"],
-                       lead_neighbourhood_pixel_share=found["neighbourhood_pixel_share"],
-                       lead_frames=found["frames"], gradcam_cell_pixels=found["cell_pixels"])
-    return metrics
-
-
 def priority_order(methods, seeds) -> list[tuple[str, int]]:
     """(method, seed) jobs: the paper's Table 4 methods (and BCSO, the reference) for every seed, then the rest.
 
     On a busy machine an interrupted run has then finished what Table 4 needs first.
     """
-    first = [m for m in methods if m in ("BCSO",) + PAPER_METHODS]
+    first = [m for m in methods if m in FIRST_METHODS]
     return [(m, s) for s in seeds for m in first] + [(m, s) for s in seeds for m in methods if m not in first]
 
 
@@ -130,7 +97,6 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
     """
     methods = check_methods(methods)
     seeds = world.settings.seeds if seeds is None else check_seeds(seeds)
-    toy = isinstance(world, ToyWorld)
     target = analysis_world(world.record_world)
     command = command or "python -m copycat_lite " + shlex.join(sys.argv[1:])
     commit = git_commit()  # the code that runs, read before the first analysis
@@ -138,7 +104,7 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
             if overwrite or not write or not record_path(world.preset, target, m, s).exists()]
     if write and progress and len(todo) < len(methods) * len(seeds):
         print(f"{len(methods) * len(seeds) - len(todo)} analyses already have records and are skipped")
-    retrain = toy or retrain
+    retrain = world.retrain_for_analysis or retrain
     missing = [] if retrain else [(m, s) for m, s in todo
                                   if not model_path(world.preset, world.record_world, m, s).exists()]
     hint = f"They come from the sweep: {world.sweep_command()}"
@@ -149,34 +115,19 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
               f"({', '.join(f'{m} seed {s}' for m, s in missing)}). {hint}; then run this command again.")
         todo = [job for job in todo if job not in missing]
     data = world.demonstrations(progress=progress, verbose=progress)
-    frames = lead_frames(world.settings) if toy else None
-    threshold = None if toy else expert_residual_scale(data[0])
+    context = world.analysis_context(data)  # what every model's analysis shares (the toy's lead frames, ...)
     results = [{"method": m, "seed": s, "missing": True} for m, s in missing]
     for name, seed in tqdm(todo, desc=f"{world.record_world} analyses ({world.preset})", disable=not progress):
         started, t0 = now_iso(), time.perf_counter()
         trained = trained_model(world, name, seed, train_if_missing=retrain, data=data, progress=False)
         record = training_record(world, name, seed)
-        if toy:
-            metrics = toy_analysis(world, trained, data, frames)
-            differs = compare_with_record(trained.metrics, record)
-            metrics.update(reproduces_training_record=not differs, differs_from_training_record=differs,
-                           mean_return=trained.metrics["mean_return"], success_rate=trained.metrics["success_rate"])
-            config = {"toy": asdict(world.settings), "device": describe(world.device), "precision": world.precision,
-                      "attention": {"score": "brake", "frames": "validation, the expert brakes for the lead car",
-                                    "braking": "lead car in the lane, no red light ahead, expert action < 0",
-                                    "max_frames": MAX_ATTENTION_FRAMES},
-                      "model": {"from_cache": trained.cached, **training_provenance(record, world, name, seed)}}
-        else:
-            metrics = mujoco_analysis(trained.model, data, world.settings, seed, threshold)
-            if record is not None:
-                metrics["mean_return"] = record["metrics"]["mean_return"]
-            if not trained.cached:  # trained again here: does it reproduce the run that was recorded?
-                differs = compare_with_record(trained.metrics, record)
-                metrics.update(reproduces_training_record=not differs, differs_from_training_record=differs,
-                               retrained_mean_return=trained.metrics["mean_return"])
-            config = mujoco_analysis_config(world, name, seed, threshold, trained.current, record)
-            config["model"]["from_cache"] = trained.cached
-        config["probe"] = probe_config(seed)
+        metrics = world.analysis_metrics(trained.model, data, seed, context)
+        # a model trained here (for a world that retrains, any model): does it reproduce the run that was recorded?
+        compared = world.retrain_for_analysis or not trained.cached
+        differs = compare_with_record(trained.metrics, record) if compared else None
+        metrics.update(world.analysis_run_metrics(trained.metrics, record, differs))
+        config = analysis_config(world, name, seed, metrics, trained.current, record)
+        config["model"]["from_cache"] = trained.cached
         results.append({"method": name, "seed": seed, "metrics": metrics, "missing": False})
         if write:
             write_record(world=target, method=name, preset=world.preset, seed=seed, metrics=metrics, config=config,
@@ -186,7 +137,7 @@ def analyse(world: World, methods=tuple(METHODS), seeds=None, write: bool = True
             line = (f"{name:8s} seed {seed}: change {_show(metrics['intervention_change_rate'])}, probe a_(t-1) "
                     f"{metrics['probe_prev_action_normalised_mse']:.3f} of Var, a_t "
                     f"{metrics['probe_action_normalised_mse']:.3f}")
-            if toy:
+            if "lead_attribution_share" in metrics:  # a world whose analyses read attention (the toy)
                 line += (f", Grad-CAM on the lead car {_show(metrics['lead_attribution_share'])} (chance "
                          f"{metrics['lead_pixel_share']:.3f}); reproduces record: {metrics['reproduces_training_record']}")
             print(line)

@@ -1,54 +1,23 @@
-"""Table 4's rows for one MuJoCo-Image model: the continuous intervention metric and the probes.
+"""The analysis record of one trained model: its world's analyses, and what the record says of its model.
 
-Shared by the sweep, which analyses each model right after training it, where it trained
-(:func:`analyse_run`, then :func:`keep_analysis_record` where the sweep runs), and by
-``python -m copycat_lite analyse`` (:mod:`copycat_lite.experiments.analyses`), which analyses
-kept (or retrained) weights. It does not build on the runner, so the runner can use it.
+Every world analyses a model one way, :meth:`~copycat_lite.experiments.worlds.World.analysis_metrics`
+(Table 4's rows; the toy adds Grad-CAM on the lead car). Two callers make records of it: the
+sweep, which analyses each model right after training it, where it trained, for a world that
+asks for it (``World.analyse_after_training``; :func:`analyse_run`, then :func:`keep_analysis_record`
+where the sweep runs), and ``python -m copycat_lite analyse``
+(:mod:`copycat_lite.experiments.analyses`), which analyses kept (or retrained) weights. It does
+not build on the runner, so the runner can use it.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import asdict
 
-from ..analysis.intervention import continuous_intervention_change, expert_residual_scale, reads_history
-from ..analysis.probe import PROBE_HIDDEN, PROBE_MAX_ITER, probe_model
-from ..data import HistoryBatches
-from ..devices import describe
+from ..analysis.probe import PROBE_HIDDEN, PROBE_MAX_ITER
 from ..methods import Method
 from ..paths import model_path, repo_relative
 from ..records import analysis_world, now_iso, read_record, record_path, write_record
 from .worlds import World
-
-
-def probe_metrics(model: Method, train_b: HistoryBatches, val_b: HistoryBatches, seed: int) -> dict:
-    """The probe columns every analysis record shares (both Table 4 worlds), and what the probes read."""
-    probes = probe_model(model, train_b, val_b, seed=seed)
-    return {
-        **{k: v for score in probes.values() for k, v in score.as_metrics(f"probe_{score.target}").items()},
-        "probe_train_rows": probes["prev_action"].train_rows,
-        "probe_val_rows": probes["prev_action"].val_rows,
-        "feature_name": model.feature_name,
-    }
-
-
-def mujoco_analysis(model: Method, data, settings, seed: int, threshold: float | None = None) -> dict:
-    """Table 4's rows for one MuJoCo-Image model: the continuous intervention metric and the probes."""
-    train_demos, val_demos = data
-    device = next(model.parameters()).device
-    train_b = HistoryBatches(train_demos, settings.history_frames, device=device)
-    val_b = HistoryBatches(val_demos, settings.history_frames, device=device)
-    threshold = expert_residual_scale(train_demos) if threshold is None else threshold
-    intervention = continuous_intervention_change(model, val_b, threshold)
-    return {
-        "reads_history": reads_history(model),
-        "intervention_change_rate": intervention["change_rate"],
-        "intervention_relative_change": intervention["relative_change"],
-        "intervention_mean_change": intervention["mean_change"],
-        "intervention_threshold": intervention["threshold"],
-        "intervention_states": intervention["states"],
-        **probe_metrics(model, train_b, val_b, seed),
-    }
 
 
 # -- the records ------------------------------------------------------------------
@@ -73,25 +42,25 @@ def probe_config(seed: int) -> dict:
     return {"hidden": PROBE_HIDDEN, "max_iter": PROBE_MAX_ITER, "seed": seed}
 
 
-def mujoco_analysis_config(world: World, name: str, seed: int, threshold: float, current_code: bool,
-                           record: dict | None, root=None) -> dict:
-    """What a MuJoCo-Image analysis record says about how it was made (without the probe's settings)."""
-    return {"mujoco": asdict(world.settings), "task": world.name, "device": describe(world.device),
-            "precision": world.precision,
-            "intervention": {"threshold": "median ||a_t - a_(t-1)|| of the expert, training split", "value": threshold},
-            "model": {"weights": model_path(world.preset, world.record_world, name, seed).name,
-                      "current_code": current_code, **training_provenance(record, world, name, seed, root)}}
+def analysis_config(world: World, name: str, seed: int, metrics: dict, current_code: bool, record: dict | None,
+                    root=None) -> dict:
+    """What an analysis record says about how it was made: the world's part
+    (:meth:`~copycat_lite.experiments.worlds.World.analysis_config`) and the probe's settings."""
+    model = training_provenance(record, world, name, seed, root)
+    weights = model_path(world.preset, world.record_world, name, seed).name
+    return {**world.analysis_config(metrics, model, weights, current_code), "probe": probe_config(seed)}
 
 
 def analyse_run(world: World, model: Method, data, seed: int) -> dict:
-    """Table 4's rows for a model the sweep has just trained, on the worker that trained it.
+    """The world's analyses of a model the sweep has just trained, on the worker that trained it.
 
-    The sweep runs this for MuJoCo-Image runs so that their analyses do not depend on the
-    kept weights surviving in the cache (they are lost with it, and training again costs
-    the whole run); :func:`keep_analysis_record` writes the result where the sweep runs.
+    The sweep runs this for the worlds that ask for it (``World.analyse_after_training``:
+    MuJoCo-Image) so that their analyses do not depend on the kept weights surviving in the
+    cache (they are lost with it, and training again costs the whole run);
+    :func:`keep_analysis_record` writes the result where the sweep runs.
     """
     started, t0 = now_iso(), time.perf_counter()
-    metrics = mujoco_analysis(model, data, world.settings, seed)
+    metrics = world.analysis_metrics(model, data, seed)
     return {"metrics": metrics, "started": started, "wall_s": time.perf_counter() - t0}
 
 
@@ -100,8 +69,7 @@ def keep_analysis_record(world: World, name: str, seed: int, analysis: dict, mea
     """Write the analysis :func:`analyse_run` made, beside the run's training record (written first)."""
     record = training_record(world, name, seed, root)
     metrics = {**analysis["metrics"], "mean_return": mean_return}
-    config = {**mujoco_analysis_config(world, name, seed, metrics["intervention_threshold"], True, record, root),
-              "probe": probe_config(seed),
+    config = {**analysis_config(world, name, seed, metrics, True, record, root),
               "made_by": "the sweep, on the model it had just trained"}
     return write_record(world=analysis_world(world.record_world), method=name, preset=world.preset, seed=seed,
                         metrics=metrics, config=config, command=command, started=analysis["started"],

@@ -24,7 +24,8 @@ environment (:class:`~copycat_lite.experiments.worlds.World` says how). A sweep:
   it trains) stay on the disk of the machine that ran it; its record is written here, by
   the sweep, as soon as the run comes back.
 
-**DAgger** (an oracle: it drives and asks the expert), the same in every world: round 0
+**DAgger** (an oracle, ``Method.oracle``: it drives and asks the expert; the world says how,
+:meth:`~copycat_lite.experiments.worlds.World.train_oracle`), the same in every world: round 0
 is BCOH on the demonstrations for ``iterations``; then ``dagger_rounds`` rounds spend
 ``dagger_queries`` expert labels (the paper's 1k) on states the learner visits (env
 seeds ``DAGGER_ENV_SEED, ...``), each round training ``dagger_round_iterations`` more
@@ -52,15 +53,15 @@ from ..data import Demonstrations, HistoryBatches, config_hash
 from ..devices import describe
 from ..evaluate import Evaluation
 from ..locks import LockHeld, describe_holder, hold
-from ..methods import ABLATIONS, KNOWN_METHODS, METHODS, Method, method_class, train_dagger
+from ..methods import ABLATIONS, KNOWN_METHODS, METHODS, Method, method_class
 from ..paths import checkpoint_path, model_path
 from ..records import (analysis_world, git_commit, machine_description, now_iso, process_peak_rss_mb, record_path,
                        write_record)
-from ..seeding import DAGGER_ENV_SEED, seed_everything
+from ..seeding import seed_everything
 from ..train import CheckpointError, TrainResult, train
 from .executors import Executor, LocalExecutor
 from .model_analysis import analyse_run, keep_analysis_record
-from .worlds import ToyWorld, World
+from .worlds import World
 
 # differ between machines and runs, not models
 TIMING_KEYS = ("train_s", "ms_per_iteration", "dagger_train_s", "eval_s", "curve_eval_s", "process_peak_rss_mb")
@@ -111,10 +112,10 @@ def train_method(world: World, name: str, seed: int, data: tuple[Demonstrations,
     train_demos, val_demos = world.demonstrations(progress=False, verbose=False) if data is None else data
     generator = seed_everything(seed)
     method = world.build_method(name, action_dim=train_demos.actions.shape[1])
-    val_batches = world.batches(val_demos)
+    val_batches = world.batches(val_demos, method)
     desc = f"{name} {world.record_world} seed {seed}"
-    if name != "DAgger":
-        batches = world.batches(train_demos)
+    if not method.oracle:
+        batches = world.batches(train_demos, method)
         method.prepare(batches.demos, batches.rows.cpu().numpy())  # Keyframe's sample weights; a no-op for most
         result = _fit(world, method, batches, val_batches, generator, world.settings.iterations, checkpoint,
                       progress, desc, snapshot_at=curve_budgets(world))
@@ -126,11 +127,10 @@ def train_method(world: World, name: str, seed: int, data: tuple[Demonstrations,
         iterations = world.settings.iterations if round_index == 0 else world.settings.dagger_round_iterations
         path = None if checkpoint is None else checkpoint.with_name(f"{checkpoint.stem}-round{round_index}.ckpt")
         rounds_fitted.append(path)
-        return _fit(world, model, world.batches(demos), val_batches, generator, iterations, path, progress,
+        return _fit(world, model, world.batches(demos, model), val_batches, generator, iterations, path, progress,
                     f"{desc} round {round_index}")
 
-    dagger = train_dagger(method, train_demos, fit, world.make_env, expert_action=world.expert_action,
-                          takeover_step=world.takeover_step, env_seed=DAGGER_ENV_SEED, progress=progress)
+    dagger = world.train_oracle(method, train_demos, fit, progress=progress)
     extra = {"expert_queries": dagger.expert_queries, "dagger_rounds": len(dagger.rounds),
              "dagger_train_s": round(sum(r.wall_s for r in dagger.train_results), 2),
              "dagger_rows_added": sum(r["rows"] for r in dagger.rounds)}
@@ -233,7 +233,7 @@ def run_one(world: World, name: str, seed: int, data: tuple[Demonstrations, Demo
     evaluation = world.evaluate(model.act, progress=progress, desc=f"evaluating {name} on {world.record_world}")
     metrics = {**world.evaluation_metrics(model, evaluation, data), "eval_s": round(time.perf_counter() - started, 2),
                **training_metrics(result), **extra}
-    if curve_budgets(world) and name != "DAgger":  # DAgger's budget is its rounds, not one run's iterations
+    if curve_budgets(world) and not model.oracle:  # an oracle's budget is its rounds, not one run's iterations
         started = time.perf_counter()
         metrics["learning_curve"] = learning_curve(world, model, result, world.headline_metrics(evaluation))
         metrics["curve_eval_s"] = round(time.perf_counter() - started, 2)
@@ -329,7 +329,7 @@ class Job:
     write: bool = True
     overwrite: bool = False
     keep_model: bool = True  # send the trained model back (a paper-preset ResNet pair is ~90 MB)
-    analyse: bool = False  # run the MuJoCo-Image analyses on the model right after training (model_analysis.analyse_run)
+    analyse: bool = False  # run the world's analyses on the model right after training (model_analysis.analyse_run)
 
 
 def run_job(job: Job) -> Run | Skipped:
@@ -418,11 +418,12 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
           command: str | None = None, keep_models: bool = True, analyses: bool = True) -> list[Run]:
     """Every (world, method, seed) of a grid whose record does not exist yet; returns the runs made.
 
-    With ``analyses`` (and records written), each MuJoCo-Image run's model is analysed where it
-    trained, right after training (intervention and probes, Table 4's rows), and the analysis
-    record is written beside the training record: the analyses then need neither the kept
-    weights nor a second training. Its time is not in the training record's wall time; the
-    analysis record has its own.
+    With ``analyses`` (and records written), each run of a world that asks for it
+    (``World.analyse_after_training``: MuJoCo-Image) has its model analysed where it trained,
+    right after training (``World.analysis_metrics``: intervention and probes, Table 4's rows),
+    and the analysis record is written beside the training record: the analyses then need
+    neither the kept weights nor a second training. Its time is not in the training record's
+    wall time; the analysis record has its own.
 
     ``seeds`` default to each world's preset seeds; ``executor`` to a :class:`LocalExecutor`
     with ``workers`` processes (default: the first world's preset ``workers``). Runs come
@@ -451,7 +452,7 @@ def sweep(worlds: Sequence[World], methods: Sequence[str] = tuple(METHODS), seed
                 if write_records and path.exists() and not overwrite:
                     skipped += 1
                     continue
-                analyse = (analyses and write_records and not isinstance(world, ToyWorld)
+                analyse = (analyses and write_records and world.analyse_after_training
                            and (overwrite or not record_path(world.preset, analysis_world(world.record_world), method,
                                                              seed, results_root).exists()))
                 jobs.append(Job(world, method, seed, command, commit, results_root, write_records, overwrite,

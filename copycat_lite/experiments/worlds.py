@@ -1,14 +1,19 @@
-"""World specs: everything the one runner needs to know about a world, and nothing else.
+"""The worlds: the toy world and MuJoCo-Image, filled into the world spec, and built by name.
 
-A :class:`World` names its record folder, holds a preset's settings for it (possibly
-changed by a variant), and says how to make its environment, its demonstrations, its
-batches, its expert's action (for DAgger), its methods (the action bounds included),
-and which metrics an evaluation adds. :func:`make_world` builds one by name:
+A world (:class:`~copycat_lite.experiments.world_spec.World`, the spec) names its record
+folder, holds a preset's settings for it (possibly changed by a variant), and says how to
+make its environment, its demonstrations, its batches, its expert's action and how an
+oracle trains on it (DAgger), its methods (the action bounds included), which metrics an
+evaluation adds, and how its trained models are analysed (``analysis_metrics``, each
+world's one analysis, which the sweep and :mod:`~copycat_lite.experiments.analyses` both
+call, and whether the sweep runs it right after training). :func:`make_world` builds one
+by name:
 
 * ``toy`` - the copycat driving world (:mod:`copycat_lite.worlds.toy`), its scripted
   expert, NoCrash outcomes, the cruise-speed error and the paper's intervention metric;
+  its analyses add Grad-CAM on the lead car;
 * a MuJoCo task (``Hopper-v5``, ...) - MuJoCo-Image (:mod:`copycat_lite.worlds.mujoco_image`),
-  the TRPO expert on state, returns.
+  the TRPO expert on state, returns; the continuous intervention metric.
 
 Choices where the paper is silent or implausible (written here once, used everywhere):
 
@@ -42,12 +47,12 @@ from typing import Any, ClassVar
 import numpy as np
 
 from ..data import Demonstrations, HistoryBatches
-from ..devices import prepare_model, resolve_device, resolve_precision
-from ..evaluate import Evaluation, rollout_policy
-from ..methods import KNOWN_METHODS, Method, make_method
+from ..devices import describe, resolve_device, resolve_precision
+from ..evaluate import Evaluation
+from ..methods import KNOWN_METHODS, Method
 from ..presets import ALL_TASKS, MujocoSettings, ToySettings, get_preset, preset_name
-from ..seeding import DAGGER_ENV_SEED, DEMO_SEED, EVAL_SEED
 from ..worlds.toy import CONDITIONS, DENSITIES, HELDOUT_CONDITIONS, HOLD_BRAKE_BELOW
+from .world_spec import World, variant_world
 
 TOY = "toy"
 WORLD_NAMES = (TOY,) + ALL_TASKS
@@ -57,164 +62,19 @@ class UnknownWorldError(ValueError):
     """A world name that is neither ``toy`` nor a MuJoCo-Image task."""
 
 
-@dataclass(frozen=True)
-class World:
-    """A world of one preset: what the runner asks of it. Subclasses fill in the world's parts."""
-
-    name: str  # the world's own name: "toy", "Hopper-v5"
-    preset: str
-    settings: Any  # ToySettings or MujocoSettings (with a variant's overrides applied)
-    overrides: tuple[tuple[str, Any], ...] = ()  # a variant's changed settings, sorted by key
-    # the machine's choice of precision (``sweep --precision``), in place of ``settings.precision``: like the
-    # device it is not a variant, so a grid begun in fp32 can be finished in fp32 on a CPU whose ``auto`` is bf16
-    machine_precision: str | None = None
-
-    settings_key: ClassVar[str]  # the record config's key of the settings ("toy", "mujoco")
-    # settings a variant may not change: they name the grid, size the machine, or only feed a notebook
-    fixed_settings: ClassVar[tuple[str, ...]] = ("name", "seeds", "workers", "device", "curve_budgets")
-    # settings that change the demonstrations or their split: a variant of these is validated on other rows
-    demonstration_settings: ClassVar[tuple[str, ...]] = ()
-
-    # -- naming ---------------------------------------------------------------
-    @property
-    def record_world(self) -> str:
-        """Where records, checkpoints and weights go: the world's name, or ``name+k1=v1,k2=v2`` for a variant."""
-        return variant_world(self.name, dict(self.overrides))
-
-    @property
-    def takeover_step(self) -> int:
-        return 0
-
-    @property
-    def device(self):
-        """The torch device runs use on this machine (``settings.device`` resolved: ``auto`` -> CUDA if present)."""
-        return resolve_device(self.settings.device)
-
-    @property
-    def precision_choice(self) -> str:
-        """The precision asked for: the machine's choice (``sweep --precision``) if any, else ``settings.precision``."""
-        return self.machine_precision or self.settings.precision
-
-    @property
-    def precision(self) -> str:
-        """``fp32`` or ``bf16`` on this machine (:attr:`precision_choice` resolved for :attr:`device`)."""
-        return resolve_precision(self.precision_choice, self.device)
-
-    def with_settings(self, **changes) -> "World":
-        """The same world with some settings changed, for live experiments in a notebook.
-
-        Its record folder does not say what changed: anything recorded goes through
-        :func:`make_world` with ``overrides``, which names a variant's folder after them.
-        """
-        return replace(self, settings=replace(self.settings, **changes))
-
-    # -- data -----------------------------------------------------------------
-    def demonstrations(self, progress: bool = True, verbose: bool = True) -> tuple[Demonstrations, Demonstrations]:
-        """The preset's (train, validation) demonstrations, from the cache (collected once)."""
-        raise NotImplementedError
-
-    def batches(self, demos: Demonstrations) -> HistoryBatches:
-        """Batches of the rows a learner trains (and is validated) on."""
-        return HistoryBatches(demos, self.settings.history_frames, device=self.device,
-                              first_timestep=self.takeover_step)
-
-    def prepare_data(self, progress: bool = True) -> None:
-        """Collect (or find) everything a run needs, once, before any worker starts."""
-        self.demonstrations(progress=progress, verbose=progress)
-
-    # -- the environment ----------------------------------------------------------
-    def make_env(self):
-        raise NotImplementedError
-
-    def expert_action(self, env, info: dict) -> np.ndarray:
-        """The expert's action in the env's current state (DAgger's query)."""
-        raise NotImplementedError
-
-    def action_bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        raise NotImplementedError
-
-    def build_method(self, name: str, action_dim: int | None = None) -> Method:
-        """Method ``name`` at the preset's sizes and backbone, on :attr:`device`, clipping to the world's bounds."""
-        low, high = self.action_bounds()
-        s = self.settings
-        sizes = dict(history_frames=s.history_frames, action_dim=len(low) if action_dim is None else action_dim,
-                     image_size=s.image_size, feature_dim=s.feature_dim, backbone=s.backbone,
-                     head_hidden=s.head_hidden)
-        if name == "DAgger":
-            sizes.update(rounds=s.dagger_rounds, query_budget=s.dagger_queries)
-        model = make_method(name, **sizes).set_action_bounds(low, high).to(self.device)
-        return prepare_model(model, self.precision)
-
-    # -- evaluation ---------------------------------------------------------------
-    record_info: ClassVar[tuple[str, ...]] = ()  # info entries an evaluation traces per step
-    outcomes: ClassVar[tuple[str, ...]] = ()  # how the world's episodes can end
-
-    def eval_seeds(self, episodes: int | None = None) -> list[int]:
-        """The env seeds of the evaluation's episodes (``episodes``, else the preset's count)."""
-        return [EVAL_SEED + i for i in range(self.settings.eval_episodes if episodes is None else episodes)]
-
-    def evaluate(self, policy, episodes: int | None = None, keep_frames: bool = False, progress: bool = True,
-                 desc: str = "evaluating", make_env=None) -> Evaluation:
-        """``episodes`` closed-loop episodes of ``policy`` (a method's ``act``; ``None``: the expert drives).
-
-        ``make_env``: another env factory than :meth:`make_env` (a toy world's held-out condition).
-        """
-        return rollout_policy(policy, make_env or self.make_env, seeds=self.eval_seeds(episodes),
-                              history_frames=self.settings.history_frames, keep_frames=keep_frames,
-                              progress=progress, desc=desc, takeover_step=self.takeover_step,
-                              record_info=self.record_info, outcomes=self.outcomes)
-
-    def evaluation_metrics(self, model: Method, evaluation: Evaluation,
-                           data: tuple[Demonstrations, Demonstrations]) -> dict:
-        """The world's own metrics of a trained model (beside the runner's training metrics)."""
-        raise NotImplementedError
-
-    def headline_metrics(self, evaluation: Evaluation) -> dict:
-        """The few numbers a learning curve plots for one evaluation (the world's table's)."""
-        raise NotImplementedError
-
-    # -- records ----------------------------------------------------------------
-    def record_config(self) -> dict:
-        return {self.settings_key: asdict(self.settings), "overrides": dict(self.overrides),
-                "demo_seed": DEMO_SEED, "eval_seed": EVAL_SEED, "dagger_env_seed": DAGGER_ENV_SEED}
-
-    def sweep_command(self, methods=(), seeds=(), extra: str = "") -> str:
-        """The command that makes this world's runs (a variant's ``--set`` included)."""
-        parts = ["python -m copycat_lite sweep", f"--preset {self.preset}", f"--worlds {self.name}"]
-        if methods:
-            parts.append("--methods " + " ".join(methods))
-        if seeds:
-            parts.append("--seeds " + " ".join(map(str, seeds)))
-        if self.overrides:
-            parts.append("--set " + " ".join(f"{k}={v}" for k, v in self.overrides))
-        if self.machine_precision:
-            parts.append(f"--precision {self.machine_precision}")
-        return " ".join(parts + ([extra] if extra else []))
-
-    def fingerprint(self) -> dict:
-        """What shapes a trained model besides the code (part of the model cache's key; the device is not)."""
-        # the learning curve's budgets only choose which of a run's weights get evaluated too
-        # eval_epochs acts only through the eval_every it sets, which is here
-        return {"world": self.name, "settings": {k: v for k, v in asdict(self.settings).items()
-                                                 if k not in ("device", "curve_budgets", "eval_epochs")}}
-
-    # -- variants -----------------------------------------------------------------
-    @classmethod
-    def preset_settings(cls, preset: str | None, name: str | None = None) -> Any:
-        """The preset's own settings for world ``name`` of this kind (before any variant)."""
-        raise NotImplementedError
-
-    @classmethod
-    def tunable_settings(cls, base) -> dict[str, Any]:
-        """The settings a variant may change, with the preset's value of each (its type is the value's type)."""
-        return {f.name: getattr(base, f.name) for f in fields(base) if f.name not in cls.fixed_settings}
-
-
 # -- the toy world -----------------------------------------------------------------
+
+MAX_ATTENTION_FRAMES = 2000  # validation frames Grad-CAM reads per toy model (evenly spaced if there are more)
+# how the toy's analyses read attention (every toy analysis record's config says it)
+TOY_ATTENTION = {"score": "brake", "frames": "validation, the expert brakes for the lead car",
+                 "braking": "lead car in the lane, no red light ahead, expert action < 0",
+                 "max_frames": MAX_ATTENTION_FRAMES}
+
 
 @dataclass(frozen=True)
 class ToyWorld(World):
     settings_key: ClassVar[str] = "toy"
+    retrain_for_analysis: ClassVar[bool] = True
 
     @classmethod
     def preset_settings(cls, preset: str | None, name: str | None = None) -> ToySettings:
@@ -261,12 +121,11 @@ class ToyWorld(World):
 
     def evaluation_metrics(self, model, evaluation, data) -> dict:
         """NoCrash's grid: outcome rates per condition and traffic, red lights obeyed, the copycat's signatures."""
-        from ..analysis.intervention import toy_intervention_change
         from ..analysis.memory import has_memory, memory_ablation_metrics
 
         val_demos = data[1]
-        val_batches = self.batches(val_demos)
-        intervention = toy_intervention_change(model, val_batches, val_demos.state["speed"])
+        val_batches = self.batches(val_demos, model)
+        intervention = self.intervention_metrics(model, val_demos, val_batches)
         metrics = {
             **{f"{k}_rate": v for k, v in evaluation.rates().items()},
             **rates_by_traffic(evaluation),
@@ -274,8 +133,9 @@ class ToyWorld(World):
             "stalled_share": stalled_share(evaluation, self.takeover_step),
             "red_light_compliance": red_light_compliance(evaluation),
             "eval_episodes": len(evaluation.rollouts),
-            "intervention_change_rate": intervention["change_rate"],
-            "intervention_eligible_states": intervention["eligible_states"],
+            # the analyses' intervention (training records keep two of its numbers)
+            "intervention_change_rate": intervention["intervention_change_rate"],
+            "intervention_eligible_states": intervention["intervention_eligible_states"],
         }
         for condition in HELDOUT_CONDITIONS if self.settings.heldout_episodes else ():
             held = self.evaluate_condition(model.act, condition, progress=False)
@@ -286,10 +146,72 @@ class ToyWorld(World):
             metrics.update(memory_ablation_metrics(self, model, val_batches))
         return metrics
 
+    def intervention_metrics(self, model: Method, val_demos: Demonstrations, val_batches: HistoryBatches) -> dict:
+        """The paper's intervention metric on the validation demonstrations
+        (:func:`~copycat_lite.analysis.intervention.toy_intervention_change`)."""
+        from ..analysis.intervention import toy_intervention_change
+
+        found = toy_intervention_change(model, val_batches, val_demos.state["speed"])
+        return {"intervention_change_rate": found["change_rate"],
+                "intervention_eligible_states": found["eligible_states"],
+                "intervention_changed_states": found["changed_states"]}
+
+    def analysis_context(self, data):
+        """The validation frames replayed with the lead car's masks (the attention analysis reads them)."""
+        from ..analysis.lead import lead_frames
+
+        return lead_frames(self.settings)
+
+    def analysis_metrics(self, model, data, seed, context=None) -> dict:
+        """Table 4's rows (intervention, probes) and Grad-CAM's share on the lead car, on validation frames
+        where the expert brakes for it (:data:`TOY_ATTENTION`)."""
+        from ..analysis.attention import gradcam_layers
+        from ..analysis.intervention import reads_history
+        from ..analysis.lead import evenly, lead_attribution
+
+        frames = self.analysis_context(data) if context is None else context
+        train_demos, val_demos = data
+        train_b, val_b = self.batches(train_demos, model), self.batches(val_demos, model)
+        metrics = {"reads_history": reads_history(model), **self.intervention_metrics(model, val_demos, val_b),
+                   **probe_metrics(model, train_b, val_b, seed)}
+        braking = evenly(np.flatnonzero(frames.braking), MAX_ATTENTION_FRAMES)  # the expert brakes for the lead car
+        for i, stream in enumerate(gradcam_layers(model)):  # the first stream's keys carry no suffix (a memory-only
+            suffix = "" if i == 0 else f"_{stream}"  # ablation has only its memory stream)
+            found = lead_attribution(model, frames, braking, score="brake", stream=stream)
+            for key in ("attribution_share", "neighbourhood_share", "pointing_rate", "frames_without_attribution"):
+                metrics[f"lead_{key}{suffix}"] = found[key]
+            metrics.update(lead_pixel_share=found["pixel_share"],
+                           lead_neighbourhood_pixel_share=found["neighbourhood_pixel_share"],
+                           lead_frames=found["frames"], gradcam_cell_pixels=found["cell_pixels"])
+        return metrics
+
+    def analysis_run_metrics(self, run_metrics, record, differs) -> dict:
+        """Whether the model reproduces its training record (always compared), and its return and success rate."""
+        return {"reproduces_training_record": not differs, "differs_from_training_record": differs,
+                "mean_return": run_metrics["mean_return"], "success_rate": run_metrics["success_rate"]}
+
+    def analysis_config(self, metrics, model, weights, current_code) -> dict:
+        # a toy model not kept is trained again exactly: the record names no weights
+        return {"toy": asdict(self.settings), "device": describe(self.device), "precision": self.precision,
+                "attention": dict(TOY_ATTENTION), "model": dict(model)}
+
     def fingerprint(self) -> dict:
         from ..worlds.toy import world_constants
 
         return {**super().fingerprint(), "world_constants": world_constants()}
+
+
+def probe_metrics(model: Method, train_b: HistoryBatches, val_b: HistoryBatches, seed: int) -> dict:
+    """The probe columns every analysis record shares (both Table 4 worlds), and what the probes read."""
+    from ..analysis.probe import probe_model
+
+    probes = probe_model(model, train_b, val_b, seed=seed)
+    return {
+        **{k: v for score in probes.values() for k, v in score.as_metrics(f"probe_{score.target}").items()},
+        "probe_train_rows": probes["prev_action"].train_rows,
+        "probe_val_rows": probes["prev_action"].val_rows,
+        "feature_name": model.feature_name,
+    }
 
 
 def red_light_compliance(evaluation: Evaluation) -> float | None:
@@ -367,6 +289,7 @@ class MujocoWorld(World):
         """The preset's settings, as task ``name`` trains with them (its validation interval; ``for_task``)."""
         settings = get_preset(preset).mujoco
         return settings if name is None else settings.for_task(name)
+    analyse_after_training: ClassVar[bool] = True
     # eval_epochs is applied once, to the preset's settings of a task: a variant changes eval_every itself
     fixed_settings: ClassVar[tuple[str, ...]] = ("name", "tasks", "seeds", "workers", "device", "demo_transitions",
                                                  "expert_eval_episodes", "rollout_steps", "curve_budgets",
@@ -450,6 +373,49 @@ class MujocoWorld(World):
             "episode_lengths": [r.steps for r in evaluation.rollouts],
             "eval_episodes": len(evaluation.rollouts),
         }
+
+    def analysis_context(self, data):
+        """The intervention's threshold: the expert's median ``||a_t - a_{t-1}||`` on the training split."""
+        from ..analysis.intervention import expert_residual_scale
+
+        return expert_residual_scale(data[0])
+
+    def analysis_metrics(self, model, data, seed, context=None) -> dict:
+        """Table 4's rows: the continuous intervention metric
+        (:func:`~copycat_lite.analysis.intervention.continuous_intervention_change`) on the validation split, and
+        the probes."""
+        from ..analysis.intervention import continuous_intervention_change, reads_history
+
+        train_demos, val_demos = data
+        device = next(model.parameters()).device  # where the model is (a notebook's may have moved)
+        train_b = HistoryBatches(train_demos, model.history_frames, device=device)
+        val_b = HistoryBatches(val_demos, model.history_frames, device=device)
+        threshold = self.analysis_context(data) if context is None else context
+        intervention = continuous_intervention_change(model, val_b, threshold)
+        return {
+            "reads_history": reads_history(model),
+            "intervention_change_rate": intervention["change_rate"],
+            "intervention_relative_change": intervention["relative_change"],
+            "intervention_mean_change": intervention["mean_change"],
+            "intervention_threshold": intervention["threshold"],
+            "intervention_states": intervention["states"],
+            **probe_metrics(model, train_b, val_b, seed),
+        }
+
+    def analysis_run_metrics(self, run_metrics, record, differs) -> dict:
+        """The recorded return; for a model trained again (``differs`` compared), whether it reproduces its record."""
+        metrics = {} if record is None else {"mean_return": record["metrics"]["mean_return"]}
+        if differs is not None:
+            metrics.update(reproduces_training_record=not differs, differs_from_training_record=differs,
+                           retrained_mean_return=run_metrics["mean_return"])
+        return metrics
+
+    def analysis_config(self, metrics, model, weights, current_code) -> dict:
+        return {"mujoco": asdict(self.settings), "task": self.task, "device": describe(self.device),
+                "precision": self.precision,
+                "intervention": {"threshold": "median ||a_t - a_(t-1)|| of the expert, training split",
+                                 "value": metrics["intervention_threshold"]},
+                "model": {"weights": weights, "current_code": current_code, **model}}
 
     def expert_identity(self) -> dict:
         """Which expert made this world's demonstrations: its policy file's sha256, measured return, and how
@@ -551,13 +517,6 @@ def parse_overrides(world: str, pairs, preset: str | None = None) -> dict[str, A
     return overrides
 
 
-def variant_world(name: str, overrides: dict | None = None) -> str:
-    """The record world of a variant: ``name`` itself without overrides, else ``name+k1=v1,k2=v2`` (sorted)."""
-    if not overrides:
-        return name
-    return name + "+" + ",".join(f"{key}={overrides[key]}" for key in sorted(overrides))
-
-
 def method_order(name: str) -> tuple[int, str]:
     """Sort key for tables: the registry's order (BCSO, BCOH, OURS, the baselines, the ablations), unknown last."""
     names = list(KNOWN_METHODS)
@@ -567,5 +526,5 @@ def method_order(name: str) -> tuple[int, str]:
 __all__ = ["World", "ToyWorld", "MujocoWorld", "REFERENCE_POLICIES", "make_world", "parse_overrides", "variant_world", "world_class",
            "UnknownWorldError", "WORLD_NAMES", "TOY", "rates_by_traffic", "stalled_share", "red_light_compliance",
            "collisions_after_braking",
-           "CONDITIONS", "HELDOUT_CONDITIONS", "method_order",
+           "CONDITIONS", "HELDOUT_CONDITIONS", "method_order", "probe_metrics", "MAX_ATTENTION_FRAMES", "TOY_ATTENTION",
            "MujocoSettings", "ToySettings"]
