@@ -156,3 +156,73 @@ def test_the_experts_package_loads_no_simulator_or_rl_library_until_asked():
             "assert not heavy, heavy")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
+
+
+# -- the world spec and the methods are asked, never named ------------------------------------------------
+
+WORLD_CLASSES = {"ToyWorld", "MujocoWorld"}
+WORLD_MODULES = {"experiments/worlds.py"}  # where the worlds are told apart (world_class)
+# where a method's name may be compared: the methods themselves; the reports (the lead's, held to it there for now)
+NAME_TESTS_ALLOWED = ("methods/", "reports/")
+
+
+def spec_leaks(source: str, where: str, method_names) -> list[str]:
+    """Where ``source`` (the module at ``where``, relative to the package) asks which world or which method it has.
+
+    A world: ``isinstance``/``issubclass`` against ``ToyWorld`` or ``MujocoWorld``, or a comparison naming either
+    (``type(world) is ToyWorld``), outside :data:`WORLD_MODULES`. A method: a comparison with a method's name
+    among its operands (``name == "DAgger"``, ``name != "DAgger"``, ``m in ("BCSO", ...)``, a ``case "OURS":``),
+    outside :data:`NAME_TESTS_ALLOWED`. Tuples and dicts of names bound to module-level constants are data: only
+    a comparison with one is a test of a name, and then it compares with the constant, not with a name.
+    """
+    def named(node, names) -> bool:
+        return any((isinstance(n, ast.Name) and n.id in names) or (isinstance(n, ast.Attribute) and n.attr in names)
+                   for n in ast.walk(node))
+
+    def method_name(node) -> bool:
+        return any(isinstance(n, ast.Constant) and isinstance(n.value, str) and n.value in method_names
+                   for n in ast.walk(node))
+
+    found = []
+    for node in ast.walk(ast.parse(source)):
+        if where not in WORLD_MODULES:
+            if (isinstance(node, ast.Call) and isinstance(node.func, ast.Name)
+                    and node.func.id in ("isinstance", "issubclass") and len(node.args) == 2
+                    and named(node.args[1], WORLD_CLASSES)):
+                found.append(f"{where}:{node.lineno}: {ast.unparse(node)}")
+            elif isinstance(node, ast.Compare) and named(node, WORLD_CLASSES):
+                found.append(f"{where}:{node.lineno}: {ast.unparse(node)}")
+        if not where.startswith(NAME_TESTS_ALLOWED):
+            if isinstance(node, ast.Compare) and any(method_name(o) for o in (node.left, *node.comparators)):
+                found.append(f"{where}:{node.lineno}: {ast.unparse(node)}")
+            elif isinstance(node, ast.MatchValue) and method_name(node):
+                found.append(f"{where}:{node.lineno}: case {ast.unparse(node.value)}")
+    return found
+
+
+def test_the_leak_finder_finds_world_and_method_tests_and_lets_data_be():
+    names = {"DAgger", "BCSO", "OURS"}
+    leaky = ("def f(world, name, m):\n"
+             "    if isinstance(world, ToyWorld) or issubclass(type(world), (worlds.MujocoWorld,)):\n"
+             "        return name == 'DAgger' or 'OURS' != name or m in ('BCSO',) + OTHERS\n"
+             "    match name:\n"
+             "        case 'OURS':\n"
+             "            return type(world) is ToyWorld\n")
+    assert len(spec_leaks(leaky, "experiments/runner.py", names)) == 7
+    assert len(spec_leaks(leaky, "experiments/worlds.py", names)) == 4  # the worlds may tell worlds apart
+    assert len(spec_leaks(leaky, "methods/dagger.py", names)) == 3  # the methods may name methods
+    data = ("FIRST = ('BCSO', 'OURS')\nLABELS = {'DAgger': 'oracle'}\n"
+            "def f(world, m):\n    return world.analyse_after_training and m in FIRST and m != OTHER\n")
+    assert spec_leaks(data, "experiments/analyses.py", names) == []
+
+
+def test_no_code_asks_which_world_or_which_method_it_has():
+    """Outside the worlds, code asks the world spec (``World``'s methods: ``analysis_metrics``,
+    ``analyse_after_training``, ``train_oracle``, ...), never ``isinstance(world, ToyWorld)``; outside the methods
+    it asks the method (``Method.oracle``, ``method_class(name).oracle``), never ``name == "DAgger"``."""
+    from copycat_lite.methods import KNOWN_METHODS
+
+    found = []
+    for path in sorted(PACKAGE.rglob("*.py")):
+        found += spec_leaks(path.read_text(), path.relative_to(PACKAGE).as_posix(), set(KNOWN_METHODS))
+    assert not found, "ask the world spec or the method instead:\n" + "\n".join(found)
