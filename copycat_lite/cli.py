@@ -271,6 +271,29 @@ def _variants(args, parser) -> int:
     return 0
 
 
+def collection_match_line(task: str, name: str, match: dict) -> str:
+    """``collect``'s line on :func:`copycat_lite.reports.collection_match`: is this collection the set ``name``'s
+    records of ``task`` trained on?"""
+    def runs(pairs):
+        return ", ".join(f"{m} {s}" for m, s in pairs)
+
+    if not match["records"]:
+        return f"{task}: no {name} records of this task to compare with yet."
+    parts = []
+    if match["same"]:
+        parts.append(f"the same demonstrations as {len(match['same'])} of the {match['records']} {name} records")
+    if match["other"]:
+        what = sorted({d for differ in match["differs"] for d in differ})
+        parts.append(f"{len(match['other'])} records trained on ANOTHER set ({runs(match['other'])}; "
+                     f"{', '.join(what)} differ): runs made on this one would mix two sets in a column, "
+                     "which `table` names. Collect on a CPU whose digests "
+                     "data/reference/collection_digests.json lists (benchmarks/collection_digests.py checks one)")
+    if match["unrecorded"]:
+        parts.append(f"{len(match['unrecorded'])} records keep no full digests to compare "
+                     f"({runs(match['unrecorded'])})")
+    return f"{task}: " + "; ".join(parts) + "."
+
+
 def _collect(args, parser) -> int:
     import numpy as np
 
@@ -292,8 +315,8 @@ def _collect(args, parser) -> int:
         digests = {"train": train_demos.digests(), "val": val_demos.digests()}
         print("    digests: " + "; ".join(f"{split} actions {d['actions_sha256']}, frames {d['frames_sha256']}"
                                           for split, d in digests.items()))
-        print("    " + reports.format_collection_match(name, preset.name,
-                                                       reports.collection_match(preset.name, name, digests)), flush=True)
+        print("    " + collection_match_line(name, preset.name,
+                                              reports.collection_match(preset.name, name, digests)), flush=True)
     return 0
 
 

@@ -311,11 +311,9 @@ def test_ordering_verdicts_and_table4_follow_the_records():
     records = [record("BCOH", s, 0.9 + 0.01 * s, 0.02) for s in range(3)]
     records += [record("Keyframe", s, 0.5 + 0.01 * s, 0.02 + 0.001 * (s - 1)) for s in range(3)]
     records += [record("OURS", s, 0.95, 0.5) for s in range(3)]
-    verdicts = reports.ordering_verdicts(records)
-    assert "holds" in verdicts[0]  # change: Keyframe below BCOH
-    assert "REVERSED" in verdicts[1]  # change: OURS above Keyframe
-    assert "too close to call" in verdicts[2]  # probe: Keyframe vs BCOH within the seeds' spread
-    assert "holds" in verdicts[3]  # probe: OURS above Keyframe
+    verdicts = [r["verdict"] for r in reports.ordering_verdicts(records)]
+    # change: Keyframe below BCOH, OURS above Keyframe; probe: Keyframe vs BCOH within the seeds' spread, OURS above
+    assert verdicts == ["holds", "reversed", "too close", "holds"]
     table = reports.table4_markdown(records, "test")
     paper = reports.paper_table4()
     assert f"| {paper['BCOH']['change_percent']} | {paper['BCOH']['probe_mse_x1e-2']} |" in table

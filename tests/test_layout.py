@@ -162,8 +162,8 @@ def test_the_experts_package_loads_no_simulator_or_rl_library_until_asked():
 
 WORLD_CLASSES = {"ToyWorld", "MujocoWorld"}
 WORLD_MODULES = {"experiments/worlds.py"}  # where the worlds are told apart (world_class)
-# where a method's name may be compared: the methods themselves; the reports (the lead's, held to it there for now)
-NAME_TESTS_ALLOWED = ("methods/", "reports/")
+# where a method's name may be compared: the methods themselves
+NAME_TESTS_ALLOWED = ("methods/",)
 
 
 def spec_leaks(source: str, where: str, method_names) -> list[str]:

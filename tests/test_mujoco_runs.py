@@ -280,12 +280,12 @@ def test_two_seeds_give_a_difference_to_read_but_no_verdict(tmp_path):
     line = next(t for t in text if "OURS > BCSO" in t)
     assert "200 ± 7" in line and "a verdict needs 3 of each" in line
     assert any("(no records)" in t for t in text if "Keyframe" in t)
-    assert reports.verdict_summary(rows) == f"0 of 0 checked claims hold, 0 are reversed, 0 unclear ({len(rows)} without enough seeds)"
+    assert reports.verdict_counts(rows) == {"yes": 0, "no": 0, "unclear": 0, "judged": 0, "without_seeds": len(rows)}
     _fake_record(tmp_path, "BCSO", 2, 105)
     _fake_record(tmp_path, "OURS", 2, 305)
     rows = reports.claim_verdicts("smoke", tasks=[TASK], root=tmp_path)
     assert next(r for r in rows if (r["a"], r["b"]) == ("OURS", "BCSO"))["verdict"] == "yes"
-    assert reports.verdict_summary(rows).startswith("1 of 1 checked claims hold")
+    assert (reports.verdict_counts(rows)["yes"], reports.verdict_counts(rows)["judged"]) == (1, 1)
 
 
 def test_table10_tasks_read_the_appendix_table_with_its_four_methods_and_claims(tmp_path):
@@ -544,6 +544,7 @@ def test_paired_seeds_put_two_methods_side_by_side_on_the_seeds_both_have(tmp_pa
 
 
 def test_a_collection_is_checked_against_the_four_digests_its_records_trained_on(tmp_path):
+    from copycat_lite.cli import collection_match_line
     from copycat_lite.records import write_record
 
     def digests(train_frames="f"):
@@ -555,15 +556,15 @@ def test_a_collection_is_checked_against_the_four_digests_its_records_trained_on
         write_record(world=TASK, method=method, preset="smoke", seed=seed, root=tmp_path, command="test", started="now",
                      wall_s=0.0, config=config, metrics={"mean_return": 1.0})
 
-    assert reports.format_collection_match(TASK, "smoke", reports.collection_match("smoke", TASK, digests(),
-                                                                                   root=tmp_path)).endswith("yet.")
+    assert collection_match_line(TASK, "smoke", reports.collection_match("smoke", TASK, digests(),
+                                                                         root=tmp_path)).endswith("yet.")
     record("BCSO", 0, digests())
     record("OURS", 1, digests(train_frames="e"))  # the same actions, other pixels: another renderer
     record("BCOH", 2, {"train": {"actions_sha256": "a" * 16}})  # a record from before frames' digests were kept
     match = reports.collection_match("smoke", TASK, digests(), root=tmp_path)
     assert match["records"] == 3 and match["same"] == [("BCSO", 0)] and match["unrecorded"] == [("BCOH", 2)]
     assert match["other"] == [("OURS", 1)] and match["differs"] == [["train frames"]]
-    text = reports.format_collection_match(TASK, "smoke", match)
+    text = collection_match_line(TASK, "smoke", match)
     assert "the same demonstrations as 1 of the 3 smoke records" in text
     assert "1 records trained on ANOTHER set (OURS 1; train frames differ)" in text and "BCOH 2" in text
 
@@ -603,5 +604,3 @@ def test_a_run_whose_memory_stream_died_is_named_as_ignoring_its_history(smoke, 
     rows = reports.history_blind_runs("smoke", tasks=[TASK], root=tmp_path)
     assert [(r["method"], r["seed"]) for r in rows] == [("OURS", 1)]
     assert rows[0]["states"] > 0 and rows[0]["probe_prev_action_normalised_mse"] > 0.9  # a constant feature: chance
-    assert "Hopper-v5 OURS seed 1" in reports.format_history_blind_runs(rows)
-    assert "every run" in reports.format_history_blind_runs([])

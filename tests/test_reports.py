@@ -85,7 +85,7 @@ def test_a_claim_is_reversed_where_the_difference_has_the_papers_opposite_sign_b
     rows = reports.claim_verdicts("smoke", tasks=["Walker2d-v5"], seeds=[2, 3, 4], root=tmp_path)
     line = next(t for t in reports.format_verdicts(rows).splitlines() if "OURS > BCOH" in t)
     assert line.rstrip().endswith("no") and "-200" in line
-    assert reports.verdict_summary(rows).startswith("0 of 1 checked claims hold, 1 are reversed, 0 unclear")
+    assert reports.verdict_counts(rows) == {"yes": 0, "no": 1, "unclear": 0, "judged": 1, "without_seeds": len(rows) - 1}
 
 
 def test_two_sample_verdict_takes_the_papers_sign_and_needs_three_seeds_of_each():
@@ -122,8 +122,6 @@ def test_history_blind_runs_name_only_a_history_reader_whose_action_never_moves(
         ("Humanoid-v5", "OURS", 3), ("Ant-v5", "BCOH", 4), ("Ant-v5", "Keyframe", 2)]
     assert rows[0] == {"task": "Humanoid-v5", "method": "OURS", "seed": 3, "states": 200, "mean_return": 103.0,
                        "feature_name": "memory m_t", "probe_prev_action_normalised_mse": 0.998}
-    text = reports.format_history_blind_runs(rows[:1])
-    assert text.startswith("Humanoid-v5 OURS seed 3:") and "200 states" in text and "0.998" in text
     assert reports.history_blind_runs("smoke", tasks=["Reacher-v5"], root=tmp_path) == []
 
 
@@ -136,15 +134,25 @@ def test_ordering_verdicts_say_when_a_method_or_a_measure_is_missing(tmp_path):
         analysis("BCOH", seed, 0.5 + 0.01 * seed, 0.05 + 0.001 * seed)
         analysis("OURS", seed, 0.1, None)  # a probe not measured
     records = load_records("smoke", analysis_world("Hopper-v5"), root=tmp_path)
-    lines = reports.ordering_verdicts(records)
-    assert len(lines) == 4 and all("no records for one of them" in line for line in lines)  # Keyframe is in each pair
+    rows = reports.ordering_verdicts(records)
+    assert len(rows) == 4 and all(r["verdict"] == "no records" for r in rows)  # Keyframe is in each pair
     analysis("Keyframe", 0, 0.505, 0.0505)
     analysis("Keyframe", 1, 0.505, None)
-    lines = reports.ordering_verdicts(load_records("smoke", analysis_world("Hopper-v5"), root=tmp_path))
-    assert "too close to call" in lines[0]  # change: Keyframe 0.505 vs BCOH 0.51 +- 0.01
-    assert "holds" in lines[1] and "over 3 and 2 seeds" in lines[1]  # change: OURS below Keyframe
-    assert "too close to call" in lines[2] and "over 1 and 3 seeds" in lines[2]  # a seed without a probe is left out
-    assert "undefined for one of them" in lines[3]  # OURS has no probe at all
+    rows = reports.ordering_verdicts(load_records("smoke", analysis_world("Hopper-v5"), root=tmp_path))
+    assert [r["measure"] for r in rows] == ["intervention_change_rate"] * 2 + ["probe_prev_action_mse"] * 2
+    assert rows[0]["verdict"] == "too close"  # change: Keyframe 0.505 vs BCOH 0.51 +- 0.01
+    assert rows[1]["verdict"] == "holds" and (rows[1]["n_better"], rows[1]["n_worse"]) == (3, 2)  # OURS below Keyframe
+    assert rows[2]["verdict"] == "too close" and (rows[2]["n_better"], rows[2]["n_worse"]) == (1, 3)  # no probe: left out
+    assert rows[3]["verdict"] == "undefined"  # OURS has no probe at all
+
+
+def test_equal_means_without_spread_are_too_close_to_call_not_reversed():
+    def record(method, seed):
+        return {"method": method, "seed": seed,
+                "metrics": {"intervention_change_rate": 0.5, "probe_prev_action_mse": 0.05}}
+
+    rows = reports.ordering_verdicts([record(m, s) for m in ("BCOH", "Keyframe", "OURS") for s in range(3)])
+    assert {r["verdict"] for r in rows} == {"too close"}
 
 
 def test_analysis_tables_read_the_records_in_the_papers_units(tmp_path, monkeypatch):

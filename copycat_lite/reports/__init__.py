@@ -57,7 +57,7 @@ from .training_sets import (
                      DIGEST_KEYS,
                      collection_match,
                      demonstration_sets,
-                     format_collection_match,
+                     
                      format_demonstration_sets,
                      paired_seeds,
                      record_digest,
@@ -73,13 +73,13 @@ from .verdicts import (
                      ablation_verdicts,
                      claim_pair,
                      claim_verdicts,
-                     format_history_blind_runs,
+                     
                      format_verdicts,
                      history_blind_runs,
                      ordering_verdicts,
                      paper_claims,
                      two_sample_verdict,
-                     verdict_summary,
+                     verdict_counts, ORDERING_MEASURES,
 )
 
 __all__ = [
@@ -88,11 +88,11 @@ __all__ = [
     "PAPER_METHODS", "PAPER_TASK_NAMES", "TABLE10_CLAIMS", "TABLE10_METHODS", "TABLE3_CLAIMS", "TOY_COLUMNS",
     "TOY_LABELS", "TOY_TRAFFICS", "ablation_cost", "ablation_rows", "ablation_task", "ablation_verdicts",
     "analysis_table", "analysis_world", "claim_pair", "claim_verdicts", "collection_match", "condition_key",
-    "convergence_rows", "cost_rows", "demonstration_sets", "early_stopped_records", "format_collection_match",
-    "format_demonstration_sets", "format_history_blind_runs", "format_reward_table", "format_variant_rows",
+    "convergence_rows", "cost_rows", "demonstration_sets", "early_stopped_records", 
+    "format_demonstration_sets", "format_reward_table", "format_variant_rows",
     "format_verdicts", "grid_cost", "history_blind_runs", "learning_curve_rows", "ordering_verdicts", "paired_seeds",
     "paper_claims", "paper_rewards", "paper_table4", "record_digest", "record_tasks", "replay_early_stop",
     "rerun_pairs", "return_digits", "reward_table", "reward_table_of", "table4_markdown", "task_digits",
     "tolerance_rows", "toy_conditions_rows", "toy_conditions_table", "toy_table", "training_set",
-    "two_sample_verdict", "variant_rows", "verdict_summary",
+    "two_sample_verdict", "variant_rows", "verdict_counts", "ORDERING_MEASURES",
 ]

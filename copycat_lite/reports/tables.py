@@ -17,7 +17,7 @@ from ..experiments.worlds import CONDITIONS, TOY, method_order, world_class
 from ..methods import ABLATIONS, METHODS, is_oracle
 from ..paper import paper_table
 from ..paths import RESULTS_DIR
-from ..presets import EXTRA_TASKS, get_preset, preset_name
+from ..presets import EXTRA_TASKS, preset_name
 from ..records import (
     Summary,
     analysis_world,
@@ -336,8 +336,7 @@ def ablation_rows(preset: str | None, world: str, metric: str = "success_rate", 
     """
     name = record_set(preset)
     if seeds is None:
-        settings = get_preset(record_set_preset(name))
-        seeds = (settings.toy if world == TOY else settings.mujoco).seeds
+        seeds = world_class(world).preset_settings(record_set_preset(name), world).seeds
     paper = paper_table("table5_ablations")
     values: dict[str, list[tuple[int, float]]] = {}
     for record in load_records(name, world, root=root):

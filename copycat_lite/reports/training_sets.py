@@ -96,28 +96,6 @@ def collection_match(preset: str | None, task: str, digests: dict, root: Path | 
     return out
 
 
-def format_collection_match(task: str, name: str, match: dict) -> str:
-    """One line: is this collection the set ``name``'s records of ``task`` trained on?"""
-    def runs(pairs):
-        return ", ".join(f"{m} {s}" for m, s in pairs)
-
-    if not match["records"]:
-        return f"{task}: no {name} records of this task to compare with yet."
-    parts = []
-    if match["same"]:
-        parts.append(f"the same demonstrations as {len(match['same'])} of the {match['records']} {name} records")
-    if match["other"]:
-        what = sorted({d for differ in match["differs"] for d in differ})
-        parts.append(f"{len(match['other'])} records trained on ANOTHER set ({runs(match['other'])}; "
-                     f"{', '.join(what)} differ): runs made on this one would mix two sets in a column, "
-                     "which `table` names. Collect on a CPU whose digests "
-                     "data/reference/collection_digests.json lists (benchmarks/collection_digests.py checks one)")
-    if match["unrecorded"]:
-        parts.append(f"{len(match['unrecorded'])} records keep no full digests to compare "
-                     f"({runs(match['unrecorded'])})")
-    return f"{task}: " + "; ".join(parts) + "."
-
-
 def rerun_pairs(archive: str, task: str, preset: str | None = None, root: Path | None = None) -> list[dict]:
     """Each run of an archived record set that ``preset``'s grid has made again: the same method and seed.
 

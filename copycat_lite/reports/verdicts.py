@@ -125,12 +125,12 @@ def format_verdicts(rows: list[dict], digits: dict[str, int] | None = None) -> s
     return "\n".join(lines)
 
 
-def verdict_summary(rows: list[dict]) -> str:
-    """One line: how many of the checked claims hold, are reversed or unclear, and how many lack seeds."""
+def verdict_counts(rows: list[dict]) -> dict[str, int]:
+    """How many of :func:`claim_verdicts`' rows hold (``yes``), are reversed (``no``) or ``unclear``, how many were
+    ``judged`` at all, and how many lack the seeds for a verdict (``without_seeds``)."""
     judged = [r for r in rows if r["verdict"] != "n/a"]
-    counts = {v: sum(r["verdict"] == v for r in judged) for v in ("yes", "no", "unclear")}
-    return (f"{counts['yes']} of {len(judged)} checked claims hold, {counts['no']} are reversed, "
-            f"{counts['unclear']} unclear ({len(rows) - len(judged)} without enough seeds)")
+    return {**{v: sum(r["verdict"] == v for r in judged) for v in ("yes", "no", "unclear")},
+            "judged": len(judged), "without_seeds": len(rows) - len(judged)}
 
 
 def ablation_verdicts(rows: list[dict], claims=ABLATION_CLAIMS, standard_errors: float = 2.0) -> list[dict]:
@@ -177,37 +177,42 @@ def ablation_task(preset: str | None = None, tasks=None, root: Path | None = Non
     return {**max(ahead, key=lambda r: r["z"]), "holds": False} if ahead else None
 
 
-def ordering_verdicts(records: list[dict], methods=PAPER_METHODS) -> list[str]:
-    """Sentences: for each neighbouring pair of the paper's ordering, whether these records agree.
+ORDERING_MEASURES = (("intervention_change_rate", "behaviour change under the intervention", "lower"),
+                     ("probe_prev_action_mse", "probe MSE of a_(t-1)", "higher"))
 
-    The paper: change BCOH > Keyframe > OURS (lower is better) and probe MSE of
-    ``a_{t-1}`` BCOH < Keyframe < OURS (higher is better). A pair whose means differ by
-    less than the larger of their two standard deviations over seeds is "too close
-    to call" rather than held or reversed.
+
+def ordering_verdicts(records: list[dict], methods=PAPER_METHODS) -> list[dict]:
+    """For each neighbouring pair of the paper's Table 4 ordering and each measure, whether these records agree.
+
+    The paper: change BCOH > Keyframe > OURS (lower is better) and probe MSE of ``a_{t-1}``
+    BCOH < Keyframe < OURS (higher is better). One row per (measure, pair): ``measure``,
+    ``label``, ``better_is`` (``lower`` or ``higher``), ``worse`` and ``better`` (the paper's
+    order), their means and seed counts, and ``verdict``: ``holds``, ``reversed``, ``too close``
+    (the means differ by no more than the larger of the two standard deviations over seeds,
+    equal means included), ``no records`` (a method has none) or ``undefined`` (no record of a
+    method has the measure).
     """
     grouped: dict[str, list[dict]] = {}
     for r in records:
         grouped.setdefault(r["method"], []).append(r["metrics"])
     out = []
-    for key, label, better in (("intervention_change_rate", "behaviour change under the intervention", "lower"),
-                               ("probe_prev_action_mse", "probe MSE of a_(t-1)", "higher")):
+    for key, label, better_is in ORDERING_MEASURES:
         for worse_m, better_m in zip(methods, methods[1:]):
+            row = {"measure": key, "label": label, "better_is": better_is, "worse": worse_m, "better": better_m,
+                   "worse_mean": None, "better_mean": None, "n_worse": 0, "n_better": 0}
             if worse_m not in grouped or better_m not in grouped:
-                out.append(f"{label}: {worse_m} vs {better_m}: no records for one of them")
+                out.append({**row, "verdict": "no records"})
                 continue
             a = np.array([m[key] for m in grouped[worse_m] if m.get(key) is not None], float)
             b = np.array([m[key] for m in grouped[better_m] if m.get(key) is not None], float)
             if not len(a) or not len(b):
-                out.append(f"{label}: {worse_m} vs {better_m}: undefined for one of them")
+                out.append({**row, "verdict": "undefined"})
                 continue
             spread = max(a.std(ddof=1) if len(a) > 1 else 0.0, b.std(ddof=1) if len(b) > 1 else 0.0)
-            gap = (b.mean() - a.mean()) * (1 if better == "higher" else -1)  # > 0: the paper's order
-            if abs(gap) < spread:
-                verdict = "too close to call (the gap is smaller than the seeds' spread)"
-            else:
-                verdict = "holds" if gap > 0 else "is REVERSED"
-            out.append(f"{label}: paper says {better_m} {better} than {worse_m}; here {verdict} "
-                       f"({better_m} {b.mean():.4g} vs {worse_m} {a.mean():.4g}, over {len(b)} and {len(a)} seeds)")
+            gap = (b.mean() - a.mean()) * (1 if better_is == "higher" else -1)  # > 0: the paper's order
+            verdict = "too close" if abs(gap) <= spread else "holds" if gap > 0 else "reversed"
+            out.append({**row, "verdict": verdict, "worse_mean": float(a.mean()), "better_mean": float(b.mean()),
+                        "n_worse": len(a), "n_better": len(b)})
     return out
 
 
@@ -236,18 +241,3 @@ def history_blind_runs(preset: str | None = None, tasks=None, root: Path | None 
                              "feature_name": m.get("feature_name"),
                              "probe_prev_action_normalised_mse": m.get("probe_prev_action_normalised_mse")})
     return rows
-
-
-def format_history_blind_runs(rows: list[dict]) -> str:
-    """:func:`history_blind_runs` as one line per run, or a line saying there are none."""
-    if not rows:
-        return "every run of a method with a history moves its action when its history is replaced"
-    lines = []
-    for r in rows:
-        probe, ret = r["probe_prev_action_normalised_mse"], r["mean_return"]
-        probe_text = "" if probe is None else f"; probe of a_(t-1): {probe:.3f} of its variance"
-        return_text = "" if ret is None else f"; return {ret:.0f}"
-        lines.append(f"{r['task']} {r['method']} seed {r['seed']}: its action does not move at all on any of the "
-                     f"{r['states']} states when its past frames are replaced (it reads nothing from its "
-                     f"{r['feature_name']}{probe_text}){return_text}")
-    return "\n".join(lines)
