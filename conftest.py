@@ -23,3 +23,20 @@ def pytest_collection_modifyitems(config, items):
     if duplicate:
         config.hook.pytest_deselected(items=duplicate)
         items[:] = [item for item in items if item not in duplicate]
+
+
+_durations: dict[str, float] = {}
+
+
+def pytest_runtest_logreport(report):
+    _durations[report.nodeid] = _durations.get(report.nodeid, 0.0) + report.duration  # setup, call, teardown
+
+
+def pytest_terminal_summary(terminalreporter):
+    """Where the test time went: the lessons' runs (notebooks) and everything else, summed over the workers."""
+    if not _durations:
+        return
+    lessons = {k: v for k, v in _durations.items() if LESSON_RUN in k or k.endswith(".ipynb")}
+    rest = sum(v for k, v in _durations.items() if k not in lessons)
+    terminalreporter.write_line(f"time by part (summed over workers): notebooks (lesson runs, {len(lessons)}) "
+                                f"{sum(lessons.values()):.0f} s; other tests ({len(_durations) - len(lessons)}) {rest:.0f} s")
