@@ -189,7 +189,7 @@ def test_bad_grids_and_settings_are_refused_with_one_clear_error(results):
 
 
 def test_dropping_a_runs_checkpoints_never_touches_another_seeds(tmp_path, monkeypatch):
-    from copycat_lite.experiments.runner import _drop_checkpoints
+    from copycat_lite.experiments.runner import drop_checkpoints
 
     monkeypatch.setenv("COPYCAT_CACHE", str(tmp_path / "cache"))
     folder = checkpoint_path("smoke", "toy", "DAgger", 1).parent
@@ -197,7 +197,7 @@ def test_dropping_a_runs_checkpoints_never_touches_another_seeds(tmp_path, monke
     names = ["seed1.ckpt", "seed1-round0.ckpt", "seed1-round2.ckpt", "seed10.ckpt", "seed12-round0.ckpt"]
     for name in names:
         (folder / name).write_text("x")
-    _drop_checkpoints(checkpoint_path("smoke", "toy", "DAgger", 1))
+    drop_checkpoints(checkpoint_path("smoke", "toy", "DAgger", 1))
     assert sorted(p.name for p in folder.iterdir()) == ["seed10.ckpt", "seed12-round0.ckpt"]
 
 

@@ -362,7 +362,7 @@ def _run_job(job: Job, checkpoint: Path | None) -> Run:
     world = job.world
     started, t0 = now_iso(), time.perf_counter()
     if checkpoint is not None and job.overwrite:  # a run asked for anew starts anew
-        _drop_checkpoints(checkpoint)
+        drop_checkpoints(checkpoint)
     data = world.demonstrations(progress=False, verbose=False)
     try:
         run = run_one(world, job.method, job.seed, data, checkpoint=checkpoint, progress=False)
@@ -379,7 +379,7 @@ def _run_job(job: Job, checkpoint: Path | None) -> Run:
         run.analysis = analyse_run(world, run.model, data, job.seed)
     if job.write:
         save_trained(world, run)
-        _drop_checkpoints(checkpoint)  # on the disk that ran it: the kept weights and the metrics stand for it now
+        drop_checkpoints(checkpoint)  # on the disk that ran it: the kept weights and the metrics stand for it now
     run.model = run.model.cpu() if job.keep_model else None
     return run
 
@@ -389,7 +389,7 @@ def _checkpoint_files(checkpoint: Path) -> list[Path]:
     return [p for p in [checkpoint, *checkpoint.parent.glob(f"{checkpoint.stem}-round*.ckpt")] if p.exists()]
 
 
-def _drop_checkpoints(checkpoint: Path) -> None:
+def drop_checkpoints(checkpoint: Path) -> None:
     for stale in _checkpoint_files(checkpoint):
         stale.unlink(missing_ok=True)
 
