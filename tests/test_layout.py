@@ -121,12 +121,19 @@ def test_no_module_is_longer_than_the_limit():
     assert not too_long, f"modules over {MODULE_LINE_LIMIT} lines (split them by concern): {too_long}"
 
 
-def test_the_toy_world_and_the_generic_layers_import_no_mujoco():
-    code = ("import sys, copycat_lite.worlds.toy, copycat_lite.data, copycat_lite.train, copycat_lite.evaluate, "
-            "copycat_lite.methods, copycat_lite.experiments.runner; "
-            "assert 'mujoco' not in sys.modules, 'mujoco was imported'")
+def heavy_imports(modules: list[str], heavy: list[str]) -> list[str]:
+    """Which of ``heavy`` a fresh interpreter has imported after importing ``modules``."""
+    code = (f"import sys, {', '.join(modules)}; "
+            f"print(','.join(m for m in {heavy!r} if m in sys.modules))")
     run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
     assert run.returncode == 0, run.stderr
+    return [m for m in run.stdout.strip().split(",") if m]
+
+
+def test_the_toy_world_and_the_generic_layers_import_no_mujoco():
+    modules = ["copycat_lite.worlds.toy", "copycat_lite.data", "copycat_lite.train", "copycat_lite.evaluate",
+               "copycat_lite.methods", "copycat_lite.experiments.runner"]
+    assert heavy_imports(modules, ["mujoco"]) == []
 
 
 def test_generic_evaluation_names_no_toy_concept():
@@ -151,11 +158,8 @@ def test_the_headless_default_is_set_before_anything_imports_mujoco():
 
 def test_the_experts_package_loads_no_simulator_or_rl_library_until_asked():
     """``copycat_lite.experts`` (policy and training) imports gymnasium, sb3 and MuJoCo only inside its functions."""
-    code = ("import sys, copycat_lite.experts, copycat_lite.experts.policy, copycat_lite.experts.training; "
-            "heavy = [m for m in ('mujoco', 'gymnasium', 'stable_baselines3', 'sb3_contrib') if m in sys.modules]; "
-            "assert not heavy, heavy")
-    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
-    assert run.returncode == 0, run.stderr
+    modules = ["copycat_lite.experts", "copycat_lite.experts.policy", "copycat_lite.experts.training"]
+    assert heavy_imports(modules, ["mujoco", "gymnasium", "stable_baselines3", "sb3_contrib"]) == []
 
 
 # -- the world spec and the methods are asked, never named ------------------------------------------------
