@@ -116,6 +116,12 @@ def build_parser() -> argparse.ArgumentParser:
                               "its training record)")
     analyse.add_argument("--table", action="store_true", help="print the recorded analysis table and exit")
 
+    reproduce = sub.add_parser("reproduce", help="re-make one recorded run from its own record and print every "
+                                                 "metric beside the recorded one")
+    reproduce.add_argument("record", help="a run record, e.g. data/results/lite/Hopper-v5/OURS/seed0.json")
+    reproduce.add_argument("--no-check", action="store_true",
+                           help="go on when this machine's demonstrations differ from the record's (another set)")
+
     experts = sub.add_parser("experts", help="the TRPO experts on state that drive MuJoCo-Image")
     esub = experts.add_subparsers(dest="experts_cmd", required=True)
     train = esub.add_parser("train", help="train TRPO experts on state and write them to data/experts/")
@@ -165,6 +171,7 @@ def main(argv: list[str] | None = None) -> int:
             record_set(getattr(args, "preset", None))
         else:
             get_preset(getattr(args, "preset", None))  # an unknown preset: one line before anything starts
+                                                      # (reproduce has none: its record names its preset)
         return COMMANDS[args.cmd](args, parser)
     except (UnknownPresetError, UnknownWorldError, UnknownMethodError, MissingModelError, ExpertFileError,
             DemonstrationFileError, ImportError) as err:
@@ -381,8 +388,23 @@ def _experts(args, parser) -> int:
     return 0
 
 
+def _reproduce(args, parser) -> int:
+    import torch
+
+    from .records import RecordError
+    from .reproduce import format_reproduction, reproduce
+
+    torch.set_num_threads(1)  # as the sweep's workers train: one thread a run
+    try:
+        result = reproduce(args.record, check=not args.no_check)
+    except RecordError as err:
+        parser.error(str(err))
+    print(format_reproduction(result))
+    return 0
+
+
 COMMANDS = {"sweep": _sweep, "table": _table, "variants": _variants, "collect": _collect, "analyse": _analyse,
-            "experts": _experts}
+            "experts": _experts, "reproduce": _reproduce}
 
 
 if __name__ == "__main__":

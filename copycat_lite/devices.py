@@ -65,6 +65,17 @@ def _cpuinfo() -> str:
         return ""
 
 
+VECTOR_FLAGS = ("avx2", "fma", "avx512f", "avx512_vnni", "avx512_bf16", "amx_tile", "amx_bf16")
+
+
+def cpu_vector_flags() -> list[str]:
+    """The vector-unit flags of this CPU that change how a training step rounds (``/proc/cpuinfo``), in
+    :data:`VECTOR_FLAGS` order: two CPUs of one model name can differ here (an "AMD EPYC" with AVX2 only, or with
+    AVX-512), and a run re-made on the same flags gives the same metrics."""
+    present = set(_cpuinfo().split())
+    return [flag for flag in VECTOR_FLAGS if flag in present]
+
+
 def cpu_has_bf16() -> bool:
     """Whether this CPU does bf16 arithmetic natively (AMX-BF16 or AVX512-BF16, from ``/proc/cpuinfo``)."""
     flags = _cpuinfo()

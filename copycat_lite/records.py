@@ -116,7 +116,7 @@ def git_commit() -> str:
 def machine_description() -> dict[str, Any]:
     import torch
 
-    from .devices import cpu_has_bf16, cpu_model
+    from .devices import cpu_has_bf16, cpu_model, cpu_vector_flags
 
     return {
         "node": platform.node(),
@@ -124,6 +124,7 @@ def machine_description() -> dict[str, Any]:
         "processor": platform.processor() or platform.machine(),
         "cpu_model": cpu_model(),
         "cpu_bf16": cpu_has_bf16(),
+        "cpu_flags": cpu_vector_flags(),
         "cpu_count": os.cpu_count(),
         "torch_threads": torch.get_num_threads(),
         "python": sys.version.split()[0],

@@ -75,7 +75,7 @@ def test_the_cycle_finder_finds_a_circle():
 # The read side (reports) sits on top: it reads records, and nothing that writes them imports it.
 # Only the entry points that show reports to a person stand above it.
 READ_SIDE = "copycat_lite.reports"
-ABOVE_THE_READ_SIDE = {"copycat_lite.cli"}
+ABOVE_THE_READ_SIDE = {"copycat_lite.cli", "copycat_lite.reproduce"}  # commands: they train and read
 
 
 def test_nothing_on_the_write_side_imports_the_read_side():

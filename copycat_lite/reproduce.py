@@ -1,0 +1,227 @@
+"""Re-make one recorded run from its own record, and say how close the new run comes.
+
+``python -m copycat_lite reproduce data/results/lite/Hopper-v5/OURS/seed0.json`` rebuilds the
+run's world from the record's own config (its settings, its variant's overrides, its precision:
+not the preset's settings of today), collects the demonstrations if the cache lacks them, checks
+their four digests against the ones the record kept (a set made on another CPU is another set:
+it stops there, unless told to go on), trains and evaluates the run again, and puts every metric
+beside the recorded one.
+
+What to expect: training depends on the CPU's vector path (AVX2, AVX-512, AMX round differently),
+so a run re-made on a CPU of the record's kind (its model and its vector flags) gives the same
+metrics, to the last digit, and on another CPU it gives a run of the same recipe: each metric's
+difference is then set against the spread of the record's column (the same world and method over
+the recorded seeds), and read as within it (at most two standard deviations of the column) or not.
+Timings are shown apart; they differ by machine, not by model.
+
+This module sits above both the runner (it trains) and the reports (it reads records): like the
+command line, nothing imports it.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .devices import cpu_model, cpu_vector_flags
+from .experiments.runner import TIMING_KEYS, run_one
+from .experiments.world_spec import World
+from .experiments.worlds import world_class
+from .records import RecordError, load_records, read_record
+
+SPREAD = 2.0  # a difference within this many of the column's standard deviations is "within the spread"
+
+
+class ReproduceError(RecordError):
+    """A record that cannot be re-made here as it was made (its world, its settings, its demonstrations)."""
+
+
+@dataclass(frozen=True)
+class MetricRow:
+    """One metric of a re-made run beside the record's."""
+
+    key: str
+    recorded: Any
+    now: Any
+    column_std: float | None  # the sample std of the metric over the column's recorded seeds (None: under 2 seeds)
+    # "identical"; for a number: "within the spread", "outside the spread", or "no spread" (under two seeds);
+    # "differs" (a sequence or a label), "not recorded" (measured since), "not measured" (no longer)
+    verdict: str
+
+    @property
+    def diff(self) -> float | None:
+        if _is_number(self.recorded) and _is_number(self.now):
+            return float(self.now) - float(self.recorded)
+        return None
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(float(value))
+
+
+def record_set_of(path: Path) -> str:
+    """The record set a record file belongs to: ``data/results/<set>/<world>/<method>/seed<k>.json``."""
+    parts = Path(path).resolve().parts
+    if len(parts) < 4:
+        raise ReproduceError(f"{path} is not at <set>/<world>/<method>/seed<k>.json")
+    return parts[-4]
+
+
+def world_of_record(record: dict) -> World:
+    """The world a record's run trained in, rebuilt from the record's own settings and overrides.
+
+    Settings this code has and the record lacks (added since) take the preset's value; a setting
+    the record has and this code lacks is one clear error (the record needs the code it was made with).
+    """
+    name = record["world"].split("+", 1)[0]
+    if name.endswith("-analysis"):
+        raise ReproduceError(f"{record['world']} is an analysis record; reproduce its training record "
+                             "(the 'training_record' it names)")
+    try:
+        cls = world_class(name)
+    except ValueError as err:
+        raise ReproduceError(str(err)) from None
+    kept = record["config"].get(cls.settings_key)
+    if not isinstance(kept, dict):
+        raise ReproduceError(f"the record keeps no {cls.settings_key!r} settings to rebuild its world from")
+    base = cls.preset_settings(record["preset"], name)
+    known = {f.name: getattr(base, f.name) for f in fields(base)}
+    unknown = sorted(set(kept) - set(known))
+    if unknown:
+        raise ReproduceError(f"the record has settings this code does not know ({', '.join(unknown)}): check out "
+                             f"its commit, {record['provenance']['git_commit']}")
+    values = {k: tuple(v) if isinstance(known[k], tuple) and isinstance(v, list) else v for k, v in kept.items()}
+    overrides = tuple(sorted((k, tuple(v) if isinstance(v, list) else v)
+                             for k, v in (record["config"].get("overrides") or {}).items()))
+    precision = record["config"].get("precision")
+    return cls(name=name, preset=record["preset"], settings=replace(base, **values), overrides=overrides,
+               machine_precision=precision if precision in ("fp32", "bf16") else None)
+
+
+def check_demonstrations(record: dict, digests: dict) -> list[str]:
+    """The digests (``"train frames"``, ...) in which a collection differs from the record's; [] if the same."""
+    kept = record["config"].get("demonstrations") or {}
+    return [f"{split} {key.split('_')[0]}" for split in ("train", "val") for key in ("actions_sha256", "frames_sha256")
+            if kept.get(split, {}).get(key) is not None and kept[split][key] != digests[split][key]]
+
+
+def same_cpu_kind(record: dict) -> bool | None:
+    """Whether this CPU is of the record's kind (its model name and, where the record keeps them, its vector
+    flags); None where the record names no CPU."""
+    machine = record["provenance"].get("machine") or {}
+    if not machine.get("cpu_model"):
+        return None
+    flags = machine.get("cpu_flags")
+    return machine["cpu_model"] == cpu_model() and (flags is None or list(flags) == cpu_vector_flags())
+
+
+def compare(record: dict, metrics: dict, column: list[dict]) -> tuple[list[MetricRow], list[MetricRow]]:
+    """(metric rows, timing rows): every recorded or new metric beside the other, in key order."""
+    rows, timings = [], []
+    for key in sorted(set(record["metrics"]) | set(metrics)):
+        recorded, now = record["metrics"].get(key), metrics.get(key)
+        if key in TIMING_KEYS:
+            timings.append(MetricRow(key, recorded, now, None, "timing"))
+            continue
+        values = [r["metrics"][key] for r in column if _is_number(r["metrics"].get(key))]
+        std = float(np.std(values, ddof=1)) if len(values) >= 2 else None
+        if recorded == now:
+            verdict = "identical"
+        elif key not in record["metrics"]:
+            verdict = "not recorded"  # a metric runs measure since the record was made
+        elif key not in metrics:
+            verdict = "not measured"  # a metric this code no longer measures
+        elif not (_is_number(recorded) and _is_number(now)):
+            verdict = "differs"  # a sequence (a curve, episode lengths) or a label: read the scalars
+        elif std is None:
+            verdict = "no spread"  # fewer than two seeds in the column to read the difference by
+        else:
+            verdict = "within the spread" if abs(now - recorded) <= SPREAD * std else "outside the spread"
+        rows.append(MetricRow(key, recorded, now, std, verdict))
+    return rows, timings
+
+
+@dataclass
+class Reproduction:
+    record: dict
+    path: Path
+    same_cpu: bool | None
+    demonstrations_differ: list[str]
+    rows: list[MetricRow]
+    timings: list[MetricRow]
+    wall_s: float
+
+    @property
+    def verdict(self) -> str:
+        """Read on the metrics both the record and the new run have: ``identical`` (every one), ``outside the
+        spread`` (a number beyond two of its column's standard deviations), ``unclear`` (a number whose column has
+        under two seeds), else ``within the spread``. Sequences that differ follow their numbers and do not count."""
+        compared = {r.verdict for r in self.rows} - {"not recorded", "not measured"}
+        if compared <= {"identical"}:
+            return "identical"
+        if "outside the spread" in compared:
+            return "outside the spread"
+        if "no spread" in compared:
+            return "unclear"
+        return "within the spread"
+
+
+def reproduce(path: Path | str, check: bool = True, progress: bool = True, root: Path | None = None,
+              log=print) -> Reproduction:
+    """Re-make the run of the record at ``path``; see the module's docstring. ``check=False`` goes on with a
+    collection whose digests differ from the record's (the comparison then reads another set's run)."""
+    path = Path(path)
+    record = read_record(path)
+    world = world_of_record(record)
+    recorded_world = world.record_world
+    if recorded_world != record["world"]:
+        raise ReproduceError(f"the record's settings rebuild the world {recorded_world}, not {record['world']}")
+    machine = record["provenance"].get("machine") or {}
+    log(f"{record['world']} {record['method']} seed {record['seed']} ({record_set_of(path)}): the record took "
+        f"{record['provenance']['wall_s'] / 60:.1f} min on {machine.get('cpu_model') or 'a CPU it does not name'} "
+        f"({record['config'].get('precision')}); expect about that here")
+    same = same_cpu_kind(record)
+    log("this CPU is of the record's kind: expect identical metrics" if same else
+        "this CPU is of another kind than the record's: expect a run of the same recipe, read against the column's "
+        "seed spread" if same is False else "the record names no CPU: expect the column's seed spread")
+    started = time.perf_counter()
+    data = world.demonstrations(progress=progress, verbose=progress)
+    differ = check_demonstrations(record, {"train": data[0].digests(), "val": data[1].digests()})
+    if differ and check:
+        raise ReproduceError(
+            f"these demonstrations are not the record's ({', '.join(differ)} differ): this CPU collects another set. "
+            "Collect on a CPU whose digests data/reference/collection_digests.json lists "
+            "(benchmarks/collection_digests.py checks one), or pass --no-check to compare runs on another set")
+    run = run_one(world, record["method"], record["seed"], data, progress=progress)
+    column = [r for r in load_records(record_set_of(path), record["world"], record["method"],
+                                      root=Path(path).resolve().parents[3] if root is None else root)]
+    rows, timings = compare(record, run.metrics, column)
+    return Reproduction(record, path, same, differ, rows, timings, time.perf_counter() - started)
+
+
+def format_reproduction(rep: Reproduction) -> str:
+    """The command's report: every metric beside the recorded one, then the timings, then the verdict."""
+    def show(value) -> str:
+        if isinstance(value, float):
+            return f"{value:.6g}"
+        if isinstance(value, (list, dict)):
+            return f"<{type(value).__name__} of {len(value)}>"
+        return "-" if value is None else str(value)
+
+    lines = [f"{'metric':40s} {'recorded':>14s} {'now':>14s} {'now - rec.':>12s} {'column std':>11s}  verdict"]
+    for r in rep.rows:
+        diff = "" if r.diff is None or r.verdict == "identical" else f"{r.diff:+.4g}"
+        std = "" if r.column_std is None else f"{r.column_std:.4g}"
+        lines.append(f"{r.key:40s} {show(r.recorded):>14s} {show(r.now):>14s} {diff:>12s} {std:>11s}  {r.verdict}")
+    lines.append("timings (they differ by machine, not by model): " + ", ".join(
+        f"{r.key} {show(r.recorded)} -> {show(r.now)}" for r in rep.timings))
+    counts = {v: sum(r.verdict == v for r in rep.rows) for v in (
+        "identical", "within the spread", "outside the spread", "no spread", "differs", "not recorded", "not measured")}
+    lines.append(f"{len(rep.rows)} metrics: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n)
+                 + f". Verdict: {rep.verdict} (re-made in {rep.wall_s / 60:.1f} min)")
+    return "\n".join(lines)
