@@ -221,6 +221,8 @@ def training_metrics(result: TrainResult) -> dict:
         "ms_per_iteration": round(result.ms_per_iteration, 3),
         # the validation curve the recipe is chosen on (every validation: iteration, the method's loss, LR)
         "val_curve": [[r["iteration"], round(r["loss"], 6), r["lr"]] for r in result.val_log],
+        # every validation term at the kept weights (OURS: its loss, action MSE and residual MSE)
+        "val_terms": {k: v for k, v in best_val.items() if k not in ("iteration", "lr")},
     }
 
 
