@@ -196,3 +196,46 @@ def test_tolerance_rows_replay_each_run_that_stopped_on_its_loss_and_name_the_ru
     assert moved == {0.0: set(), 1e-3: {"Walker2d-v5"}}
     conv = reports.convergence_rows("smoke", tasks=["Hopper-v5"], root=tmp_path)
     assert {r["method"] for r in conv} == {"OURS", "BCSO", "BCOH"}  # DAgger aside here too
+
+
+# -- choosing a recipe on validation data (issue 41's pre-registered rule) ------------------------------------
+
+def _fit(root, world, method, seed, mse, residual=None, val_digest="v"):
+    metrics = {"val_action_mse": mse, "mean_return": -1e9}  # returns play no part
+    if residual is not None:
+        metrics["val_terms"] = {"action_mse": mse, "residual_mse": residual, "loss": mse + residual}
+    _write(root, world, method, seed, metrics, config={"demonstrations": {"val": {"actions_sha256": val_digest}}})
+
+
+def test_the_recipe_is_the_admissible_variant_with_the_smallest_relative_gap(tmp_path):
+    task = "HalfCheetah-v5"
+    for seed in (0, 1):
+        _fit(tmp_path, task, "BCSO", seed, 0.20)
+        _fit(tmp_path, task, "BCOH", seed, 0.10)
+        _fit(tmp_path, task, "OURS", seed, 0.12, residual=0.3)  # the preset: gap +0.02, relative +0.2
+        _fit(tmp_path, task, "OURS-no-stop-gradient", seed, 0.09)  # the reference: never a candidate
+        # a wider head: closes the gap (OURS 0.10) but BCOH fits 10% worse: not admissible
+        _fit(tmp_path, f"{task}+head_hidden=256", "BCSO", seed, 0.20)
+        _fit(tmp_path, f"{task}+head_hidden=256", "BCOH", seed, 0.11)
+        _fit(tmp_path, f"{task}+head_hidden=256", "OURS", seed, 0.10)
+        # OURS selecting on its action loss, read against the preset's BCOH: gap +0.005, relative +0.05
+        _fit(tmp_path, f"{task}+select_on=action_mse", "OURS", seed, 0.105)
+        # two changes, gap +0.004: within the tie of select_on's, which changes one setting and wins
+        _fit(tmp_path, f"{task}+a=1,b=2", "OURS", seed, 0.104)
+    _fit(tmp_path, f"{task}+select_on=action_mse", "OURS", 2, 0.5)  # a seed outside the design seeds
+    _fit(tmp_path, f"{task}+other_rows=1", "OURS", 0, 0.01, val_digest="w")  # validated on other rows
+    rows = reports.recipe_gaps("smoke", task, root=tmp_path)
+    by = {(r["variant"], r["seed"]): r for r in rows}
+    assert by["(the preset)", 0]["gap"] == pytest.approx(0.02) and by["(the preset)", 0]["ours_residual_mse"] == 0.3
+    assert by["(the preset), OURS-no-stop-gradient", 1]["reference"]
+    assert by["select_on=action_mse", 0]["bcoh_from"] == "preset" and by["head_hidden=256", 0]["bcoh_from"] == "variant"
+    assert not by["other_rows=1", 0]["same_rows"] and by["other_rows=1", 0]["gap"] is None
+    assert ("select_on=action_mse", 2) not in by
+    choice = reports.choose_recipe(rows)
+    candidates = {c["variant"]: c for c in choice["candidates"]}
+    assert "(the preset), OURS-no-stop-gradient" not in candidates and "other_rows=1" not in candidates
+    assert not candidates["head_hidden=256"]["admissible"]
+    assert candidates["select_on=action_mse"]["mean_relative_gap"] == pytest.approx(0.05)
+    assert choice["tasks"] == [task] and choice["chosen"] == "select_on=action_mse"
+    assert reports.choose_recipe(rows, tie=0.0)["chosen"] == "a=1,b=2"  # without a tie the smallest gap wins
+    assert reports.choose_recipe([r for r in rows if r["variant"] == "(the preset)"])["chosen"] == "(the preset)"

@@ -10,12 +10,15 @@ the executors) imports this package (``tests/test_layout.py``).
   standard errors, Table 4's orderings, the runs that read no history;
 * :mod:`.training_sets` - which demonstrations each record trained on;
 * :mod:`.costs` - where each run's time went, and a grid's core-hours;
-* :mod:`.stopping` - did a run stop by its own early stopping, and replays of other rules.
+* :mod:`.stopping` - did a run stop by its own early stopping, and replays of other rules;
+* :mod:`.recipes` - the OURS - BCOH offline gap of each recorded variant, and the pre-registered rule that
+  chooses a recipe on it (``data/results/lite/mujoco-design.md``).
 """
 
 from ..paper import PAPER_METHODS
 from ..records import analysis_world
 from .costs import ABLATION_COST_LIKE, COST_PARTS, ablation_cost, cost_rows, grid_cost
+from .recipes import ADMISSIBLE_WORSENING, PRESET_LABEL, REFERENCE_METHOD, choose_recipe, recipe_gaps
 from .stopping import (
                      convergence_rows,
                      early_stopped_records,
@@ -83,6 +86,7 @@ from .verdicts import (
 )
 
 __all__ = [
+    "ADMISSIBLE_WORSENING", "PRESET_LABEL", "REFERENCE_METHOD", "choose_recipe", "recipe_gaps",
     "ABLATION_CLAIMS", "ABLATION_COST_LIKE", "ABLATION_REFERENCES", "ANALYSIS_COLUMNS", "ANALYSIS_LABELS",
     "ATTENTION_COLUMNS", "CONDITION_LABELS", "COST_PARTS", "DIGEST_KEYS", "MIN_VERDICT_SEEDS", "MUJOCO_METHODS",
     "PAPER_METHODS", "PAPER_TASK_NAMES", "TABLE10_CLAIMS", "TABLE10_METHODS", "TABLE3_CLAIMS", "TOY_COLUMNS",
