@@ -52,6 +52,17 @@ ARCHIVES: dict[str, tuple[str, str]] = {
                                "e70046c6), on a collection whose expert actions came from sb3's torch forward pass, "
                                "which gives other bits on another CPU; the grid's Humanoid column is collected with "
                                "the exact forward pass (expert_inference exact-sum-1), the same on any CPU"),
+    "lite-grid1": ("lite", "MuJoCo-Image's converged lite grid of Table 3 and Table 10, made on the first collections: the "
+                           "seven methods on Hopper-v5, Walker2d-v5 and HalfCheetah-v5 and BCSO, BCOH, Keyframe and OURS on "
+                           "Ant-v5, Reacher-v5 and Humanoid-v5, seeds 0-4 each, with lesson 07's Ant ablations (seeds 0-4), "
+                           "the variants of those tasks (<task>+KEY=VALUE) and every run's analysis; each task's column "
+                           "trained on one collection in fp32, Hopper's, Walker2d's, HalfCheetah's, Ant's and Reacher's "
+                           "(digests 4423d46b, 53c88b0c, 2e84efc1, 3f2fcddd, f3b9ed81) made with sb3's torch forward pass "
+                           "and trained on Intel Xeons of one model, Humanoid's made with the exact forward pass "
+                           "(expert_inference exact-sum-1, digest dbd59910) and trained on two AMD EPYCs; of the variants, "
+                           "Walker2d's two runs and Reacher's eval_every=500 BCSO seed 0 were made on an AMD EPYC, on its own "
+                           "collections (Walker2d's iterations=1000 run in bf16) and HalfCheetah's four eval_every=500 runs kept neither "
+                           "their CPU nor their digest; the preset's grid is re-made on exact-pass collections (issue 41)"),
 }
 
 

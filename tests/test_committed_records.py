@@ -158,9 +158,10 @@ def test_every_analysis_record_names_the_training_record_it_analysed():
     assert not unused, f"UNLINKED_ANALYSES lists records that are not committed: {sorted(unused)}"
 
 
-@pytest.mark.parametrize("name", [n for n in RECORD_SETS if n in PRESETS])
+# lite-grid1 is a whole converged grid, archived (issue 41): its columns keep the rule they were made under
+@pytest.mark.parametrize("name", [n for n in RECORD_SETS if n in PRESETS or n == "lite-grid1"])
 def test_each_column_of_a_presets_grid_trained_on_one_demonstration_set_in_one_precision(name):
-    # the archives keep the runs made on other collections; a variant may say so itself (its table marks other rows)
+    # the other archives keep the runs made on other collections; a variant may say so itself (its table marks other rows)
     for task in _tasks(name):
         sets = {(reports.training_set(r), r["config"].get("precision")) for r in load_records(name, task)}
         assert len(sets) == 1 and None not in {digest for digest, _ in sets}, (name, task, sets)
