@@ -26,11 +26,11 @@ from pathlib import Path
 from .data import DemonstrationFileError
 from .devices import PRECISIONS
 from .presets import ALL_TASKS, EXTRA_TASKS, UnknownPresetError, get_preset
-from .records import record_set, record_set_preset
+from .records import ARCHIVES, record_set, record_set_preset
 
 WORLD_HELP = f"toy or a MuJoCo-Image task ({', '.join(ALL_TASKS)})"
 PRESET_HELP = "smoke, lite or paper (default: $COPYCAT_PRESET, else lite)"
-RECORDS_HELP = PRESET_HELP[:-1] + "; or an archived record set: lite-recipe1)"
+RECORDS_HELP = PRESET_HELP[:-1] + f"; or an archived record set: {', '.join(ARCHIVES)})"
 READS_RECORDS = ("table", "variants")  # commands that only read records: an archived set is a valid --preset
 
 

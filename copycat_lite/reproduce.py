@@ -1,6 +1,6 @@
 """Re-make one recorded run from its own record, and say how close the new run comes.
 
-``python -m copycat_lite reproduce data/results/lite/Hopper-v5/OURS/seed0.json`` rebuilds the
+``python -m copycat_lite reproduce data/results/lite-grid1/Hopper-v5/OURS/seed0.json`` rebuilds the
 run's world from the record's own config (its settings, its variant's overrides, its precision:
 not the preset's settings of today), collects the demonstrations if the cache lacks them, checks
 their four digests against the ones the record kept (a set made on another CPU is another set:

@@ -80,9 +80,9 @@ ANALYSIS_LABELS = {"intervention_change_rate": "change %", "probe_prev_action_ms
 ABLATION_REFERENCES = ("OURS", "BCOH", "Keyframe")  # the recorded methods the ablations are read against
 
 
-def toy_table(preset: str | None = None, world: str = TOY) -> str:
-    """Markdown: the recorded toy runs of a preset, mean ± std over seeds (percentages)."""
-    records = sorted(load_records(preset_name(preset), world), key=lambda r: method_order(r["method"]))
+def toy_table(preset: str | None = None, world: str = TOY, root: Path | None = None) -> str:
+    """Markdown: the recorded toy runs of a preset (or an archived set), mean ± std over seeds (percentages)."""
+    records = sorted(load_records(record_set(preset), world, root=root), key=lambda r: method_order(r["method"]))
     return markdown_table(summary_table(records, TOY_COLUMNS), TOY_LABELS, scale=100) if records else "_no records_"
 
 
@@ -400,9 +400,10 @@ def table4_markdown(records: list[dict], label: str) -> str:
     return "\n".join(lines)
 
 
-def analysis_table(preset: str, world: str, columns=ANALYSIS_COLUMNS) -> str:
+def analysis_table(preset: str, world: str, columns=ANALYSIS_COLUMNS, root: Path | None = None) -> str:
     """Markdown: the recorded analyses of one world, mean ± std over seeds (percentages where labelled so)."""
-    records = sorted(load_records(preset, analysis_world(world)), key=lambda r: method_order(r["method"]))
+    records = sorted(load_records(record_set(preset), analysis_world(world), root=root),
+                     key=lambda r: method_order(r["method"]))
     if not records:
         return "_no records_"
     scaled = []
