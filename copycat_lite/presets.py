@@ -36,6 +36,10 @@ class ToySettings:
     # MLPs; measured on the toy world (lite, seed 0): with linear heads OURS's memory cannot be combined with
     # the gap (collisions 77%), with 128 hidden units it can (0%, and success falls to 7% with m_t zeroed)
     head_hidden: int = 128
+    # OURS's memory encoder ends in a ReLU (False: in its linear layer; methods without a memory stream ignore it)
+    memory_final_relu: bool = True
+    # w of the velocity regularisation (methods/base.py): (1 - w) * loss + w * MSE(v_t) per stream; 0: off
+    velocity_weight: float = 0.0
     device: str = "auto"  # where runs train and evaluate: "auto" (CUDA if present, else CPU), "cpu", "cuda", "cuda:1"
     # the toy's small networks gain little from bf16, and its records were made in fp32
     precision: str = "fp32"  # "fp32", "bf16" (autocast), or "auto" (bf16 on CUDA and on CPUs with native bf16)
@@ -93,6 +97,10 @@ class MujocoSettings:
     feature_dim: int = 300  # each stream's feature (the paper's appendix)
     backbone: str = "cnn"  # every stream's encoder: "cnn" (small, for CPUs) or "resnet18" (the paper's; see networks.py)
     head_hidden: int = 0  # the appendix's "one-layer MLP" heads: linear (see networks.make_head)
+    # OURS's memory encoder ends in a ReLU (False: in its linear layer; methods without a memory stream ignore it)
+    memory_final_relu: bool = True
+    # w of the velocity regularisation (methods/base.py): (1 - w) * loss + w * MSE(qvel) per stream; 0: off
+    velocity_weight: float = 0.0
     device: str = "auto"  # where runs train and evaluate: "auto" (CUDA if present, else CPU), "cpu", "cuda", "cuda:1"
     precision: str = "auto"  # "fp32", "bf16" (autocast), or "auto" (bf16 on CUDA and on CPUs with native bf16)
     iterations: int = 3000

@@ -10,8 +10,9 @@ right after training). Code outside the worlds asks the spec, never which world 
 
 from __future__ import annotations
 
+import inspect
 from dataclasses import asdict, dataclass, fields, replace
-from typing import Any, ClassVar
+from typing import Any, Callable, ClassVar
 
 import numpy as np
 
@@ -39,6 +40,9 @@ class World:
     fixed_settings: ClassVar[tuple[str, ...]] = ("name", "seeds", "workers", "device", "curve_budgets")
     # settings that change the demonstrations or their split: a variant of these is validated on other rows
     demonstration_settings: ClassVar[tuple[str, ...]] = ()
+    # the demonstrations' hidden-state keys of the world's velocity state v_t, which the velocity regularisation
+    # (``velocity_weight``, methods/base.py) predicts; () for a world without one
+    velocity_keys: ClassVar[tuple[str, ...]] = ()
 
     # -- naming ---------------------------------------------------------------
     @property
@@ -109,6 +113,10 @@ class World:
         return train_dagger(method, demos, fit, self.make_env, expert_action=self.expert_action,
                             takeover_step=self.takeover_step, env_seed=DAGGER_ENV_SEED, progress=progress)
 
+    def velocity_dim(self) -> int:
+        """The width of :attr:`velocity_keys` side by side (a scalar key is one column)."""
+        raise NotImplementedError(f"the {self.name} world names no velocity state (velocity_keys)")
+
     def build_method(self, name: str, action_dim: int | None = None) -> Method:
         """Method ``name`` at the preset's sizes and backbone, on :attr:`device`, clipping to the world's bounds."""
         low, high = self.action_bounds()
@@ -118,8 +126,33 @@ class World:
                      head_hidden=s.head_hidden)
         if method_class(name).oracle:  # its budget: rounds of expert queries
             sizes.update(rounds=s.dagger_rounds, query_budget=s.dagger_queries)
+        sizes.update(self.method_options(name))
         model = make_method(name, **sizes).set_action_bounds(low, high).to(self.device)
         return prepare_model(model, self.precision)
+
+    def method_options(self, name: str) -> dict[str, Any]:
+        """The opt-in settings (``memory_final_relu``, ``velocity_weight``) method ``name`` is built with.
+
+        Only those that differ from their defaults are passed, so a model of the defaults is built by
+        exactly the call it was built by before they existed. ``memory_final_relu=False`` goes to a
+        method that takes it (one without a memory stream takes it and ignores it, or does not take it);
+        ``velocity_weight > 0`` goes with this world's :attr:`velocity_keys` and :meth:`velocity_dim`,
+        and a method that does not take it is one clear error (its run would not be the variant).
+        """
+        s = self.settings
+        takes = method_options_taken(method_class(name))
+        options: dict[str, Any] = {}
+        if not s.memory_final_relu and takes("memory_final_relu"):
+            options["memory_final_relu"] = False
+        if s.velocity_weight:
+            if not takes("velocity_weight"):
+                raise ValueError(f"{name} has no velocity regularisation: velocity_weight={s.velocity_weight} "
+                                 f"cannot be applied to it")
+            if not self.velocity_keys:
+                raise ValueError(f"the {self.name} world names no velocity state: velocity_weight needs one")
+            options.update(velocity_weight=s.velocity_weight, velocity_keys=self.velocity_keys,
+                           velocity_dim=self.velocity_dim())
+        return options
 
     # -- evaluation ---------------------------------------------------------------
     record_info: ClassVar[tuple[str, ...]] = ()  # info entries an evaluation traces per step
@@ -218,6 +251,22 @@ class World:
         return {f.name: getattr(base, f.name) for f in fields(base) if f.name not in cls.fixed_settings}
 
 
+def method_options_taken(cls: type) -> Callable[[str], bool]:
+    """Whether ``cls``'s constructor takes a keyword (by name, or through ``**options``)."""
+    parameters = inspect.signature(cls).parameters
+    forwards = any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters.values())
+    return lambda keyword: forwards or keyword in parameters
+
+
+def check_method_settings(settings) -> None:
+    """One clear :class:`ValueError` for a bad value of the methods' opt-in settings."""
+    from ..methods.base import check_velocity_weight
+
+    if not isinstance(settings.memory_final_relu, bool):
+        raise ValueError(f"memory_final_relu must be true or false, got {settings.memory_final_relu!r}")
+    check_velocity_weight(settings.velocity_weight)
+
+
 def variant_world(name: str, overrides: dict | None = None) -> str:
     """The record world of a variant: ``name`` itself without overrides, else ``name+k1=v1,k2=v2`` (sorted)."""
     if not overrides:
@@ -225,4 +274,4 @@ def variant_world(name: str, overrides: dict | None = None) -> str:
     return name + "+" + ",".join(f"{key}={overrides[key]}" for key in sorted(overrides))
 
 
-__all__ = ["World", "variant_world"]
+__all__ = ["World", "variant_world", "check_method_settings", "method_options_taken"]

@@ -52,7 +52,7 @@ from ..evaluate import Evaluation
 from ..methods import KNOWN_METHODS, Method
 from ..presets import ALL_TASKS, MujocoSettings, ToySettings, get_preset, preset_name
 from ..worlds.toy import CONDITIONS, DENSITIES, HELDOUT_CONDITIONS, HOLD_BRAKE_BELOW
-from .world_spec import World, variant_world
+from .world_spec import World, check_method_settings, variant_world
 
 TOY = "toy"
 WORLD_NAMES = (TOY,) + ALL_TASKS
@@ -83,6 +83,12 @@ class ToyWorld(World):
     record_info: ClassVar[tuple[str, ...]] = ("speed", "gap", "lead_speed", "closing_speed", "dense", "red_light",
                                               "red_lights_met", "red_lights_run")
     outcomes: ClassVar[tuple[str, ...]] = ("success", "collision", "timeout", "red_light")
+    # the velocity state (the velocity regularisation's v_t): the ego's speed and the gap's rate, ego minus lead
+    # speed while the lead is in the lane (the expert acts on both; neither is drawn in the frame)
+    velocity_keys: ClassVar[tuple[str, ...]] = ("speed", "closing_speed")
+
+    def velocity_dim(self) -> int:
+        return len(self.velocity_keys)  # scalars
 
     @property
     def takeover_step(self) -> int:
@@ -276,6 +282,17 @@ def _task_action_bounds(task: str) -> tuple[np.ndarray, np.ndarray]:
     return space.low.astype(np.float32), space.high.astype(np.float32)
 
 
+@lru_cache(maxsize=None)
+def _task_velocity_dim(task: str) -> int:
+    """The task's ``nv``: the width of ``qvel``."""
+    import gymnasium as gym
+
+    env = gym.make(task)
+    nv = int(env.unwrapped.model.nv)
+    env.close()
+    return nv
+
+
 # Policies that see nothing, the floor a return is read against (MujocoWorld.reference_returns)
 REFERENCE_POLICIES = ("zero", "uniform")
 
@@ -297,6 +314,12 @@ class MujocoWorld(World):
     demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "deterministic_expert", "stochastic_driver",
                                                          "driver_noise", "demo_episode_steps", "demo_seed",
                                                          "val_fraction")
+    # the velocity state (the velocity regularisation's v_t): the generalised velocities, the part of the full state
+    # the expert reads that no single frame shows
+    velocity_keys: ClassVar[tuple[str, ...]] = ("qvel",)
+
+    def velocity_dim(self) -> int:
+        return _task_velocity_dim(self.task)
 
     @property
     def task(self) -> str:
@@ -472,6 +495,7 @@ def make_world(name: str, preset: str | None = None, overrides: dict | None = No
     if unchanged:
         raise ValueError(f"{', '.join(unchanged)}: already the {preset} preset's value; a variant must change a setting")
     settings = replace(base, **overrides, **({} if device is None else {"device": device}))
+    check_method_settings(settings)  # memory_final_relu, velocity_weight: one clear error for a bad value
     world = cls(name=name, preset=preset, settings=settings, overrides=tuple(sorted(overrides.items())),
                 machine_precision=precision)
     # a bad name is one clear error now; whether the device exists is checked where the run executes

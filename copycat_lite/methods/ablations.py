@@ -5,6 +5,12 @@ Each variant is one of the seven methods' classes with an option, or a class of 
 runner, the records, the intervention and the probes treat it as any method:
 ``python -m copycat_lite sweep --worlds toy --methods OURS-no-stop-gradient``.
 ``paper_row`` names its row in ``data/paper/tables.json`` (``ablations``).
+
+The opt-in settings ``memory_final_relu`` and ``velocity_weight`` (``methods/base.py``, ``ours.py``)
+reach every ablation as they reach OURS: every variant here has a memory stream (OURS's five
+variants, both memory-only controllers, and the two-stream networks' second encoder, OURS's
+memory encoder trained by the action loss), so ``memory_final_relu=False`` ends each memory
+encoder in its linear layer, and ``velocity_weight`` puts a velocity head on each stream.
 """
 
 from __future__ import annotations

@@ -19,7 +19,25 @@ A method is an ``nn.Module`` with
   analyses the demonstration's ``a_{t-1}``. ``act`` passes it on only to such a method;
 * ``oracle`` - False except for a method that asks the expert for labels while it trains
   (DAgger): the runner trains it in rounds, the tables label it an oracle, and its
-  last round's curve is no early-stopped run.
+  last round's curve is no early-stopped run;
+* ``velocity_weight`` - 0 (off) unless a method is built with the velocity regularisation
+  (below).
+
+**Velocity regularisation** (opt-in, ``velocity_weight = w`` in [0, 1); the analogue of the
+paper's speed regularisation, its CARLA appendix: ``L_M = alpha L(r) + (1 - alpha) L(v)``,
+``alpha = 0.95``, i.e. ``w = 0.05``). Every stream of a method also predicts the world's
+velocity state ``v_t`` (the world names its keys: ``World.velocity_keys``) from its feature
+through a linear head of its own (:meth:`Method.init_velocity`, created after every other
+layer, and only when ``w > 0``: at ``w = 0`` a model has exactly the parameters, losses and
+random draws it had before the option existed). Each module's loss becomes
+``(1 - w) * its loss + w * MSE(velocity head(feature), v_t)`` (MSE: the MuJoCo recipe's L2).
+The targets are standardised per dimension with the mean and std of the training rows
+(:meth:`Method.prepare_velocity`, from ``prepare(demos, rows)``) and looked up through
+``batch.rows``. Validation rows come from other demonstrations, which have no targets here:
+in eval mode the velocity term is left out, so the validation loss (and what schedules, stops
+and selects) is the method's own loss, as Keyframe's validation keeps its unweighted loss.
+Training logs the velocity MSE (``velocity_mse``, per stream ``velocity_mse_<stream>`` when a
+method has several).
 
 Histories always carry ``history_frames`` frames, frame 0 the current one; a method
 that reads only ``o_t`` simply ignores the rest. ``act`` clips to the world's action
@@ -28,6 +46,7 @@ bounds (:meth:`Method.set_action_bounds`; [-1, 1] until a world sets them).
 
 from __future__ import annotations
 
+import numbers
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -43,6 +62,9 @@ class Method(nn.Module):
     feature_name: str = "feature"
     reads_previous_action: bool = False
     oracle: bool = False  # True for a method that queries the expert while it trains (DAgger): it trains in rounds
+    velocity_weight: float = 0.0  # the velocity regularisation's w (init_velocity): 0 is off
+    velocity_keys: tuple[str, ...] = ()  # the demonstrations' state keys of v_t, when it is on
+    velocity_dim: int = 0  # the width of v_t, when it is on
 
     def __init__(self, history_frames: int, action_dim: int):
         super().__init__()
@@ -71,7 +93,87 @@ class Method(nn.Module):
             )
 
     def prepare(self, demos, rows: np.ndarray | None = None) -> None:
-        """Called once with the training demonstrations before training; ``rows`` are those served."""
+        """Called once with the training demonstrations before training; ``rows`` are those served.
+
+        The velocity regularisation's targets (a no-op without it); a method with its own
+        ``prepare`` calls :meth:`prepare_velocity` too.
+        """
+        self.prepare_velocity(demos, rows)
+
+    # -- the velocity regularisation (opt-in; see the module's docstring) --------------------
+    def init_velocity(self, velocity_weight: float, velocity_keys, velocity_dim: int | None,
+                      streams: dict[str, int]) -> None:
+        """Set up the velocity regularisation: one linear head ``feature -> v_t`` per stream
+        (``streams``: name -> feature width, in the order the heads are created).
+
+        Call it at the end of ``__init__``, after every other layer. With ``velocity_weight == 0``
+        it creates nothing (no parameter, no buffer, no random draw).
+        """
+        check_velocity_weight(velocity_weight)
+        if velocity_weight == 0:
+            return
+        keys = tuple(velocity_keys or ())
+        if not keys or velocity_dim is None or int(velocity_dim) < 1:
+            raise ValueError(f"velocity_weight={velocity_weight} needs the world's velocity state: velocity_keys "
+                             f"(the demonstrations' state keys of v_t) and velocity_dim >= 1, got {keys} and "
+                             f"{velocity_dim}")
+        self.velocity_weight, self.velocity_keys, self.velocity_dim = float(velocity_weight), keys, int(velocity_dim)
+        self.velocity_heads = nn.ModuleDict({name: nn.Linear(width, self.velocity_dim)
+                                             for name, width in streams.items()})
+        # per training row, standardised (prepare_velocity): data, not weights, so not in the state dict
+        self.register_buffer("velocity_targets", torch.zeros(0), persistent=False)
+        self.velocity_mean: np.ndarray | None = None  # the standardisation, per dimension (training rows)
+        self.velocity_std: np.ndarray | None = None
+
+    @property
+    def regularises_velocity(self) -> bool:
+        return self.velocity_weight > 0
+
+    def prepare_velocity(self, demos, rows: np.ndarray | None = None) -> None:
+        """Keep ``v_t`` of every row of ``demos``, standardised with the mean and std of ``rows`` (all if None)."""
+        if not self.regularises_velocity:
+            return
+        velocity = velocity_state(demos, self.velocity_keys)
+        if velocity.shape[1] != self.velocity_dim:
+            raise ValueError(f"{self.name} was built for a {self.velocity_dim}-dimensional velocity state, the "
+                             f"demonstrations' {', '.join(self.velocity_keys)} have {velocity.shape[1]}")
+        served = velocity if rows is None else velocity[np.asarray(rows)]
+        mean = served.mean(axis=0)
+        std = served.std(axis=0)
+        std = np.where(std > 1e-6, std, 1.0)  # a constant dimension: centred only
+        self.velocity_mean, self.velocity_std = mean.astype(np.float32), std.astype(np.float32)
+        targets = ((velocity - mean) / std).astype(np.float32)
+        self.velocity_targets = torch.from_numpy(targets).to(self.velocity_targets.device)
+
+    def velocity_losses(self, batch: Batch, features: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+        """Each stream's ``MSE(velocity head(feature), v_t)`` on ``batch`` (standardised targets);
+        empty without the regularisation or in eval mode (validation rows have no targets)."""
+        if not self.regularises_velocity or not self.training:
+            return {}
+        if len(self.velocity_targets) == 0:
+            raise RuntimeError(f"{self.name} regularises the velocity: call method.prepare(train_demos, rows) "
+                               "before training")
+        target = self.velocity_targets[batch.rows]
+        return {name: mse(self.velocity_heads[name](features[name]), target) for name in self.velocity_heads}
+
+    def with_velocity(self, loss: torch.Tensor, logs: dict, batch: Batch,
+                      features: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
+        """``(1 - w) * loss + w * (sum of the streams' velocity MSEs)`` and the logs with ``velocity_mse``
+        (the streams' mean) and, with several streams, ``velocity_mse_<stream>``; ``(loss, logs)``
+        unchanged without the regularisation or in eval mode.
+
+        ``loss`` is the sum of the method's module losses: each module's loss is weighted by ``1 - w``
+        and its stream's velocity MSE by ``w``.
+        """
+        terms = self.velocity_losses(batch, features)
+        if not terms:
+            return loss, logs
+        w = self.velocity_weight
+        velocity = sum(terms.values())
+        logs = {**logs, "velocity_mse": velocity.item() / len(terms)}
+        if len(terms) > 1:
+            logs.update({f"velocity_mse_{name}": term.item() for name, term in terms.items()})
+        return (1.0 - w) * loss + w * velocity, logs
 
     def loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
         raise NotImplementedError
@@ -108,6 +210,24 @@ class Method(nn.Module):
         action = torch.clamp(action, min=self.action_low, max=self.action_high).float().cpu().numpy()
         self.train(was_training)
         return action
+
+
+def check_velocity_weight(velocity_weight) -> None:
+    """One clear error for a weight outside [0, 1)."""
+    if isinstance(velocity_weight, bool) or not isinstance(velocity_weight, numbers.Real) \
+            or not 0.0 <= float(velocity_weight) < 1.0:
+        raise ValueError(f"velocity_weight must be a number in [0, 1) (0: off; the paper's alpha = 0.95 is 0.05), "
+                         f"got {velocity_weight!r}")
+
+
+def velocity_state(demos, keys) -> np.ndarray:
+    """``(N, D)`` float64: the demonstrations' hidden-state ``keys`` side by side (a scalar key is one column)."""
+    missing = [k for k in keys if k not in demos.state]
+    if missing:
+        raise KeyError(f"the demonstrations keep no {', '.join(missing)} in their state (they keep: "
+                       f"{', '.join(demos.state) or 'nothing'})")
+    columns = [np.asarray(demos.state[k], np.float64).reshape(len(demos), -1) for k in keys]
+    return np.concatenate(columns, axis=1)
 
 
 def mse(prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

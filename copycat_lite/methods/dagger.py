@@ -49,6 +49,11 @@ Choices the paper leaves open, and ours:
   expert's validation demonstrations and serves rows from the take-over step.
 * The aggregated set keeps the demonstrations' hidden-state keys that the world's
   ``info`` also carries. Frames are copied into memory when sets are joined.
+* ``method.prepare(data, rows)`` is called before every round's ``fit`` with the set that
+  round trains on and its rows from the take-over step (those a trainer serving rows from
+  ``first_timestep=takeover_step`` serves): a no-op for DAgger unless the velocity
+  regularisation is on (BCOH's option), whose targets are then the aggregated set's,
+  standardised anew each round over its rows.
 """
 
 from __future__ import annotations
@@ -71,9 +76,10 @@ class DAgger(BCOH):
     oracle = True
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
-                 rounds: int = 4, query_budget: int = 1000, backbone: str = "cnn", head_hidden: int = 0):
+                 rounds: int = 4, query_budget: int = 1000, backbone: str = "cnn", head_hidden: int = 0,
+                 **options):
         super().__init__(history_frames, action_dim, image_size, feature_dim, backbone=backbone,
-                         head_hidden=head_hidden)
+                         head_hidden=head_hidden, **options)
         if rounds < 1 or query_budget < rounds:
             raise ValueError(f"need rounds >= 1 and query_budget >= rounds, got {rounds} and {query_budget}")
         self.rounds, self.query_budget = rounds, query_budget
@@ -194,7 +200,12 @@ def train_dagger(
         episode_starts=demos.episode_starts, timesteps=demos.timesteps, episode_index=demos.episode_index,
         state={**demos.state, "executed_action": demos.actions}, meta=demos.meta)
     parts = [base]
-    result = DAggerResult(method, 0, demos, train_results=[fit(method, demos)])
+
+    def prepared(data: Demonstrations) -> Demonstrations:  # the rows fit trains on (see the module's docstring)
+        method.prepare(data, np.flatnonzero(data.timesteps >= takeover_step))
+        return data
+
+    result = DAggerResult(method, 0, demos, train_results=[fit(method, prepared(demos))])
     next_seed = env_seed
     for round_index in tqdm(range(1, rounds + 1), desc="DAgger rounds", disable=not progress, leave=False):
         share, outcomes, rows_added, episodes = shares[round_index - 1], Counter(), 0, 0
@@ -208,7 +219,7 @@ def train_dagger(
             episodes, next_seed = episodes + 1, next_seed + 1
         result.data = concatenate_demonstrations(
             parts, meta={**demos.meta, "dagger": {"round": round_index, "expert_queries": expert.used}})
-        result.train_results.append(fit(method, result.data))
+        result.train_results.append(fit(method, prepared(result.data)))
         result.rounds.append({"round": round_index, "queries": share, "episodes": episodes, "rows": rows_added,
                               "outcomes": dict(outcomes), "data_rows": len(result.data)})
     result.expert_queries = expert.used

@@ -46,6 +46,12 @@ Choices the paper leaves open, and ours:
   the adversary's MSE is logged beside it. The adversarial term has no floor (the
   encoder can always make ``D`` worse), so it would make a poor stopping signal.
 
+* The velocity regularisation (``velocity_weight = w``, off by default; see
+  :mod:`copycat_lite.methods.base`): a linear head on ``e_t`` predicts ``v_t``; it belongs to
+  the encoder's part (its parameter group), and the encoder's half-step minimises
+  ``(1 - w) * loss_G + w * velocity MSE``; the adversary's half-step is unchanged.
+  ``memory_final_relu`` is accepted and ignored (FCA has no memory stream).
+
 In the paper (Section 5) FCA falls below BCOH on CARLA and MuJoCo-Image: the
 adversarial game is hard to balance with high-dimensional image input.
 """
@@ -65,7 +71,8 @@ class FightingCopycatAgents(Method):
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
                  adversary_weight: float = 1.0, adversary_hidden: int = 300, channels: int = 3,
-                 backbone: str = "cnn", head_hidden: int = 0):
+                 backbone: str = "cnn", head_hidden: int = 0, velocity_weight: float = 0.0,
+                 velocity_keys: tuple[str, ...] = (), velocity_dim: int | None = None, memory_final_relu: bool = True):
         super().__init__(history_frames, action_dim)
         self.adversary_weight = adversary_weight
         self.encoder = make_encoder(backbone, channels * history_frames, image_size, feature_dim)
@@ -74,6 +81,7 @@ class FightingCopycatAgents(Method):
             nn.Linear(feature_dim + action_dim, adversary_hidden), nn.LeakyReLU(0.2),
             nn.Linear(adversary_hidden, action_dim),
         )
+        self.init_velocity(velocity_weight, velocity_keys, velocity_dim, {"encoder": feature_dim})  # last
 
     def features(self, history: torch.Tensor) -> torch.Tensor:
         self.check_history(history)
@@ -83,8 +91,9 @@ class FightingCopycatAgents(Method):
         return self.head(self.features(history))
 
     def policy_parameters(self) -> list[nn.Parameter]:
-        """The parameters of ``E`` and ``F`` (the "generator" of the adversarial game)."""
-        return [*self.encoder.parameters(), *self.head.parameters()]
+        """The parameters of ``E`` and ``F`` (the "generator" of the adversarial game), and the velocity head's."""
+        velocity = [*self.velocity_heads.parameters()] if self.regularises_velocity else []
+        return [*self.encoder.parameters(), *self.head.parameters(), *velocity]
 
     def adversary_mse(self, embedding: torch.Tensor, action: torch.Tensor, prev_action: torch.Tensor) -> torch.Tensor:
         return mse(self.adversary(torch.cat([embedding, action], dim=1)), prev_action)
@@ -104,7 +113,8 @@ class FightingCopycatAgents(Method):
         embedding = self.features(batch.history)
         action_loss = mse(self.head(embedding), batch.action)
         adversary_loss = self.adversary_mse(embedding, batch.action, batch.prev_action)
-        return action_loss, {"action_mse": action_loss.item(), "adversary_mse": adversary_loss.item()}
+        return self.with_velocity(action_loss, {"action_mse": action_loss.item(),
+                                                "adversary_mse": adversary_loss.item()}, batch, {"encoder": embedding})
 
     def train_step(self, batch, optimizer):
         action, prev_action = batch.action, batch.prev_action
@@ -121,9 +131,12 @@ class FightingCopycatAgents(Method):
         action_loss = mse(self.head(embedding), action)
         fooled = self.adversary_mse(embedding, action, prev_action)
         capped = torch.minimum(fooled, self.uninformed_mse(prev_action))  # no reward past an uninformed adversary
-        (action_loss - self.adversary_weight * capped).backward()
+        logs = {"action_mse": action_loss.item(), "adversary_mse": adversary_loss.item(),
+                "adversary_mse_after": fooled.item()}
+        generator_loss, logs = self.with_velocity(action_loss - self.adversary_weight * capped, logs, batch,
+                                                  {"encoder": embedding})
+        generator_loss.backward()
         for parameter in self.adversary.parameters():
             parameter.grad = None  # D must not move in this half-step
         optimizer.step()
-        return {"action_mse": action_loss.item(), "adversary_mse": adversary_loss.item(),
-                "adversary_mse_after": fooled.item()}
+        return logs

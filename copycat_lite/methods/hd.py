@@ -29,6 +29,9 @@ Choices the paper leaves open, and ours:
   comparable at face value with the other methods'. Say so wherever it is reported.
 * The drop mask is drawn from torch's global generator (seeded by
   :func:`~copycat_lite.seeding.seed_everything`) unless a generator is passed.
+* With the velocity regularisation (``velocity_weight``, BCOH's option) the velocity head
+  reads the feature of the history the network is trained on, dropped or not: a sample
+  whose past is dropped is asked for ``v_t`` from ``o_t`` alone, as it is asked for ``a_t``.
 """
 
 from __future__ import annotations
@@ -45,9 +48,10 @@ class HistoricalDropout(BCOH):
     name = "HD"
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
-                 drop_probability: float = 0.5, fill: str = "copy", backbone: str = "cnn", head_hidden: int = 0):
+                 drop_probability: float = 0.5, fill: str = "copy", backbone: str = "cnn", head_hidden: int = 0,
+                 **options):
         super().__init__(history_frames, action_dim, image_size, feature_dim, backbone=backbone,
-                         head_hidden=head_hidden)
+                         head_hidden=head_hidden, **options)
         if not 0.0 <= drop_probability <= 1.0:
             raise ValueError(f"drop_probability must be in [0, 1], got {drop_probability}")
         if fill not in FILLS:
@@ -74,5 +78,7 @@ class HistoricalDropout(BCOH):
         if self.training:  # eval mode (validation, rollouts) reads the true history
             history, dropped = self.drop_history(history)
             dropped_fraction = dropped.float().mean().item()
-        loss = mse(self(history), batch.action)
-        return loss, {"action_mse": loss.item(), "dropped_fraction": dropped_fraction}
+        feature = self.features(history)
+        loss = mse(self.head(feature), batch.action)
+        return self.regularised(loss, {"action_mse": loss.item(), "dropped_fraction": dropped_fraction}, batch,
+                                feature)

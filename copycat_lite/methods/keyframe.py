@@ -108,7 +108,9 @@ class KeyframeWeighting:
     """Keyframe's sample weights and weighted loss, for any history-reading network (a mixin before it).
 
     :class:`KeyframeFocused` puts them on BCOH's network; the two-stream ablation on OURS's
-    two streams (:mod:`copycat_lite.methods.two_stream`).
+    two streams (:mod:`copycat_lite.methods.two_stream`). The network gives ``features(history)``,
+    ``head_of(features)`` (its action) and ``regularised(loss, logs, batch, features)`` (the
+    velocity regularisation on those features, a no-op unless it is on).
     """
 
     def init_keyframe(self, action_window: int = 9, key_weight: float = 5.0, top_fraction: float = 0.1,
@@ -131,9 +133,11 @@ class KeyframeWeighting:
         row_weights = np.ones(len(demos), np.float32)
         row_weights[rows] = weights
         self.row_weights = torch.from_numpy(row_weights).to(self.row_weights.device)
+        self.prepare_velocity(demos, rows)  # the velocity regularisation's targets (a no-op without it)
 
     def loss(self, batch):
-        per_sample = torch.mean((self(batch.history) - batch.action) ** 2, dim=1)
+        feature = self.features(batch.history)
+        per_sample = torch.mean((self.head_of(feature) - batch.action) ** 2, dim=1)
         action_mse = per_sample.mean()
         if not self.training:
             return action_mse, {"action_mse": action_mse.item()}
@@ -141,8 +145,9 @@ class KeyframeWeighting:
             raise RuntimeError(f"{self.name} needs its sample weights: call method.prepare(train_demos) before training")
         weights = self.row_weights[batch.rows]
         loss = torch.sum(weights * per_sample) / torch.sum(weights)
-        return loss, {"action_mse": action_mse.item(), "weighted_mse": loss.item(),
-                      "key_fraction": (weights > 1).float().mean().item()}
+        # the velocity regularisation (off by default): (1 - w) * the weighted loss + w * velocity MSE
+        return self.regularised(loss, {"action_mse": action_mse.item(), "weighted_mse": loss.item(),
+                                       "key_fraction": (weights > 1).float().mean().item()}, batch, feature)
 
 
 class KeyframeFocused(KeyframeWeighting, BCOH):
@@ -151,7 +156,7 @@ class KeyframeFocused(KeyframeWeighting, BCOH):
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int,
                  action_window: int = 9, key_weight: float = 5.0, top_fraction: float = 0.1,
                  ape_epochs: int = 30, ape_batch_size: int = 256, ape_learning_rate: float = 1e-3,
-                 backbone: str = "cnn", head_hidden: int = 0):
+                 backbone: str = "cnn", head_hidden: int = 0, **options):
         super().__init__(history_frames, action_dim, image_size, feature_dim, backbone=backbone,
-                         head_hidden=head_hidden)
+                         head_hidden=head_hidden, **options)
         self.init_keyframe(action_window, key_weight, top_fraction, ape_epochs, ape_batch_size, ape_learning_rate)

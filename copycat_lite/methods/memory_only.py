@@ -23,6 +23,12 @@ Where the paper is inconsistent: its appendix says the learned controller regres
 not the appendix's 3-layer MLP. Validation (early stopping) follows the objective, the
 residual loss plus the controller's; ``action_mse`` is the error of the action this
 variant drives with (for the residual controller, ``a_{t-1}`` from the demonstrations).
+
+OURS's two opt-in settings apply to its memory stream as to OURS's: ``memory_final_relu=False``
+ends the memory encoder without its ReLU, and ``velocity_weight = w > 0`` puts a linear head on
+``m_t`` predicting ``v_t`` (its one stream; the controller head reads ``sg(m_t)`` and has no
+stream of its own): the loss is ``(1 - w) * (residual + controller) + w * velocity MSE`` in
+training, the residual plus the controller's in eval mode.
 """
 
 from __future__ import annotations
@@ -40,24 +46,32 @@ class MemoryOnly(Method):
     feature_name = "memory feature m_t"
 
     def __init__(self, history_frames: int, action_dim: int, image_size: int, feature_dim: int, channels: int = 3,
-                 backbone: str = "cnn", head_hidden: int = 0, controller: str = "learned"):
+                 backbone: str = "cnn", head_hidden: int = 0, controller: str = "learned",
+                 memory_final_relu: bool = True, velocity_weight: float = 0.0, velocity_keys: tuple[str, ...] = (),
+                 velocity_dim: int | None = None):
         super().__init__(history_frames, action_dim)
         if controller not in CONTROLLERS:
             raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {controller!r}")
         self.controller = controller
         self.reads_previous_action = controller == "residual"
         self.name = f"Memory-only-{controller}"
-        self.memory_encoder = make_encoder(backbone, channels * history_frames, image_size, feature_dim)
+        self.memory_final_relu = memory_final_relu
+        self.memory_encoder = make_encoder(backbone, channels * history_frames, image_size, feature_dim,
+                                           final_relu=memory_final_relu)
         self.residual_head = make_head(feature_dim, action_dim, head_hidden)
         self.controller_head = make_head(feature_dim, action_dim, head_hidden)
+        self.init_velocity(velocity_weight, velocity_keys, velocity_dim, {"memory": feature_dim})  # last
 
     def features(self, history: torch.Tensor) -> torch.Tensor:
         self.check_history(history)
         return self.memory_encoder(stack_frames(history))
 
-    def heads(self, history: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """(predicted residual r_t, the learned controller's a_t): the controller reads sg(m_t)."""
+    def heads(self, history: torch.Tensor, features: dict | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+        """(predicted residual r_t, the learned controller's a_t): the controller reads sg(m_t).
+        ``features``: a dict that receives ``memory`` (m_t)."""
         memory = self.features(history)
+        if features is not None:
+            features["memory"] = memory
         return self.residual_head(memory), self.controller_head(memory.detach())
 
     def forward(self, history: torch.Tensor, prev_action: torch.Tensor | None = None) -> torch.Tensor:
@@ -69,10 +83,12 @@ class MemoryOnly(Method):
         return prev_action + residual
 
     def loss(self, batch):
-        residual, learned = self.heads(batch.history)
+        features = {}
+        residual, learned = self.heads(batch.history, features)
         residual_loss = mse(residual, residual_target(batch.action, batch.prev_action))
         controller_loss = mse(learned, batch.action)
         driven = learned if self.controller == "learned" else batch.prev_action + residual
-        return residual_loss + controller_loss, {"action_mse": mse(driven, batch.action).item(),
-                                                 "residual_mse": residual_loss.item(),
-                                                 "controller_mse": controller_loss.item()}
+        return self.with_velocity(residual_loss + controller_loss, {"action_mse": mse(driven, batch.action).item(),
+                                                                    "residual_mse": residual_loss.item(),
+                                                                    "controller_mse": controller_loss.item()},
+                                  batch, features)

@@ -14,6 +14,11 @@
   Written here because torchvision 0.28 does not import beside the CPU build of torch 2.13.
 
 Both centre their [0, 1] inputs and name the layer Grad-CAM reads (``gradcam_layer``).
+
+``final_relu=False`` (``make_encoder``) ends either encoder in its linear layer, without the
+ReLU: a feature that can be negative and whose units cannot all die. OURS's memory encoder
+takes it from the ``memory_final_relu`` setting (the pre-registered variant R3); the layer's
+parameters, their names and their initialisation are the same either way.
 """
 
 from __future__ import annotations
@@ -32,7 +37,7 @@ class ConvEncoder(nn.Module):
     Small on purpose: the ``lite`` toy experiment trains 15 of these in minutes on a CPU.
     """
 
-    def __init__(self, in_channels: int, image_size: int, feature_dim: int):
+    def __init__(self, in_channels: int, image_size: int, feature_dim: int, final_relu: bool = True):
         super().__init__()
         layers, channels, size = [], in_channels, image_size
         widths = iter([16, 32, 32, 64, 64, 64])
@@ -41,7 +46,8 @@ class ConvEncoder(nn.Module):
             layers += [nn.Conv2d(channels, width, 3, stride=2, padding=1), nn.ReLU()]
             channels, size = width, (size + 1) // 2
         self.conv = nn.Sequential(*layers)
-        self.fc = nn.Sequential(nn.Flatten(), nn.Linear(channels * size * size, feature_dim), nn.ReLU())
+        self.fc = nn.Sequential(nn.Flatten(), nn.Linear(channels * size * size, feature_dim),
+                                *([nn.ReLU()] if final_relu else []))
         self.in_channels, self.image_size, self.feature_dim = in_channels, image_size, feature_dim
 
     @property
@@ -93,7 +99,7 @@ class ResNet18Encoder(nn.Module):
 
     STAGES = ((64, 1), (128, 2), (256, 2), (512, 2))  # (channels, stride of the first block), two blocks each
 
-    def __init__(self, in_channels: int, image_size: int, feature_dim: int):
+    def __init__(self, in_channels: int, image_size: int, feature_dim: int, final_relu: bool = True):
         super().__init__()
         if image_size < 32:
             raise ValueError(f"ResNet18 halves the frame five times: it needs frames of at least 32 px, got {image_size}")
@@ -105,7 +111,7 @@ class ResNet18Encoder(nn.Module):
             channels = width
         self.layer1, self.layer2, self.layer3, self.layer4 = stages
         self.pool = nn.AdaptiveAvgPool2d(1)
-        self.fc = nn.Sequential(nn.Flatten(), nn.Linear(512, feature_dim), nn.ReLU())
+        self.fc = nn.Sequential(nn.Flatten(), nn.Linear(512, feature_dim), *([nn.ReLU()] if final_relu else []))
         self.in_channels, self.image_size, self.feature_dim = in_channels, image_size, feature_dim
         for module in self.modules():  # torchvision's initialisation
             if isinstance(module, nn.Conv2d):
@@ -126,12 +132,16 @@ class ResNet18Encoder(nn.Module):
         return self.fc(self.pool(x))
 
 
-def make_encoder(backbone: str, in_channels: int, image_size: int, feature_dim: int) -> nn.Module:
-    """The encoder of one stream: ``backbone`` is ``"cnn"`` or ``"resnet18"``."""
+def make_encoder(backbone: str, in_channels: int, image_size: int, feature_dim: int,
+                 final_relu: bool = True) -> nn.Module:
+    """The encoder of one stream: ``backbone`` is ``"cnn"`` or ``"resnet18"``; ``final_relu=False``: its
+    feature is the last linear layer's output (no ReLU after it)."""
+    if not isinstance(final_relu, bool):
+        raise ValueError(f"final_relu (memory_final_relu) must be true or false, got {final_relu!r}")
     if backbone == "cnn":
-        return ConvEncoder(in_channels, image_size, feature_dim)
+        return ConvEncoder(in_channels, image_size, feature_dim, final_relu)
     if backbone == "resnet18":
-        return ResNet18Encoder(in_channels, image_size, feature_dim)
+        return ResNet18Encoder(in_channels, image_size, feature_dim, final_relu)
     raise ValueError(f"unknown backbone {backbone!r}; the backbones are: {', '.join(BACKBONES)}")
 
 
