@@ -194,9 +194,11 @@ def reproduce(path: Path | str, check: bool = True, progress: bool = True, root:
     differ = check_demonstrations(record, {"train": data[0].digests(), "val": data[1].digests()})
     if differ and check:
         raise ReproduceError(
-            f"these demonstrations are not the record's ({', '.join(differ)} differ): this CPU collects another set. "
-            "Collect on a CPU whose digests data/reference/collection_digests.json lists "
-            "(benchmarks/collection_digests.py checks one), or pass --no-check to compare runs on another set")
+            f"these demonstrations are not the record's ({', '.join(differ)} differ): the record trained on another "
+            "collection. Records of an archived set made before the exact expert forward pass (lite-grid1's but "
+            "Humanoid, for one) cannot be re-made on any CPU; for a newer record, collect on a CPU whose digests "
+            "data/reference/collection_digests.json lists (benchmarks/collection_digests.py checks one). "
+            "--no-check compares a run on this set instead")
     run = run_one(world, record["method"], record["seed"], data, progress=progress)
     column = [r for r in load_records(record_set_of(path), record["world"], record["method"],
                                       root=Path(path).resolve().parents[3] if root is None else root)]

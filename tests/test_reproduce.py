@@ -54,7 +54,7 @@ def test_another_collection_stops_before_training_unless_told(recorded, capsys):
     record = json.loads(path.read_text())
     record["config"]["demonstrations"]["train"]["actions_sha256"] = "0" * 64
     path.write_text(json.dumps(record))
-    with pytest.raises(ReproduceError, match="train actions differ.*--no-check"):
+    with pytest.raises(ReproduceError, match="train actions differ.*another collection.*--no-check"):
         reproduce(path, progress=False, log=lambda *_: None)
     with pytest.raises(SystemExit):  # the command line: one clear error, exit 2
         main(["reproduce", str(path)])
