@@ -13,6 +13,8 @@ the executors) imports this package (``tests/test_layout.py``).
 * :mod:`.stopping` - did a run stop by its own early stopping, and replays of other rules;
 * :mod:`.recipes` - the OURS - BCOH offline gap of each recorded variant, and the pre-registered rule that
   chooses a recipe on it (``data/results/lite/mujoco-design.md``).
+* :mod:`.findings` - every claim on every world it is checked on, in three words (reproduced, reversed, not
+  shown): the README's findings table (``python -m copycat_lite.reports.findings --write README.md``).
 """
 
 from ..paper import PAPER_METHODS
@@ -99,4 +101,15 @@ __all__ = [
     "rerun_pairs", "return_digits", "reward_table", "reward_table_of", "table4_markdown", "task_digits",
     "tolerance_rows", "toy_conditions_rows", "toy_conditions_table", "toy_table", "training_set",
     "two_sample_verdict", "variant_rows", "verdict_counts", "ORDERING_MEASURES",
+    "findings_rows", "format_findings_table",
 ]
+
+
+def __getattr__(name: str):
+    # findings.py is also a command (python -m copycat_lite.reports.findings --write README.md): imported here
+    # eagerly, runpy would find it imported before running it and warn; so its two names load on first use
+    if name in ("findings_rows", "format_findings_table"):
+        from . import findings
+
+        return getattr(findings, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

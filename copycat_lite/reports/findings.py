@@ -1,0 +1,269 @@
+"""What the records show, one claim and one world at a time: the README's findings table.
+
+:func:`findings_rows` gathers every claim this project checks, on every world it checks it on, from
+the records alone: the toy world's outcomes (lesson 01: the paper's Table 3 claims on success rate,
+and whether OURS's policy uses its memory), Table 3's and Table 10's claims per MuJoCo-Image task
+(:func:`~.verdicts.claim_verdicts`, lesson 04), and the paper's ablation claims on the toy world and
+on the MuJoCo-Image task lesson 07 takes them apart on (:func:`~.verdicts.ablation_task`). Each
+verdict is the one :func:`~.verdicts.two_sample_verdict` gives, at two standard errors of the
+difference of means with at least :data:`~.verdicts.MIN_VERDICT_SEEDS` seeds of each method, and is
+read in one of three words (:data:`FINDINGS`). :func:`format_findings_table` lays them out as one row
+per claim and one column per world.
+
+The README's block between ``<!-- findings:begin -->`` and ``<!-- findings:end -->`` is this table of
+the committed records, written by ``python -m copycat_lite.reports.findings --write README.md``
+(``--check README.md`` exits 1 where the block is not what the records give, as after a re-made grid).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from ..experiments.worlds import TOY
+from ..methods import ABLATIONS, METHODS
+from ..presets import EXTRA_TASKS, MAIN_TASKS, UnknownPresetError
+from ..records import load_records
+from .tables import ablation_rows
+from .verdicts import (
+    ABLATION_CLAIMS,
+    MIN_VERDICT_SEEDS,
+    TABLE3_CLAIMS,
+    ablation_task,
+    ablation_verdicts,
+    claim_verdicts,
+    two_sample_verdict,
+)
+
+# the record sets the README reads: the toy world's in the preset, MuJoCo-Image's in the archived grid
+# while the preset's grid is re-made on exact-pass collections (issue 41)
+TOY_RECORDS = "lite"
+MUJOCO_RECORDS = "lite-grid1"
+
+# a verdict of :func:`two_sample_verdict` in the words of the findings table
+FINDINGS = {"yes": "reproduced", "no": "reversed", "unclear": "not shown", "n/a": "not shown"}
+
+# where a claim comes from, in the order the table lists them
+SOURCES = ("table3", "table10", "lesson01", "ablations")
+
+# the toy world's own check of lesson 01 (section 5): OURS's policy with its memory feature set to 0
+MEMORY_CLAIM = ("OURS", "OURS with m_t = 0", "the policy uses its memory: OURS > OURS with m_t = 0",
+                "success_rate", "memory_zeros_success_rate")
+
+BEGIN, END = "<!-- findings:begin -->", "<!-- findings:end -->"
+
+
+def world_label(world: str) -> str:
+    """A world's column head: ``toy world``, or the MuJoCo task without its version (``Walker2d``)."""
+    return "toy world" if world == TOY else world.split("-v")[0]
+
+
+def _reason(verdict: str, a: str, b: str, n_a: int, n_b: int, standard_errors: float) -> str:
+    if verdict == "n/a":
+        missing = [m for m, n in ((a, n_a), (b, n_b)) if n == 0]
+        if missing:
+            return "no records of " + " and ".join(missing)
+        few = [m for m, n in ((a, n_a), (b, n_b)) if n < MIN_VERDICT_SEEDS]
+        return f"fewer than {MIN_VERDICT_SEEDS} seeds of " + " and ".join(few)
+    if verdict == "unclear":
+        return f"within {standard_errors:g} standard errors"
+    return f"beyond {standard_errors:g} standard errors, " + ("the paper's way" if verdict == "yes" else "against it")
+
+
+def _row(source, world, record_set, metric, a, b, claim, verdict: dict, n_a, n_b, paper_diff,
+         standard_errors) -> dict:
+    return {"source": source, "world": world, "record_set": record_set, "metric": metric, "claim": claim,
+            "key": (a, b), "a": a, "b": b, "n_a": n_a, "n_b": n_b, "diff": verdict["diff"], "se": verdict["se"],
+            "paper_diff": paper_diff, "verdict": verdict["verdict"], "finding": FINDINGS[verdict["verdict"]],
+            "standard_errors": standard_errors, "reason": _reason(verdict["verdict"], a, b, n_a, n_b, standard_errors)}
+
+
+def _toy_rows(record_set: str, root, standard_errors: float) -> list[dict]:
+    """The Table 3 claims on the toy world's success rate (every recorded seed of the seven methods), and
+    lesson 01's memory check; the paper has no toy numbers, so each claim is checked as ``a > b``."""
+    values: dict[tuple[str, str], list[float]] = {}
+    for record in load_records(record_set, TOY, root=root):
+        if record["method"] in METHODS:
+            for key, value in record["metrics"].items():
+                if isinstance(value, (int, float)) and not isinstance(value, bool):
+                    values.setdefault((record["method"], key), []).append(float(value))
+    if not values:
+        return []
+    # (source, claim, a's label, b's label, a's values, b's values): a method's metric, or OURS's with m_t = 0
+    checks = [("table3", claim, a, b, (a, "success_rate"), (b, "success_rate")) for a, b, claim in TABLE3_CLAIMS]
+    ours, ablated, claim, intact_key, ablated_key = MEMORY_CLAIM
+    checks.append(("lesson01", claim, ours, ablated, (ours, intact_key), (ours, ablated_key)))
+    rows = []
+    for source, claim, a, b, values_a, values_b in checks:
+        va, vb = np.array(values.get(values_a, [])), np.array(values.get(values_b, []))
+        verdict = two_sample_verdict(va, vb, None, standard_errors)
+        rows.append(_row(source, TOY, record_set, "success_rate", a, b, claim, verdict, len(va), len(vb), None,
+                         standard_errors))
+    return rows
+
+
+def _mujoco_rows(record_set: str, tasks, root, standard_errors: float) -> list[dict]:
+    rows = []
+    recorded = [task for task in tasks if load_records(record_set, task, root=root)]
+    for r in claim_verdicts(record_set, tasks=recorded, standard_errors=standard_errors, root=root):
+        source = "table10" if r["task"] in EXTRA_TASKS else "table3"
+        rows.append(_row(source, r["task"], record_set, "mean_return", r["a"], r["b"], r["claim"], r, r["n_a"],
+                         r["n_b"], r["paper_diff"], standard_errors))
+    return rows
+
+
+def _ablation_rows(record_set: str, world: str, metric: str, root, standard_errors: float) -> list[dict]:
+    """The ablation claims on one world; none where no ablation variant has a record there."""
+    measured = ablation_rows(record_set, world, metric, root=root)
+    if not any(r["values"] for r in measured if r["method"] in ABLATIONS):
+        return []
+    return [_row("ablations", world, record_set, metric, v["a"], v["b"], v["claim"], v, v["n_a"], v["n_b"],
+                 v["paper_diff"], standard_errors)
+            for v in ablation_verdicts(measured, ABLATION_CLAIMS, standard_errors)]
+
+
+def findings_rows(toy_records: str = TOY_RECORDS, mujoco_records: str = MUJOCO_RECORDS, tasks=None,
+                  standard_errors: float = 2.0, root: Path | None = None) -> list[dict]:
+    """One row per (claim, world) this project checks, from the records.
+
+    * the toy world (``toy_records``, every recorded seed of the seven methods, success rate): the
+      paper's Table 3 claims (``a > b``: the paper has no number here), and lesson 01's check that
+      OURS's policy uses its memory (its success against its success with ``m_t = 0``, the same records);
+    * each MuJoCo-Image task with records in ``mujoco_records`` (``tasks``, default Table 3's and Table
+      10's): that table's claims on the return, :func:`claim_verdicts` (on Hopper the paper's own
+      ordering Keyframe > OURS);
+    * the paper's ablation claims on the toy world (the preset's seeds, success rate) and on the task
+      :func:`ablation_task` picks in ``mujoco_records`` (the return), as lesson 07 reads them; none on
+      a world where no ablation variant has a record.
+
+    Each row: ``source`` (``table3``, ``table10``, ``lesson01``, ``ablations``), ``world``,
+    ``record_set``, ``metric``, ``claim`` (its words), ``key`` (``(a, b)``, the same claim on every
+    world), ``a``, ``b``, ``n_a``, ``n_b`` (seeds of each), ``diff`` (mean a - mean b) and ``se`` (its
+    standard error; both None below 2 seeds of either), ``paper_diff``, ``verdict`` (``yes``, ``no``,
+    ``unclear``, ``n/a``), ``finding`` (:data:`FINDINGS`: ``reproduced``, ``reversed``, ``not shown``)
+    and ``reason`` (why: beyond or within the standard errors, or which method lacks the seeds).
+    """
+    tasks = (*MAIN_TASKS, *EXTRA_TASKS) if tasks is None else tuple(tasks)
+    rows = _toy_rows(toy_records, root, standard_errors)
+    rows += _mujoco_rows(mujoco_records, tasks, root, standard_errors)
+    rows += _ablation_rows(toy_records, TOY, "success_rate", root, standard_errors)
+    recorded = [task for task in tasks if load_records(mujoco_records, task, root=root)]
+    chosen = ablation_task(mujoco_records, tasks=recorded, root=root) if recorded else None
+    if chosen is not None:
+        rows += _ablation_rows(mujoco_records, chosen["task"], "mean_return", root, standard_errors)
+    return rows
+
+
+def _seed_counts(rows: list[dict]) -> str:
+    counts = sorted({n for r in rows for n in (r["n_a"], r["n_b"]) if n})
+    if not counts:
+        return "no seeds"
+    return f"{counts[0]} seeds" if len(counts) == 1 else f"{counts[0]}-{counts[-1]} seeds"
+
+
+def _read_from(rows: list[dict]) -> str:
+    """What one world's cells are read from: ``in `lite` (success rate, 10 seeds per method; the ablations
+    5 seeds)``, the ablations' part only where it differs from the rest's."""
+    main = [r for r in rows if r["source"] != "ablations"] or rows
+    ablations = [r for r in rows if r["source"] == "ablations"]
+    detail = f"{main[0]['metric'].replace('_', ' ')}, {_seed_counts(main)} per method"
+    if ablations and (_seed_counts(ablations), ablations[0]["metric"]) != (_seed_counts(main), main[0]["metric"]):
+        detail += f"; the ablations {_seed_counts(ablations)}"
+    if ablations and ablations[0]["record_set"] != main[0]["record_set"]:
+        detail += f" in `{ablations[0]['record_set']}`"
+    return f"in `{main[0]['record_set']}` ({detail})"
+
+
+def format_findings_table(rows: list[dict], legend: bool = True) -> str:
+    """Markdown: one row per claim (in :data:`SOURCES`' order), one column per world, its finding in each
+    cell; "–" where a claim is not checked on a world. ``legend``: below the table, how a cell is judged,
+    what each world's cells are read from (record set, metric, seeds per method) and how many say each word."""
+    if not rows:
+        return "_no records_"
+    worlds = list(dict.fromkeys(r["world"] for r in rows))
+    claims: dict[tuple, str] = {}
+    for r in sorted(rows, key=lambda r: SOURCES.index(r["source"])):  # stable: first appearance within a source
+        claims.setdefault(r["key"], r["claim"])
+    cell = {(r["key"], r["world"]): r["finding"] for r in rows}
+    lines = ["| claim | " + " | ".join(world_label(w) for w in worlds) + " |",
+             "|---|" + "---|" * len(worlds)]
+    for key, claim in claims.items():
+        lines.append(f"| {claim} | " + " | ".join(cell.get((key, w), "–") for w in worlds) + " |")
+    if not legend:
+        return "\n".join(lines)
+    counts = {word: sum(r["finding"] == word for r in rows) for word in dict.fromkeys(FINDINGS.values())}
+    without = sum(r["verdict"] == "n/a" for r in rows)
+    described: dict[str, list[str]] = {}  # worlds read alike share one description
+    for w in worlds:
+        described.setdefault(_read_from([r for r in rows if r["world"] == w]), []).append(world_label(w))
+    read_from = "; ".join(f"{', '.join(labels)} {text}" for text, labels in described.items())
+    ablated = [world_label(w) for w in worlds
+               if w != TOY and any(r["source"] == "ablations" and r["world"] == w for r in rows)]
+    where_ablated = (f"; the MuJoCo-Image ablations on {', '.join(ablated)}, the task where OURS comes closest to "
+                     "a gain over BCOH (lesson 07)") if ablated else ""
+    lines += ["", f"*Reproduced* or *reversed*: the difference of the two means lies beyond "
+                  f"{rows[0]['standard_errors']:g} standard errors of it, the paper's way or against it; *not shown*: "
+                  f"within them, or a method has fewer than {MIN_VERDICT_SEEDS} seeds; –: not checked there. "
+                  f"The records: {read_from}{where_ablated}. Of the {len(rows)} checks, {counts['reproduced']} "
+                  f"reproduce the claim, {counts['reversed']} reverse it and {counts['not shown']} do not show it"
+                  + (f" ({without} of them for want of records or seeds)" if without else "") + "."]
+    return "\n".join(lines)
+
+
+def replace_block(text: str, block: str) -> str:
+    """``text`` with what lies between :data:`BEGIN` and :data:`END` replaced by ``block``."""
+    start, end = text.find(BEGIN), text.find(END)
+    if start < 0 or end < start:
+        raise ValueError(f"no {BEGIN} ... {END} block to fill")
+    return text[:start + len(BEGIN)] + "\n" + block + "\n" + text[end:]
+
+
+def readme_block(text: str) -> str:
+    """What lies between the markers, without the newlines next to them."""
+    start, end = text.find(BEGIN), text.find(END)
+    if start < 0 or end < start:
+        raise ValueError(f"no {BEGIN} ... {END} block")
+    return text[start + len(BEGIN):end].strip("\n")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m copycat_lite.reports.findings",
+                                     description="The findings table (claim x world) from the records.")
+    parser.add_argument("--toy-records", default=TOY_RECORDS, help=f"the toy world's record set (default {TOY_RECORDS})")
+    parser.add_argument("--mujoco-records", default=MUJOCO_RECORDS,
+                        help=f"MuJoCo-Image's record set (default {MUJOCO_RECORDS})")
+    what = parser.add_mutually_exclusive_group()
+    what.add_argument("--write", metavar="FILE", help="write the table into FILE's findings block")
+    what.add_argument("--check", metavar="FILE", help="exit 1 where FILE's findings block differs from the records'")
+    args = parser.parse_args(argv)
+    try:
+        table = format_findings_table(findings_rows(args.toy_records, args.mujoco_records))
+    except UnknownPresetError as err:
+        print(err, file=sys.stderr)
+        return 2
+    path = Path(args.write or args.check) if (args.write or args.check) else None
+    if path is None:
+        print(table)
+        return 0
+    try:
+        text = path.read_text()
+        current = readme_block(text)
+    except (OSError, ValueError) as err:
+        print(f"{path}: {err}", file=sys.stderr)
+        return 2
+    if args.check:
+        if current == table:
+            return 0
+        print(f"{path}'s findings block is not what the records give: python -m copycat_lite.reports.findings "
+              f"--write {path}", file=sys.stderr)
+        return 1
+    path.write_text(replace_block(text, table))
+    print(f"wrote the findings table ({table.count(chr(10)) + 1} lines) into {path}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

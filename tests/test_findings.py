@@ -1,0 +1,155 @@
+"""The README's findings table: verdicts read in three words, one row per claim, one column per world.
+
+On fabricated records (written into a temporary folder) the rows must map each verdict to its word and
+say why a cell is "not shown"; on the committed records the README's block must be what the records
+give, so that a re-made grid means re-running ``python -m copycat_lite.reports.findings --write
+README.md``, never editing a test.
+"""
+
+from pathlib import Path
+
+import pytest
+
+from copycat_lite import reports
+from copycat_lite.paths import REPO_ROOT
+from copycat_lite.records import write_record
+from copycat_lite.reports import findings
+
+
+def _write(root, world, method, seed, metrics, preset="lite"):
+    write_record(world=world, method=method, preset=preset, seed=seed, metrics=metrics, config={}, command="test",
+                 started="2026-12-18T00:00:00+00:00", wall_s=1.0, root=root, commit="test",
+                 machine={"cpu_model": "a test CPU"})
+
+
+def _seeds(root, world, method, values, key, **extra):
+    for seed, value in enumerate(values):
+        _write(root, world, method, seed, {key: float(value), **{k: float(v[seed]) for k, v in extra.items()}})
+
+
+def _by(rows):
+    return {(r["world"], r["a"], r["b"]): r for r in rows}
+
+
+@pytest.fixture
+def fabricated(tmp_path):
+    """A toy world in ``lite`` and a MuJoCo-Image grid archived as ``lite-grid1`` (written as a preset's
+    records and moved, as an archive is made)."""
+    ok = [0.9, 0.92, 0.94, 0.96, 0.98]
+    _seeds(tmp_path, "toy", "BCSO", [0.1, 0.12, 0.14, 0.16, 0.18], "success_rate")  # far below BCOH: holds
+    _seeds(tmp_path, "toy", "BCOH", ok, "success_rate")
+    _seeds(tmp_path, "toy", "OURS", [0.2, 0.22, 0.24, 0.26, 0.28], "success_rate",  # far below BCOH: reversed
+           memory_zeros_success_rate=[0.2, 0.25, 0.2, 0.25, 0.22])                  # m_t = 0: no change, not shown
+    _seeds(tmp_path, "toy", "Keyframe", [0.5, 0.6], "success_rate")                 # two seeds: too few
+    _seeds(tmp_path, "toy", "HD", [0.9, 0.1, 0.95, 0.2, 0.8], "success_rate")       # noisy: not shown
+    # no FCA and no DAgger in the toy world; no ablation variant either
+    staging = tmp_path / "staging"
+    _seeds(staging, "Walker2d-v5", "BCSO", [400, 410, 420, 430, 440], "mean_return")
+    _seeds(staging, "Walker2d-v5", "BCOH", [600, 610, 620, 630, 640], "mean_return")
+    _seeds(staging, "Walker2d-v5", "OURS", [500, 510, 520, 530, 540], "mean_return")
+    # on Hopper the paper has Keyframe above OURS: Keyframe ahead there reproduces its ordering
+    _seeds(staging, "Hopper-v5", "OURS", [100, 110, 120], "mean_return")
+    _seeds(staging, "Hopper-v5", "Keyframe", [300, 310, 320], "mean_return")
+    # Ant: OURS above BCOH with all five seeds, so lesson 07's rule takes its ablations there
+    _seeds(staging, "Ant-v5", "BCOH", [700, 720, 740, 760, 780], "mean_return")
+    _seeds(staging, "Ant-v5", "OURS", [900, 920, 940, 960, 980], "mean_return")
+    _seeds(staging, "Ant-v5", "Memory-only-residual", [-900, -880, -860, -840, -820], "mean_return")
+    (staging / "lite").rename(tmp_path / "lite-grid1")
+    return tmp_path
+
+
+def test_each_verdict_is_read_in_its_word_with_the_reason_for_a_cell_not_shown(fabricated):
+    rows = _by(reports.findings_rows("lite", "lite-grid1", root=fabricated))
+    history = rows["toy", "BCOH", "BCSO"]
+    assert (history["verdict"], history["finding"], history["n_a"], history["n_b"]) == ("yes", "reproduced", 5, 5)
+    assert history["diff"] == pytest.approx(0.8) and history["se"] > 0 and history["source"] == "table3"
+    assert history["record_set"] == "lite" and history["metric"] == "success_rate"
+    copycat = rows["toy", "OURS", "BCOH"]
+    assert (copycat["verdict"], copycat["finding"]) == ("no", "reversed") and copycat["diff"] < 0
+    assert "against" in copycat["reason"]
+    noisy = rows["toy", "HD", "BCOH"] if ("toy", "HD", "BCOH") in rows else rows["toy", "BCOH", "HD"]
+    assert (noisy["verdict"], noisy["finding"]) == ("unclear", "not shown") and "within 2" in noisy["reason"]
+    few = rows["toy", "OURS", "Keyframe"]
+    assert (few["verdict"], few["finding"], few["n_b"]) == ("n/a", "not shown", 2)
+    assert few["diff"] is not None and few["reason"] == "fewer than 3 seeds of Keyframe"
+    missing = rows["toy", "BCOH", "FCA"]
+    assert (missing["finding"], missing["n_b"], missing["reason"]) == ("not shown", 0, "no records of FCA")
+    memory = rows["toy", "OURS", "OURS with m_t = 0"]
+    assert memory["source"] == "lesson01" and memory["finding"] == "not shown" and memory["n_b"] == 5
+
+
+def test_mujoco_claims_follow_the_paper_per_task_and_the_ablations_go_where_lesson_07_takes_them(fabricated):
+    rows = reports.findings_rows("lite", "lite-grid1", root=fabricated)
+    by = _by(rows)
+    assert by["Walker2d-v5", "BCOH", "BCSO"]["finding"] == "reproduced"
+    assert by["Walker2d-v5", "OURS", "BCSO"]["finding"] == "reproduced"
+    assert by["Walker2d-v5", "OURS", "BCOH"]["finding"] == "reversed"
+    keyframe = by["Hopper-v5", "OURS", "Keyframe"]  # Keyframe ahead: the paper's own ordering on Hopper
+    assert keyframe["diff"] < 0 and keyframe["paper_diff"] < 0 and keyframe["finding"] == "reproduced"
+    assert by["Ant-v5", "OURS", "BCOH"]["source"] == "table10"
+    assert {r["world"] for r in rows} == {"toy", "Hopper-v5", "Walker2d-v5", "Ant-v5"}  # tasks without records: none
+    # no toy ablation variant has a record: no toy ablation rows; Ant's are there, each variant without records
+    # not shown for want of them
+    assert not [r for r in rows if r["source"] == "ablations" and r["world"] == "toy"]
+    ant = {(r["a"], r["b"]): r for r in rows if r["source"] == "ablations"}
+    assert {r["world"] for r in ant.values()} == {"Ant-v5"} and len(ant) == len(reports.ABLATION_CLAIMS)
+    assert ant["OURS", "Memory-only-residual"]["finding"] == "reproduced"
+    assert ant["OURS", "Memory-only-residual"]["metric"] == "mean_return"
+    assert ant["OURS", "OURS-no-stop-gradient"]["reason"] == "no records of OURS-no-stop-gradient"
+
+
+def test_no_task_with_ours_above_bcoh_leaves_the_mujoco_ablations_out(fabricated):
+    grid = fabricated / "lite-grid1" / "Ant-v5"
+    for seed in range(5):  # OURS now below BCOH on every task
+        path = grid / "OURS" / f"seed{seed}.json"
+        path.write_text(path.read_text().replace('"mean_return": 9', '"mean_return": 5'))
+    rows = reports.findings_rows("lite", "lite-grid1", root=fabricated)
+    assert not [r for r in rows if r["source"] == "ablations"]
+
+
+def test_the_table_has_a_row_per_claim_a_column_per_world_and_a_dash_where_a_claim_is_not_checked(fabricated):
+    rows = reports.findings_rows("lite", "lite-grid1", root=fabricated)
+    table = reports.format_findings_table(rows)
+    lines = table.split("\n")
+    head = [c.strip() for c in lines[0].strip("|").split("|")]
+    assert head == ["claim", "toy world", "Hopper", "Walker2d", "Ant"]
+    assert set(lines[1]) <= {"|", "-"} and lines[1].count("|") == len(head) + 1
+    body = [line for line in lines[2:] if line.startswith("|")]
+    claims = list(dict.fromkeys(r["key"] for r in rows))
+    assert len(body) == len(claims)
+    cells = {line.split("|")[1].strip(): [c.strip() for c in line.strip("|").split("|")[1:]] for line in body}
+    assert all(len(c) == len(head) - 1 for c in cells.values())
+    assert all(set(c) <= {"reproduced", "reversed", "not shown", "–"} for c in cells.values())
+    # Table 3's claims first, then Table 10's own, lesson 01's, the ablations
+    order = [next(r["source"] for r in rows if r["claim"] == claim) for claim in cells]
+    assert order == sorted(order, key=findings.SOURCES.index)
+    history = cells["a history helps: BCOH > BCSO"]
+    # Hopper has records, but none of these two methods: not shown; Ant's table (10) does not make this claim: –
+    assert history == ["reproduced", "not shown", "reproduced", "–"]
+    assert cells["keyframe weighting helps: Keyframe > BCOH"][:3] == ["–", "–", "–"]
+    # the legend counts every check and names each world's records
+    legend = lines[-1]
+    assert f"Of the {len(rows)} checks" in legend and "`lite-grid1`" in legend and "toy world in `lite`" in legend
+    assert reports.format_findings_table(rows, legend=False) == "\n".join(lines[:2 + len(body)])
+    assert reports.format_findings_table([]) == "_no records_"
+
+
+def test_write_fills_the_block_and_check_fails_until_it_is_filled(tmp_path, capsys):
+    readme = tmp_path / "README.md"
+    readme.write_text(f"# title\n\n{findings.BEGIN}\nan old table\n{findings.END}\n\nthe rest\n")
+    assert findings.main(["--check", str(readme)]) == 1
+    assert "--write" in capsys.readouterr().err  # the message names the command that fixes it
+    assert findings.main(["--write", str(readme)]) == 0
+    text = readme.read_text()
+    assert text.startswith("# title\n\n") and text.endswith(f"{findings.END}\n\nthe rest\n")
+    assert findings.main(["--check", str(readme)]) == 0
+    readme.write_text("# no block\n")
+    assert findings.main(["--check", str(readme)]) == 2
+
+
+def test_the_readme_block_is_the_table_of_the_committed_records():
+    text = (Path(REPO_ROOT) / "README.md").read_text()
+    expected = reports.format_findings_table(reports.findings_rows())
+    assert findings.readme_block(text) == expected, (
+        "README.md's findings table is not what the committed records give: run "
+        "`python -m copycat_lite.reports.findings --write README.md`")
