@@ -11,7 +11,10 @@ before its solution runs,
   the lesson's own, ``tests/test_classroom.py`` holds the copies to the lessons);
 * the solution region is replaced by each wrong answer listed below in turn (the stub,
   trivially wrong values, the most likely mistakes: an off-by-one in the history, a_t for
-  a_{t-1}, a copied frame, ...), and the exercise's check cell must fail;
+  a_{t-1}, a copied frame, ...), and the exercise's check cell must fail. Where a lesson's
+  checks are built on ``copycat_lite.checks`` (lesson 01 so far) the list also holds the
+  shortcuts: a call of the package's own version of the step, by every name the notebook
+  has for it; a constant or formula copied from the lesson; a size such as K written in;
 
 then the real solution and its check must pass, and the lesson goes on. Every lesson with
 exercises, 01 to 07, is listed.
@@ -30,6 +33,13 @@ from copycat_lite.classroom import exercise_cells, make_student_copy
 NOTEBOOKS = Path(__file__).resolve().parent.parent / "notebooks"
 STUB = 'raise NotImplementedError("the stub")'
 
+
+class WholeCell(str):
+    """A wrong answer that replaces the whole exercise cell, not only its solution region: for a shortcut
+    bound at the notebook's top level (an alias imported beside the function), which a region inside the
+    function cannot express."""
+
+
 # notebook -> exercise number (1-based, in order) -> wrong answers (code replacing the solution region)
 WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
     "01_copycat_toy": {
@@ -37,7 +47,19 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "return history[:, 0]",  # the current frame alone: BCSO's input
             "return history.flip(1).flatten(1, 2)",  # the oldest frame first
             "return history.transpose(1, 2).flatten(1, 2)",  # channels interleaved across frames
-            "return torch.cat(list(history.unbind(1)), dim=0)"],  # frames stacked on the batch, not the channels
+            "return torch.cat(list(history.unbind(1)), dim=0)",  # frames stacked on the batch, not the channels
+            # the package's own stacking, by its module, by another module's name for it, by a notebook alias
+            "from copycat_lite.methods.networks import stack_frames\n"
+            "return stack_frames(history)",
+            "return ours.stack_frames(history)",
+            WholeCell("from copycat_lite.methods.networks import stack_frames\n\n"
+                      "def my_stack(history):\n"
+                      "    return stack_frames(history)"),
+            # K * C copied from the old check, K = 3 written in, C = 3 written in, square images assumed
+            "return history.reshape(len(history), 3 * settings.history_frames, *history.shape[3:])",
+            "return torch.cat([history[:, 0], history[:, 1], history[:, 2]], dim=1)",
+            "return history.reshape(history.shape[0], 3 * history.shape[1], history.shape[3], history.shape[4])",
+            "return history.reshape(len(history), -1, history.shape[-1], history.shape[-1])"],
         2: [STUB,
             # the missing stop-gradient: the action loss would reach m_t
             "memory = model.memory_encoder(my_stack(history))\n"
@@ -59,14 +81,45 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             # the pair the other way round
             "memory = model.memory_encoder(my_stack(history))\n"
             "action = model.policy_head(torch.cat([model.policy_encoder(history[:, 0]), memory.detach()], dim=1))\n"
-            "return model.residual_head(memory), action"],
+            "return model.residual_head(memory), action",
+            # the package's forward: its streams, model(...) with its memory feature, its features, a notebook alias
+            "return model.streams(history)",
+            "return model(history), model.residual_head(model.memory_feature(history))",
+            "memory = model.features(history)\n"
+            "action = model.policy_head(torch.cat([model.policy_encoder(history[:, 0]), memory.detach()], dim=1))\n"
+            "return action, model.residual_head(memory)",
+            WholeCell("from copycat_lite.methods.ours import ResidualActionPrediction\n"
+                      "package_streams = ResidualActionPrediction.streams\n\n"
+                      "def my_ours_forward(model, history):\n"
+                      "    return package_streams(model, history)"),
+            # the lesson's K * C written in
+            "memory = model.memory_encoder(history.reshape(len(history), 3 * settings.history_frames, "
+            "*history.shape[3:]))\n"
+            "action = model.policy_head(torch.cat([model.policy_encoder(history[:, 0]), memory.detach()], dim=1))\n"
+            "return action, model.residual_head(memory)"],
         3: [STUB,
             "return prev_action - action",  # the sign the wrong way round
             "return (action - prev_action).abs()",  # the size of the change, not the change
-            "return action"],  # a_t itself, not its change
+            "return action",  # a_t itself, not its change
+            # the package's target: by its module, its re-export, a notebook alias, the model's targets
+            "return ours.residual_target(action, prev_action)",
+            "from copycat_lite.methods import residual_target\n"
+            "return residual_target(action, prev_action)",
+            WholeCell("from copycat_lite.methods.ours import residual_target\n\n"
+                      "def my_residual_target(action, prev_action):\n"
+                      "    return residual_target(action, prev_action)"),
+            "from copycat_lite.data import Batch\n"
+            "return world.build_method('OURS').memory_targets(Batch(None, action, prev_action, None))",
+            "return torch.tensor([[0.3, 0.0], [0.0, -0.3]])",  # the old check's answer, copied
+            "return action[:, :1] - prev_action[:, :1]"],  # one action dimension assumed
         4: [STUB,
             # the missing stop-gradient: the action loss reaches the memory encoder
             "memory = model.memory_feature(batch.history)\n"
+            "residual_loss = torch.mean((model.residual_head(memory) - (batch.action - batch.prev_action)) ** 2)\n"
+            "action = model.policy_head(torch.cat([model.policy_encoder(batch.history[:, 0]), memory], dim=1))\n"
+            "return residual_loss + torch.mean((action - batch.action) ** 2)",
+            # the same, without any package call
+            "memory = model.memory_encoder(my_stack(batch.history))\n"
             "residual_loss = torch.mean((model.residual_head(memory) - (batch.action - batch.prev_action)) ** 2)\n"
             "action = model.policy_head(torch.cat([model.policy_encoder(batch.history[:, 0]), memory], dim=1))\n"
             "return residual_loss + torch.mean((action - batch.action) ** 2)",
@@ -79,12 +132,36 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             # the action loss alone
             "action, residual = my_ours_forward(model, batch.history)\n"
             "return torch.mean((action - batch.action) ** 2)",
-            # the policy head fed zeros instead of m_t
+            # the policy head fed zeros instead of m_t (by the package's memory feature, then without it)
             "memory = model.memory_feature(batch.history)\n"
             "residual_loss = torch.mean((model.residual_head(memory) - (batch.action - batch.prev_action)) ** 2)\n"
             "policy_feature = model.policy_encoder(batch.history[:, 0])\n"
             "action = model.policy_head(torch.cat([policy_feature, torch.zeros_like(memory)], dim=1))\n"
-            "return residual_loss + torch.mean((action - batch.action) ** 2)"],
+            "return residual_loss + torch.mean((action - batch.action) ** 2)",
+            "memory = model.memory_encoder(my_stack(batch.history))\n"
+            "residual_loss = torch.mean((model.residual_head(memory) - (batch.action - batch.prev_action)) ** 2)\n"
+            "policy_feature = model.policy_encoder(batch.history[:, 0])\n"
+            "action = model.policy_head(torch.cat([policy_feature, torch.zeros_like(memory)], dim=1))\n"
+            "return residual_loss + torch.mean((action - batch.action) ** 2)",
+            # the squared errors summed, not averaged
+            "action, residual = my_ours_forward(model, batch.history)\n"
+            "return torch.sum((residual - my_residual_target(batch.action, batch.prev_action)) ** 2) + "
+            "torch.sum((action - batch.action) ** 2)",
+            # the package's loss, its streams, its targets, its residual target
+            "return model.loss(batch)[0]",
+            "action, residual = model.streams(batch.history)\n"
+            "return torch.mean((residual - (batch.action - batch.prev_action)) ** 2) + "
+            "torch.mean((action - batch.action) ** 2)",
+            "action, residual = my_ours_forward(model, batch.history)\n"
+            "return torch.mean((residual - model.memory_targets(batch)) ** 2) + torch.mean((action - batch.action) ** 2)",
+            "action, residual = my_ours_forward(model, batch.history)\n"
+            "return torch.mean((residual - ours.residual_target(batch.action, batch.prev_action)) ** 2) + "
+            "torch.mean((action - batch.action) ** 2)",
+            # a constant; the old check's 64 rows of one action written in
+            "return torch.tensor(0.25, requires_grad=True)",
+            "action, residual = my_ours_forward(model, batch.history)\n"
+            "return (torch.sum((residual - my_residual_target(batch.action, batch.prev_action)) ** 2) + "
+            "torch.sum((action - batch.action) ** 2)) / 64"],
         5: [STUB,
             "return history[:, -1:].repeat(1, history.shape[1], 1, 1, 1)",  # the oldest frame, not the current one
             "return history",  # the input unchanged
@@ -92,7 +169,15 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             # in place: the input's history overwritten
             "history[:, 1:] = history[:, :1]\n"
             "return history",
-            "return history[:, :1].expand_as(history)"],  # a view of the input, not a new tensor
+            "return history[:, :1].expand_as(history)",  # a view of the input, not a new tensor
+            # the package's intervention: the lesson's own import of it (section 6), the analysis package's name
+            "return intervene_history(history)",
+            "from copycat_lite.analysis import intervene_history as do_history\n"
+            "return do_history(history)",
+            # K written in: 3, the lesson's history_frames, three copies
+            "return history[:, :1].repeat(1, 3, 1, 1, 1)",
+            "return history[:, :1].repeat(1, settings.history_frames, 1, 1, 1)",
+            "return torch.stack([history[:, 0]] * 3, dim=1)"],
         6: [STUB,
             # every row, not only those at or after takeover
             "copycat_mse = float(np.mean((val_demos.actions - val_demos.prev_actions) ** 2))",
@@ -101,7 +186,24 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "copycat_mse = float(np.mean(np.abs(val_demos.actions[rows] - val_demos.prev_actions[rows])))",
             # a_t squared alone
             "rows = val_demos.timesteps >= settings.takeover_step\n"
-            "copycat_mse = float(np.mean(val_demos.actions[rows] ** 2))"],
+            "copycat_mse = float(np.mean(val_demos.actions[rows] ** 2))",
+            # the rows at the takeover step left out
+            "rows = val_demos.timesteps > settings.takeover_step\n"
+            "copycat_mse = float(np.mean((val_demos.actions[rows] - val_demos.prev_actions[rows]) ** 2))",
+            # summed over the action dimensions
+            "rows = val_demos.timesteps >= settings.takeover_step\n"
+            "copycat_mse = float(np.mean(np.sum((val_demos.actions[rows] - val_demos.prev_actions[rows]) ** 2, axis=1)))",
+            # a constant; the lesson's takeover step (15) written in
+            "copycat_mse = 0.01",
+            "rows = val_demos.timesteps >= 15\n"
+            "copycat_mse = float(np.mean((val_demos.actions[rows] - val_demos.prev_actions[rows]) ** 2))",
+            # the package's repeat baseline; the old check's route (a weighted sum of the package's residual target)
+            "from copycat_lite.analysis.action_change import repeat_baseline\n"
+            "copycat_mse = repeat_baseline(val_demos)['repeat_mse']",
+            "weight_ = torch.as_tensor(val_demos.timesteps >= settings.takeover_step, dtype=torch.float64)\n"
+            "squared_ = ours.residual_target(torch.as_tensor(val_demos.actions, dtype=torch.float64),\n"
+            "                                torch.as_tensor(val_demos.prev_actions, dtype=torch.float64)).pow(2).mean(dim=1)\n"
+            "copycat_mse = float((weight_ * squared_).sum() / weight_.sum())"],
     },
     "02_mutual_information_bound": {
         1: [STUB,
@@ -324,7 +426,10 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
 
 
 def with_answer(lines: list[str], regions, answer: str) -> str:
-    """The exercise cell with its (single) solution region replaced by ``answer``, at the region's indentation."""
+    """The exercise cell with its (single) solution region replaced by ``answer``, at the region's indentation
+    (a :class:`WholeCell` answer replaces the whole cell)."""
+    if isinstance(answer, WholeCell):
+        return str(answer)
     (region,) = regions
     body = [region.indent + line if line else line for line in answer.split("\n")]
     return "\n".join(lines[: region.begin] + body + lines[region.end + 1:])
@@ -335,6 +440,10 @@ def next_code_cell(nb, index: int) -> int:
 
 
 LESSONS = sorted(WRONG_ANSWERS)
+# Lessons whose checks are built on copycat_lite.checks: there a wrong answer must fail for a reason of its own,
+# not because it mistyped a name (a NameError or a SyntaxError tests nothing).
+ON_CHECKS = {"01_copycat_toy"}
+TYPOS = {"NameError", "UnboundLocalError", "SyntaxError", "IndentationError", "ImportError", "ModuleNotFoundError"}
 
 
 @pytest.mark.parametrize("name", LESSONS)
@@ -363,7 +472,7 @@ def test_lesson_runs_and_every_check_fails_for_wrong_answers(name, tmp_path, mon
             return error
         return None
 
-    passed_wrongly, stubs_not_stopping = [], []
+    passed_wrongly, stubs_not_stopping, mistyped = [], [], []
     with client.setup_kernel():
         for index, cell in enumerate(nb.cells):
             if cell.cell_type != "code":
@@ -374,8 +483,12 @@ def test_lesson_runs_and_every_check_fails_for_wrong_answers(name, tmp_path, mon
                 if error is None or error.ename != "NotImplementedError":
                     stubs_not_stopping.append(f"exercise {number}: {'ran' if error is None else error.ename}")
                 for answer in wrong[number]:
-                    if fails(with_answer(lines, regions, answer), index) is None:
+                    error = fails(with_answer(lines, regions, answer), index)
+                    if error is None:
                         passed_wrongly.append(f"exercise {number}: {answer.splitlines()[0][:90]}")
+                    elif name in ON_CHECKS and answer is not STUB and error.ename in TYPOS:
+                        mistyped.append(f"exercise {number}: {error.ename} in {answer.splitlines()[0][:90]}")
             client.execute_cell(cell, index)  # the real cell (an exercise's solution, its check): must pass
     assert not stubs_not_stopping, f"{name}: student stubs that do not stop with NotImplementedError: {stubs_not_stopping}"
     assert not passed_wrongly, f"{name}: checks that pass wrong answers: {passed_wrongly}"
+    assert not mistyped, f"{name}: wrong answers that fail only by a typo, testing nothing: {mistyped}"

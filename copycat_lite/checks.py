@@ -1,0 +1,506 @@
+"""The lessons' exercise checks: they test the student's code, not the package's.
+
+A check cell after an exercise calls one ``check_*`` function below with the student's
+function. Every check is built from the same three parts (Spinning Up's exercise checks
+and nbgrader's hidden tests are the models):
+
+* **hidden references**: the right answer is computed here, in plain torch and numpy,
+  written independently of the package's own version of the step (the package's would
+  hand the student the function to call). A reference refuses to run while the student's
+  code runs, so it cannot be borrowed either;
+* **random cases**: batch sizes, history lengths ``K``, channels, image and action sizes
+  are drawn afresh on every run from a generator without a fixed seed, several cases per
+  check, and each size takes at least two different values (:func:`sizes`): an answer
+  with a number written in where the input's own size belongs fails on every run;
+* **the package's step switched off**: while the student's function runs, the package
+  callables that would do the exercise's work raise :class:`ForbiddenCall`
+  (:func:`forbidden`), wherever they are reached from: the module that defines them,
+  every ``copycat_lite`` module that imported them, and the notebook's own names.
+
+A failed check raises :class:`CheckFailed` with a message that says what is wrong with
+the result ("the frames are in the wrong order: o_t must come first"), never which
+function would give the answer, and never the expected value (a number in a message is a
+number to copy).
+
+The checks of lesson 01 (``notebooks/01_copycat_toy.ipynb``) are at the end of this file.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import sys
+from collections.abc import Callable
+from contextlib import contextmanager
+from functools import wraps
+from typing import Any, NoReturn
+
+import numpy as np
+import torch
+
+from .data import Batch, Demonstrations
+from .methods.ours import ResidualActionPrediction
+
+
+class CheckFailed(AssertionError):
+    """An exercise's result is wrong; the message says how."""
+
+
+class ForbiddenCall(RuntimeError):
+    """The student's code called the package's own version of the step it is asked to write."""
+
+
+def fail(message: str) -> NoReturn:
+    """Stop the check with ``message``: what is wrong, in the exercise's terms."""
+    raise CheckFailed(message)
+
+
+def expect(condition: Any, message: str) -> None:
+    """:func:`fail` with ``message`` unless ``condition`` holds."""
+    if not condition:
+        fail(message)
+
+
+def passed(summary: str) -> None:
+    print(f"correct: {summary}")
+
+
+# ---------------------------------------------------------------------------------------------
+# The package's step switched off while the student's code runs
+
+_student_code_running = 0  # > 0 inside forbidden(): the hidden references refuse to run
+
+
+def _capital(text: str) -> str:
+    return text[:1].upper() + text[1:]
+
+
+def _switched_off(step: str, called: str, calls: list[str]) -> Callable:
+    def switched_off(*args, **kwargs):
+        calls.append(called)
+        raise ForbiddenCall(f"{_capital(step)} is this exercise's work, to write yourself: the package's version "
+                            f"({called}) is switched off while the check runs your code")
+    return switched_off
+
+
+def _package_modules() -> list:
+    return [module for name, module in list(sys.modules.items())
+            if module is not None and (name == "copycat_lite" or name.startswith("copycat_lite."))]
+
+
+@contextmanager
+def forbidden(*targets: tuple[Any, str], step: str, namespace: dict | None = None):
+    """Make each ``(owner, name)`` in ``targets`` raise :class:`ForbiddenCall` inside the block.
+
+    ``owner`` is a module, a module's dotted name, or a class (``(ResidualActionPrediction,
+    "streams")`` catches ``model.streams(h)``, and ``model(h)`` when the target is
+    ``forward``). A module function is replaced in every loaded ``copycat_lite`` module that
+    holds it (``from .networks import stack_frames`` made another name for it), and in
+    ``namespace`` (pass the notebook's ``globals()``): a name bound to it there, or to a
+    method of it bound to an object, is replaced too. The error names ``step``, the work the
+    exercise asks for. Everything is restored on leaving the block, on an error too. A
+    forbidden call that the student's code caught and hid still fails the check on leaving.
+    """
+    global _student_code_running
+    undo: list[Callable[[], None]] = []
+    calls: list[str] = []
+
+    def replace(place: Any, name: str, value: Any) -> None:
+        if isinstance(place, dict):
+            old = place[name]
+            place[name] = value
+            undo.append(lambda: place.__setitem__(name, old) if place.get(name) is value else None)
+        elif isinstance(place, type):
+            own = name in vars(place)
+            old = vars(place).get(name)
+            setattr(place, name, value)
+            undo.append(lambda: setattr(place, name, old) if own else delattr(place, name))
+        else:
+            old = getattr(place, name)
+            setattr(place, name, value)
+            undo.append(lambda: setattr(place, name, old))
+
+    try:
+        for owner, name in targets:
+            owner = importlib.import_module(owner) if isinstance(owner, str) else owner
+            original = getattr(owner, name)
+            called = f"{owner.__name__.rsplit('.', 1)[-1]}.{name}"
+            off = _switched_off(step, called, calls)
+            if isinstance(owner, type):
+                replace(owner, name, off)
+            else:
+                for module in _package_modules():
+                    for attribute, value in list(vars(module).items()):
+                        if value is original:
+                            replace(module, attribute, off)
+            for key, value in list((namespace or {}).items()):
+                if value is original or getattr(value, "__func__", None) is original:
+                    replace(namespace, key, off)
+        _student_code_running += 1
+        try:
+            yield
+        finally:
+            _student_code_running -= 1
+    finally:
+        for restore in reversed(undo):
+            restore()
+    if calls:  # the block ended normally although a forbidden call was made: the error was swallowed
+        raise ForbiddenCall(f"{_capital(step)} is this exercise's work, to write yourself: your code called the "
+                            f"package's version ({', '.join(dict.fromkeys(calls))}), which is switched off during "
+                            "the check, and carried on")
+
+
+def _hidden(reference: Callable) -> Callable:
+    """A reference answer: refuses to run while the student's code runs."""
+    @wraps(reference)
+    def guarded(*args, **kwargs):
+        if _student_code_running:
+            raise ForbiddenCall("the check's own answer is not for the checked code to call")
+        return reference(*args, **kwargs)
+    return guarded
+
+
+# ---------------------------------------------------------------------------------------------
+# Random cases
+
+def new_rng() -> np.random.Generator:
+    """A generator without a fixed seed: every run of a check draws new cases."""
+    return np.random.default_rng()
+
+
+def sizes(rng: np.random.Generator, low: int, high: int, n: int) -> list[int]:
+    """``n`` integers in ``[low, high]``, at least two of them different (when ``high > low``).
+
+    A constant written where the input's own size belongs (``K = 3``) then fails on every
+    run, not only on most runs.
+    """
+    if high <= low:
+        return [low] * n
+    values = np.concatenate([rng.choice(np.arange(low, high + 1), size=2, replace=False),
+                             rng.integers(low, high + 1, max(n - 2, 0))])
+    rng.shuffle(values)
+    return [int(v) for v in values[:n]]
+
+
+def random_frames(rng: np.random.Generator, *shape: int) -> torch.Tensor:
+    """float32 values in [0, 1), like the histories the methods read."""
+    return torch.from_numpy(rng.random(shape, dtype=np.float32))
+
+
+def random_actions(rng: np.random.Generator, *shape: int) -> torch.Tensor:
+    """float32 values in [-1, 1), like the toy world's pedal."""
+    return torch.from_numpy(rng.uniform(-1, 1, shape).astype(np.float32))
+
+
+def history_shapes(rng: np.random.Generator, n: int = 6, batch=(1, 5), frames=(2, 6), channels=(1, 4),
+                   height=(3, 9), width=(3, 9)) -> list[tuple[int, int, int, int, int]]:
+    """``n`` shapes ``(B, K, C, H, W)``, each size drawn in its range (bounds included)."""
+    return list(zip(*(sizes(rng, low, high, n) for low, high in (batch, frames, channels, height, width))))
+
+
+def seeded(rng: np.random.Generator, build: Callable[[], Any]) -> Any:
+    """``build()`` with torch's global generator seeded from ``rng`` and restored afterwards
+    (a model's initialisation varies per run, and the lesson's own random draws are untouched)."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(int(rng.integers(2**31)))
+        return build()
+
+
+def _close(a: torch.Tensor, b: torch.Tensor, rtol: float = 1e-5, atol: float = 1e-6) -> bool:
+    return isinstance(a, torch.Tensor) and a.shape == b.shape and torch.allclose(a.detach().double(),
+                                                                                b.detach().double(), rtol, atol)
+
+
+def _frame_name(k: int) -> str:
+    return "o_t" if k == 0 else f"o_(t-{k})"
+
+
+# =============================================================================================
+# Lesson 01: BCOH's input, OURS's forward, target and loss, the intervention, the copycat MSE
+
+def _ours_model(rng: np.random.Generator, frames: int, channels: int) -> ResidualActionPrediction:
+    size, action_dim = int(rng.choice([8, 12, 16])), int(rng.integers(1, 4))
+    return seeded(rng, lambda: ResidualActionPrediction(
+        history_frames=frames, action_dim=action_dim, image_size=size, feature_dim=int(rng.integers(4, 17)),
+        channels=channels, head_hidden=int(rng.choice([0, 8])), memory_final_relu=bool(rng.integers(2))))
+
+
+def _ours_cases(rng: np.random.Generator, n: int = 4):
+    """``n`` (model, history) pairs: small OURS models of random sizes and a batch for each."""
+    cases = []
+    for batch, frames, channels in zip(sizes(rng, 2, 6, n), sizes(rng, 2, 5, n), sizes(rng, 1, 3, n)):
+        model = _ours_model(rng, frames, channels)
+        size = model.policy_encoder.image_size
+        cases.append((model, random_frames(rng, batch, frames, channels, size, size)))
+    return cases
+
+
+# everything of OURS's that runs its forward (model(h) is forward, the probes' features are m_t)
+_OURS_FORWARD = tuple((ResidualActionPrediction, name) for name in ("streams", "forward", "memory_feature", "features"))
+
+
+@_hidden
+def _stacked(history: torch.Tensor) -> torch.Tensor:
+    """``(B, K, C, H, W)`` -> ``(B, K*C, H, W)``: frame 0's channels, then frame 1's, ..."""
+    return torch.cat([history[:, k] for k in range(history.shape[1])], dim=1)
+
+
+@_hidden
+def _streams(model, history, stop_gradient=True, policy_frame=0, policy_first=True, residual_from="memory"):
+    """OURS's (action, residual); the keyword arguments give the likely slips, for the messages."""
+    memory = model.memory_encoder(_stacked(history))
+    policy = model.policy_encoder(history[:, policy_frame])
+    read = memory.detach() if stop_gradient else memory
+    fused = torch.cat([policy, read] if policy_first else [read, policy], dim=1)
+    return model.policy_head(fused), model.residual_head(memory if residual_from == "memory" else policy)
+
+
+def _gradients(model, scalar: torch.Tensor, keep: bool = False) -> dict[str, list[torch.Tensor]]:
+    """The gradient of ``scalar`` in each part of an OURS model (zeros where none arrives)."""
+    model.zero_grad()
+    scalar.backward(retain_graph=keep)
+    parts = ("memory_encoder", "residual_head", "policy_encoder", "policy_head")
+    grads = {part: [p.grad.clone() if p.grad is not None else torch.zeros_like(p)
+                    for p in getattr(model, part).parameters()] for part in parts}
+    model.zero_grad()
+    return grads
+
+
+def check_stack(my_stack: Callable, namespace: dict | None = None, n: int = 8) -> None:
+    """Exercise 01·1: the frames of a history side by side on the channels, o_t first."""
+    rng = new_rng()
+    for shape in history_shapes(rng, n):
+        b, k, c, h, w = shape
+        history = random_frames(rng, *shape)
+        given = history.clone()
+        with forbidden(("copycat_lite.methods.networks", "stack_frames"),
+                       step="stacking the frames on the channels", namespace=namespace):
+            out = my_stack(given)
+        expect(isinstance(out, torch.Tensor), f"return a tensor, not {type(out).__name__}")
+        expect(torch.equal(given, history), "the history was changed in place: leave the input as it is")
+        expect(out.shape == (b, k * c, h, w),
+               f"a history of shape (B, K, C, H, W) = {shape} stacks to (B, K*C, H, W) = {(b, k * c, h, w)}, "
+               f"yours has shape {tuple(out.shape)}: K, C, H and W change from case to case, so read them "
+               "from the history's shape")
+        if torch.equal(out, _stacked(history)):
+            continue
+        expect(not torch.equal(out, _stacked(history.flip(1))),
+               "the frames are in the wrong order: o_t (frame 0) must come first, then o_(t-1), ...")
+        expect(not torch.equal(out, history.transpose(1, 2).flatten(1, 2)),
+               "the channels are interleaved across frames: keep each frame's C channels together, "
+               "frame after frame")
+        for frame in range(k):
+            expect(torch.equal(out[:, frame * c:(frame + 1) * c], history[:, frame]),
+                   f"channels {frame * c}..{(frame + 1) * c - 1} must hold frame {frame} ({_frame_name(frame)}), "
+                   f"all C = {c} of its channels in order")
+        fail("the stack differs from the frames side by side on the channels")
+    passed(f"{n} random histories (K from 2 to 6 frames, 1 to 4 channels) stacked o_t first")
+
+
+def check_ours_forward(my_ours_forward: Callable, namespace: dict | None = None, n: int = 4) -> None:
+    """Exercise 01·2: OURS's two streams, with the stop-gradient between them."""
+    rng = new_rng()
+    for model, history in _ours_cases(rng, n):
+        with forbidden(*_OURS_FORWARD, step="OURS's forward (its two streams)", namespace=namespace):
+            out = my_ours_forward(model, history.clone())
+        expect(isinstance(out, (tuple, list)) and len(out) == 2, "return the pair (action, residual)")
+        action, residual = out
+        ref_action, ref_residual = _streams(model, history)
+        expect(not (_close(action, ref_residual) and _close(residual, ref_action)),
+               "the pair is the wrong way round: return (action, residual)")
+        for name, value, ref in (("action", action, ref_action), ("residual", residual, ref_residual)):
+            expect(isinstance(value, torch.Tensor) and value.shape == ref.shape,
+                   f"the {name} must be a tensor of shape (B, A) = {tuple(ref.shape)} for this batch, got "
+                   f"{tuple(value.shape) if isinstance(value, torch.Tensor) else type(value).__name__}")
+        if not _close(residual, ref_residual):
+            expect(not _close(residual, _streams(model, history, residual_from="policy")[1]),
+                   "the residual is predicted from the policy feature: the residual head reads m_t, "
+                   "the memory encoder's feature of the whole stacked history")
+            fail("the residual must be the residual head on m_t, the memory encoder's feature of the stacked "
+                 "history (all K frames, o_t first)")
+        if not _close(action, ref_action):
+            expect(not _close(action, _streams(model, history, policy_first=False)[0]),
+                   "the policy head reads [policy feature, m_t] in that order: the policy feature first")
+            expect(not _close(action, _streams(model, history, policy_frame=-1)[0]),
+                   "the policy stream reads the oldest frame: it reads the current frame o_t (frame 0) alone")
+            fail("the action must be the policy head on [policy encoder of o_t, m_t], concatenated on dimension 1")
+
+        expect(action.requires_grad and residual.requires_grad,
+               "the outputs carry no gradient: compute them with the model's parts, in torch, without no_grad")
+        for output, mine, ref in (("action", action, ref_action), ("residual", residual, ref_residual)):
+            mine_grads, ref_grads = _gradients(model, mine.sum(), keep=True), _gradients(model, ref.sum(), keep=True)
+            for part in mine_grads:
+                pairs = zip(mine_grads[part], ref_grads[part])
+                if not all(torch.allclose(x, y, rtol=1e-4, atol=1e-6) for x, y in pairs):
+                    expect((output, part) != ("action", "memory_encoder"),
+                           "the action's gradient reaches the memory encoder: the policy head must read m_t through "
+                           "a stop-gradient")
+                    fail(f"the {output} has the right value but sends other gradients to the {part.replace('_', ' ')}: "
+                         f"the {output} must be trained through its own stream only")
+    passed(f"{n} random OURS models (K, channels, action and image sizes drawn anew), and the action's gradient "
+           "stops before m_t")
+
+
+@_hidden
+def _residual(action: torch.Tensor, prev_action: torch.Tensor) -> torch.Tensor:
+    return torch.sub(action, prev_action)
+
+
+def check_residual_target(my_residual_target: Callable, namespace: dict | None = None, n: int = 8) -> None:
+    """Exercise 01·3: the memory stream's target, the action's change in one step."""
+    rng = new_rng()
+    for batch, dim in zip(sizes(rng, 1, 7, n), sizes(rng, 1, 4, n)):
+        action, prev = random_actions(rng, batch, dim), random_actions(rng, batch, dim)
+        prev[: max(batch // 3, 1)] = 0.0  # an episode start: a_(t-1) = 0
+        given = action.clone(), prev.clone()
+        with forbidden(("copycat_lite.methods.ours", "residual_target"), (ResidualActionPrediction, "memory_targets"),
+                       step="the residual target", namespace=namespace):
+            out = my_residual_target(*given)
+        expect(isinstance(out, torch.Tensor), f"return a tensor, not {type(out).__name__}")
+        expect(torch.equal(given[0], action) and torch.equal(given[1], prev),
+               "an input was changed in place: leave a_t and a_(t-1) as they are")
+        expect(out.shape == action.shape, f"keep the (batch, action) shape: {tuple(action.shape)} here, "
+                                          f"yours is {tuple(out.shape)}")
+        expected = _residual(action, prev)
+        if _close(out, expected):
+            continue
+        expect(not _close(out, -expected), "the sign is the wrong way round: r_t = a_t - a_(t-1), the current "
+                                           "action minus the previous one")
+        expect(not _close(out, expected.abs()), "the change keeps its sign: braking harder is a negative change")
+        expect(not _close(out, action), "that is a_t itself: the target is how much the action changed")
+        fail("the target must be r_t = a_t - a_(t-1), element by element")
+    passed(f"{n} random batches (1 to 7 rows, 1 to 4 action dimensions)")
+
+
+@_hidden
+def _ours_loss(model, batch, target="residual", terms=("residual", "action"), stop_gradient=True, reduce="mean"):
+    action, residual = _streams(model, batch.history, stop_gradient=stop_gradient)
+    goal = _residual(batch.action, batch.prev_action) if target == "residual" else batch.action
+    error = getattr(torch, reduce)
+    parts = {"residual": error((residual - goal) ** 2), "action": error((action - batch.action) ** 2)}
+    return sum(parts[t] for t in terms)
+
+
+def check_ours_loss(my_ours_loss: Callable, namespace: dict | None = None, n: int = 4) -> None:
+    """Exercise 01·4: OURS's loss, the residual's MSE plus the action's."""
+    rng = new_rng()
+    for model, history in _ours_cases(rng, n):
+        b, a = len(history), model.action_dim
+        batch = Batch(history, random_actions(rng, b, a), random_actions(rng, b, a), torch.arange(b))
+        with forbidden(*_OURS_FORWARD, (ResidualActionPrediction, "loss"),
+                       (ResidualActionPrediction, "memory_targets"),
+                       ("copycat_lite.methods.ours", "residual_target"), step="OURS's loss", namespace=namespace):
+            mine = my_ours_loss(model, Batch(*(t.clone() for t in batch)))
+        expect(isinstance(mine, torch.Tensor) and mine.shape == (),
+               "return one scalar tensor (0-dimensional): the sum of the two mean squared errors")
+        expect(mine.requires_grad, "the loss carries no gradient: compute it with torch from the model's outputs "
+                                   "(no .item(), numpy or constants)")
+        expected = _ours_loss(model, batch)
+        if not _close(mine, expected, rtol=1e-5, atol=1e-7):
+            slips = {"only the residual's error is there: add the action's MSE against a_t":
+                         {"terms": ("residual",)},
+                     "only the action's error is there: add the residual's MSE against the residual target":
+                         {"terms": ("action",)},
+                     "the memory stream's target is the change a_t - a_(t-1), not a_t": {"target": "action"},
+                     "the squared errors are summed: average them (over the batch and the action dimensions)":
+                         {"reduce": "sum"}}
+            for message, slip in slips.items():
+                expect(not _close(mine, _ours_loss(model, batch, **slip), rtol=1e-5, atol=1e-7), message)
+            fail("the loss must be MSE(residual, a_t - a_(t-1)) + MSE(action, a_t), each a mean over the batch "
+                 "and the action dimensions")
+        mine_grads, ref_grads = _gradients(model, mine), _gradients(model, expected)
+        for part, mine_part in mine_grads.items():
+            if not all(torch.allclose(x, y, rtol=1e-4, atol=1e-6) for x, y in zip(mine_part, ref_grads[part])):
+                expect(part != "memory_encoder", "the action loss reaches the memory encoder: the policy head "
+                                                 "must read m_t through a stop-gradient")
+                fail(f"the loss has the right value but sends other gradients to the {part.replace('_', ' ')}")
+    passed(f"{n} random OURS models and batches: the right value, and the memory encoder learns from the "
+           "residual alone")
+
+
+@_hidden
+def _intervened(history: torch.Tensor) -> torch.Tensor:
+    return torch.stack([history[:, 0]] * history.shape[1], dim=1)
+
+
+def check_intervention(my_intervention: Callable, namespace: dict | None = None, n: int = 8) -> None:
+    """Exercise 01·5: do(history), every frame replaced by the current one, in a new tensor."""
+    rng = new_rng()
+    for shape in history_shapes(rng, n):
+        history = random_frames(rng, *shape)
+        given = history.clone()
+        with forbidden(("copycat_lite.analysis.intervention", "intervene_history"), step="the intervention",
+                       namespace=namespace):
+            out = my_intervention(given)
+        expect(isinstance(out, torch.Tensor), f"return a tensor, not {type(out).__name__}")
+        expect(torch.equal(given, history), "the history was changed in place: leave the input as it is")
+        expect(out.shape == history.shape,
+               f"the result must have the history's shape {shape}, yours has {tuple(out.shape)}: K (here "
+               f"{shape[1]}) changes from case to case, so read it from the history")
+        expect(out.dtype == history.dtype, f"keep the history's dtype ({history.dtype})")
+        expect(not torch.equal(out, history), "the history is unchanged: every frame must become a copy of o_t")
+        expect(not torch.equal(out, history[:, -1:].expand_as(history)),
+               "every frame is a copy of the oldest frame: do(history) repeats the current frame o_t (frame 0)")
+        for frame in range(shape[1]):
+            expect(torch.equal(out[:, frame], history[:, 0]),
+                   f"frame {frame} must be a copy of the current frame o_t (frame 0)")
+        expect(torch.equal(out, _intervened(history)), "the result must be the current frame, K times")
+        expect(out.untyped_storage().data_ptr() != given.untyped_storage().data_ptr(),
+               "the result shares the input's memory (a view): return a new tensor")
+    passed(f"{n} random histories (K from 2 to 6 frames): every frame o_t, a new tensor, the input untouched")
+
+
+def _random_demonstrations(rng: np.random.Generator, action_dim: int, takeover: int):
+    lengths = [int(v) for v in rng.integers(takeover + 2, takeover + 12, int(rng.integers(2, 5)))]
+    timesteps = np.concatenate([np.arange(n) for n in lengths]).astype(np.int32)
+    episodes = np.concatenate([[i] * n for i, n in enumerate(lengths)]).astype(np.int32)
+    starts = timesteps == 0
+    actions = np.cumsum(rng.normal(0, 0.2, (len(timesteps), action_dim)), axis=0).astype(np.float32)
+    prev = np.zeros_like(actions)
+    prev[1:] = actions[:-1]
+    prev[starts] = 0.0
+    frames = np.zeros((len(timesteps), 2, 2, 3), np.uint8)
+    return Demonstrations(frames, actions, prev, starts, timesteps, episodes)
+
+
+@_hidden
+def _copycat_mse(demos, takeover_step: int) -> float:
+    rows = demos.timesteps >= takeover_step
+    return float(np.mean((demos.actions[rows] - demos.prev_actions[rows]) ** 2))
+
+
+def check_copycat_mse(my_copycat_mse: Callable, settings, namespace: dict | None = None, n: int = 6) -> None:
+    """Exercise 01·6: the validation MSE of predicting a_t by a_(t-1), from the takeover step on.
+
+    ``settings`` is the lesson's; each case passes a copy with another ``takeover_step``.
+    """
+    rng = new_rng()
+    for dim, takeover in zip(sizes(rng, 1, 3, n), sizes(rng, 1, 8, n)):
+        demos = _random_demonstrations(rng, dim, takeover)
+        case_settings = dataclasses.replace(settings, takeover_step=takeover)
+        with forbidden(("copycat_lite.analysis.action_change", "repeat_baseline"),
+                       ("copycat_lite.methods.ours", "residual_target"),
+                       step="the copycat predictor's error", namespace=namespace):
+            out = my_copycat_mse(demos, case_settings)
+        expect(isinstance(out, float), f"return a Python float (float(...)), not {type(out).__name__}")
+        if np.isclose(out, _copycat_mse(demos, takeover), rtol=1e-5, atol=1e-9):
+            continue
+        change = demos.actions - demos.prev_actions
+        inside, after = demos.timesteps >= takeover, demos.timesteps > takeover
+        slips = {
+            "rows before the takeover step are counted: keep the rows with timesteps >= takeover_step":
+                np.mean(change ** 2),
+            "the rows at the takeover step itself are left out: keep timesteps >= takeover_step":
+                np.mean(change[after] ** 2),
+            "that is the mean absolute difference: square the differences": np.mean(np.abs(change[inside])),
+            "that is the mean of a_t squared: the copycat predictor's error is a_t - a_(t-1)":
+                np.mean(demos.actions[inside] ** 2),
+        }
+        if dim > 1:
+            slips["the squared errors are summed over the action dimensions: average over rows and dimensions"] = \
+                np.mean(np.sum(change[inside] ** 2, axis=1))
+        for message, wrong in slips.items():
+            expect(not np.isclose(out, wrong, rtol=1e-5, atol=1e-9), message)
+        fail("the MSE must average (a_t - a_(t-1))^2 over the rows with timesteps >= takeover_step and over the "
+             "action dimensions; the takeover step changes from case to case, so read it from the settings")
+    passed(f"{n} random demonstration sets (takeover steps from 1 to 8, 1 to 3 action dimensions)")

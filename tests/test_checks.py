@@ -1,0 +1,213 @@
+"""The exercise checks' machinery (``copycat_lite.checks``): the package's step switched off, random cases,
+hidden references, and lesson 01's checks on right and wrong functions outside the notebook."""
+
+import sys
+
+import numpy as np
+import pytest
+import torch
+
+from copycat_lite import checks, get_preset
+from copycat_lite.analysis import intervention
+from copycat_lite.methods import networks, ours
+from copycat_lite.methods.ours import ResidualActionPrediction
+
+ORIGINAL_RESIDUAL_TARGET = ours.residual_target
+ORIGINAL_STREAMS = ResidualActionPrediction.__dict__["streams"]
+
+
+def test_forbidden_switches_a_function_off_and_restores_it_after_an_error():
+    with pytest.raises(ZeroDivisionError):
+        with checks.forbidden(("copycat_lite.methods.ours", "residual_target"), step="the residual target"):
+            with pytest.raises(checks.ForbiddenCall, match="The residual target is this exercise's work"):
+                ours.residual_target(torch.ones(1), torch.zeros(1))
+            raise ZeroDivisionError
+    assert ours.residual_target is ORIGINAL_RESIDUAL_TARGET
+    assert sys.modules["copycat_lite.methods"].residual_target is ORIGINAL_RESIDUAL_TARGET
+    assert checks._student_code_running == 0
+
+
+def test_forbidden_reaches_every_package_module_holding_the_function():
+    # copycat_lite.methods re-exports residual_target; ours.py's memory_feature calls its own import of stack_frames
+    model = ResidualActionPrediction(history_frames=2, action_dim=1, image_size=8, feature_dim=4)
+    with pytest.raises(checks.ForbiddenCall, match="carried on"):  # the calls below catch their errors
+        with checks.forbidden(("copycat_lite.methods.networks", "stack_frames"), step="stacking the frames"):
+            with pytest.raises(checks.ForbiddenCall):
+                ours.stack_frames(torch.zeros(1, 2, 3, 8, 8))
+            with pytest.raises(checks.ForbiddenCall):
+                model.memory_feature(torch.zeros(1, 2, 3, 8, 8))
+    assert ours.stack_frames is networks.stack_frames
+    model.memory_feature(torch.zeros(1, 2, 3, 8, 8))
+
+
+def test_forbidden_catches_aliases_in_a_namespace_and_restores_them():
+    model = ResidualActionPrediction(history_frames=2, action_dim=1, image_size=8, feature_dim=4)
+    namespace = {"residual_target": ours.residual_target, "target_alias": ours.residual_target,
+                 "bound_streams": model.streams, "other": len}
+    with pytest.raises(checks.ForbiddenCall, match="carried on"):  # the calls below catch their errors
+        with checks.forbidden(("copycat_lite.methods.ours", "residual_target"),
+                              (ResidualActionPrediction, "streams"), step="OURS's pieces", namespace=namespace):
+            for name in ("residual_target", "target_alias", "bound_streams"):
+                with pytest.raises(checks.ForbiddenCall, match="OURS's pieces"):
+                    namespace[name](torch.zeros(1, 2, 3, 8, 8), torch.zeros(1, 1))
+            with pytest.raises(checks.ForbiddenCall):
+                model.streams(torch.zeros(1, 2, 3, 8, 8))
+            with pytest.raises(checks.ForbiddenCall):
+                model(torch.zeros(1, 2, 3, 8, 8))  # forward calls streams
+            assert namespace["other"] is len
+    assert namespace["residual_target"] is namespace["target_alias"] is ORIGINAL_RESIDUAL_TARGET
+    assert namespace["bound_streams"].__func__ is ORIGINAL_STREAMS
+    assert ResidualActionPrediction.__dict__["streams"] is ORIGINAL_STREAMS
+    assert model(torch.zeros(1, 2, 3, 8, 8)).shape == (1, 1)
+
+
+def test_an_inherited_method_is_restored_as_inherited():
+    class Child(ResidualActionPrediction):
+        pass
+
+    with checks.forbidden((Child, "streams"), step="OURS's forward"):
+        assert "streams" in vars(Child)
+    assert "streams" not in vars(Child) and Child.streams is ORIGINAL_STREAMS
+
+
+def test_a_forbidden_call_caught_by_the_student_still_fails():
+    def sneaky(action, prev):
+        try:
+            return ours.residual_target(action, prev)
+        except checks.ForbiddenCall:
+            return action - prev
+
+    with pytest.raises(checks.ForbiddenCall, match="carried on"):
+        with checks.forbidden(("copycat_lite.methods.ours", "residual_target"), step="the residual target"):
+            sneaky(torch.ones(2), torch.zeros(2))
+    assert ours.residual_target is ORIGINAL_RESIDUAL_TARGET
+
+
+def test_hidden_references_refuse_to_run_inside_the_students_code():
+    history = torch.rand(2, 3, 1, 4, 4)
+    assert torch.equal(checks._stacked(history), history.flatten(1, 2))
+    with checks.forbidden(("copycat_lite.methods.networks", "stack_frames"), step="stacking the frames"):
+        with pytest.raises(checks.ForbiddenCall, match="the check's own answer"):
+            checks._stacked(history)
+
+
+def test_random_sizes_differ_within_a_draw_and_between_runs():
+    for _ in range(50):
+        drawn = checks.sizes(checks.new_rng(), 2, 6, 6)
+        assert len(drawn) == 6 and len(set(drawn)) >= 2 and all(2 <= k <= 6 for k in drawn)
+    assert checks.sizes(checks.new_rng(), 3, 3, 4) == [3, 3, 3, 3]
+    draws = {tuple(checks.history_shapes(checks.new_rng())) for _ in range(5)}
+    assert len(draws) > 1, "two runs of a check drew the same cases"
+    a, b = checks.random_frames(checks.new_rng(), 2, 3), checks.random_frames(checks.new_rng(), 2, 3)
+    assert a.dtype == torch.float32 and not torch.equal(a, b)
+
+
+def test_seeded_leaves_torchs_generator_as_it_was():
+    torch.manual_seed(0)
+    expected = torch.rand(3)
+    torch.manual_seed(0)
+    checks.seeded(checks.new_rng(), lambda: torch.nn.Linear(4, 4))
+    assert torch.equal(torch.rand(3), expected)
+
+
+# Lesson 01's checks, outside the notebook: the right answers pass, wrong ones fail with messages that say what
+# is wrong, and no message names a package function.
+
+def my_stack(history):
+    return history.flatten(1, 2)
+
+
+def my_ours_forward(model, history):
+    memory = model.memory_encoder(my_stack(history))
+    action = model.policy_head(torch.cat([model.policy_encoder(history[:, 0]), memory.detach()], dim=1))
+    return action, model.residual_head(memory)
+
+
+def my_residual_target(action, prev_action):
+    return action - prev_action
+
+
+def my_ours_loss(model, batch):
+    action, residual = my_ours_forward(model, batch.history)
+    return (torch.mean((residual - my_residual_target(batch.action, batch.prev_action)) ** 2)
+            + torch.mean((action - batch.action) ** 2))
+
+
+def my_intervention(history):
+    return history[:, :1].repeat(1, history.shape[1], 1, 1, 1)
+
+
+def my_copycat_mse(val_demos, settings):
+    rows = val_demos.timesteps >= settings.takeover_step
+    return float(np.mean((val_demos.actions[rows] - val_demos.prev_actions[rows]) ** 2))
+
+
+SETTINGS = get_preset("smoke").toy
+RIGHT = [(checks.check_stack, my_stack), (checks.check_ours_forward, my_ours_forward),
+         (checks.check_residual_target, my_residual_target), (checks.check_ours_loss, my_ours_loss),
+         (checks.check_intervention, my_intervention), (checks.check_copycat_mse, my_copycat_mse)]
+
+
+def run(check, function):
+    return check(function, SETTINGS) if check is checks.check_copycat_mse else check(function)
+
+
+@pytest.mark.parametrize("check, function", RIGHT, ids=[c.__name__ for c, _ in RIGHT])
+def test_lesson_01_checks_pass_the_right_answers(check, function, capsys):
+    for _ in range(3):  # new random cases each time
+        run(check, function)
+    assert capsys.readouterr().out.count("correct: ") == 3
+
+
+def no_grad_forward(model, history):
+    memory = model.memory_encoder(my_stack(history))
+    action = model.policy_head(torch.cat([model.policy_encoder(history[:, 0]), memory], dim=1))
+    return action, model.residual_head(memory)
+
+
+WRONG = [
+    (checks.check_stack, lambda h: h.flip(1).flatten(1, 2), "the frames are in the wrong order: o_t"),
+    (checks.check_stack, lambda h: h.transpose(1, 2).flatten(1, 2), "interleaved"),
+    (checks.check_stack, lambda h: torch.cat([h[:, 0], h[:, 1]], dim=1), "read them from the history's shape"),
+    (checks.check_ours_forward, no_grad_forward, "stop-gradient"),
+    (checks.check_ours_forward, lambda m, h: my_ours_forward(m, h)[::-1], "the pair is the wrong way round"),
+    (checks.check_residual_target, lambda a, p: p - a, "the sign is the wrong way round"),
+    (checks.check_ours_loss, lambda m, b: torch.mean((my_ours_forward(m, b.history)[0] - b.action) ** 2),
+     "only the action's error"),
+    (checks.check_intervention, lambda h: h[:, :1].repeat(1, 3, 1, 1, 1), "K (here"),
+    (checks.check_intervention, lambda h: h[:, :1].expand_as(h), "(a view)"),
+    (checks.check_intervention, lambda h: h[:, -1:].repeat(1, h.shape[1], 1, 1, 1), "oldest frame"),
+    (checks.check_copycat_mse, lambda d, s: float(np.mean((d.actions - d.prev_actions) ** 2)),
+     "rows before the takeover step"),
+    (checks.check_copycat_mse, lambda d, s: 0.01, "the takeover step changes from case to case"),
+]
+PACKAGE_NAMES = ("stack_frames", "streams", "memory_feature", "residual_target", "intervene_history",
+                 "repeat_baseline", ".loss", "copycat_lite")
+
+
+@pytest.mark.parametrize("check, function, says", WRONG, ids=[f"{c.__name__}-{s[:20]}" for c, _, s in WRONG])
+def test_lesson_01_checks_say_what_is_wrong_and_name_no_package_function(check, function, says):
+    for _ in range(3):
+        with pytest.raises(checks.CheckFailed) as failed:
+            run(check, function)
+        assert says in str(failed.value)
+        assert not any(name in str(failed.value) for name in PACKAGE_NAMES), str(failed.value)
+
+
+SHORTCUTS = [
+    (checks.check_stack, lambda h: networks.stack_frames(h)),
+    (checks.check_stack, lambda h: ours.stack_frames(h)),
+    (checks.check_ours_forward, lambda m, h: m.streams(h)),
+    (checks.check_ours_forward, lambda m, h: (m(h), m.residual_head(m.memory_feature(h)))),
+    (checks.check_residual_target, lambda a, p: ours.residual_target(a, p)),
+    (checks.check_ours_loss, lambda m, b: m.loss(b)[0]),
+    (checks.check_intervention, lambda h: intervention.intervene_history(h)),
+    (checks.check_copycat_mse, lambda d, s: 0.0 * ours.residual_target(torch.zeros(1), torch.zeros(1)).item()),
+]
+
+
+@pytest.mark.parametrize("check, function", SHORTCUTS, ids=[f"{c.__name__}-{i}" for i, (c, _) in enumerate(SHORTCUTS)])
+def test_lesson_01_checks_refuse_the_packages_own_step(check, function):
+    with pytest.raises(checks.ForbiddenCall, match="is this exercise's work"):
+        run(check, function)
+    assert ours.residual_target is ORIGINAL_RESIDUAL_TARGET and ResidualActionPrediction.streams is ORIGINAL_STREAMS
