@@ -2,6 +2,7 @@
 hidden references, and lesson 01's checks on right and wrong functions outside the notebook."""
 
 import sys
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -9,8 +10,9 @@ import torch
 
 from copycat_lite import checks, get_preset
 from copycat_lite.analysis import intervention
-from copycat_lite.methods import networks, ours
+from copycat_lite.methods import keyframe, networks, ours
 from copycat_lite.methods.ours import ResidualActionPrediction
+from copycat_lite.reports import verdicts
 
 ORIGINAL_RESIDUAL_TARGET = ours.residual_target
 ORIGINAL_STREAMS = ResidualActionPrediction.__dict__["streams"]
@@ -24,7 +26,7 @@ def test_forbidden_switches_a_function_off_and_restores_it_after_an_error():
             raise ZeroDivisionError
     assert ours.residual_target is ORIGINAL_RESIDUAL_TARGET
     assert sys.modules["copycat_lite.methods"].residual_target is ORIGINAL_RESIDUAL_TARGET
-    assert checks._student_code_running == 0
+    assert checks.machinery._student_code_running == 0
 
 
 def test_forbidden_reaches_every_package_module_holding_the_function():
@@ -85,10 +87,10 @@ def test_a_forbidden_call_caught_by_the_student_still_fails():
 
 def test_hidden_references_refuse_to_run_inside_the_students_code():
     history = torch.rand(2, 3, 1, 4, 4)
-    assert torch.equal(checks._stacked(history), history.flatten(1, 2))
+    assert torch.equal(checks.lesson01._stacked(history), history.flatten(1, 2))
     with checks.forbidden(("copycat_lite.methods.networks", "stack_frames"), step="stacking the frames"):
         with pytest.raises(checks.ForbiddenCall, match="the check's own answer"):
-            checks._stacked(history)
+            checks.lesson01._stacked(history)
 
 
 def test_random_sizes_differ_within_a_draw_and_between_runs():
@@ -211,3 +213,153 @@ def test_lesson_01_checks_refuse_the_packages_own_step(check, function):
     with pytest.raises(checks.ForbiddenCall, match="is this exercise's work"):
         run(check, function)
     assert ours.residual_target is ORIGINAL_RESIDUAL_TARGET and ResidualActionPrediction.streams is ORIGINAL_STREAMS
+
+
+# Lessons 07 and 05's checks, outside the notebooks: the same three properties.
+
+
+def streams_without_stop_gradient(model, history):
+    memory = model.memory_feature(history)
+    return model.policy_head(torch.cat([model.policy_encoder(history[:, 0]), memory], dim=1)), model.residual_head(memory)
+
+
+def branch_targets(actions, timesteps, m):
+    out = np.zeros((len(actions), m, actions.shape[1]), np.float32)
+    for i in range(1, m + 1):
+        earlier = np.zeros_like(actions)
+        inside = timesteps >= i
+        earlier[inside] = actions[np.flatnonzero(inside) - i]
+        out[:, i - 1] = actions - earlier
+    return out
+
+
+def verdict(a, b, ddof=1, ses=2.0, one_side=False):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    if (len(a) if one_side else min(len(a), len(b))) < 3:
+        return "n/a"
+    se = np.sqrt(np.var(a, ddof=ddof) / len(a) + np.var(b, ddof=ddof) / len(b))
+    diff = a.mean() - b.mean()
+    return "yes" if diff > ses * se else "no" if diff < -ses * se else "unclear"
+
+
+def still_past(history, k, first=1, last=None):
+    out = history.clone()
+    out[:, first: (k + 1 if last is None else last)] = history[:, :1]
+    return out
+
+
+def distances(model, batches, norm=2, batches_of=512, only_first=False):
+    d = []
+    for b in batches.iterate(batches_of):
+        d.append(np.linalg.norm(model.act(intervention.intervene_history(b.history)) - model.act(b.history), ord=norm,
+                                axis=1))
+        if only_first:
+            break
+    return np.concatenate(d)
+
+
+def change_rates(model, batches, thresholds, **kwargs):
+    d = distances(model, batches, **kwargs)
+    return np.array([np.mean(d > t) for t in thresholds])
+
+
+RIGHT_05_07 = [(checks.check_streams_without_stop_gradient, streams_without_stop_gradient),
+               (checks.check_branch_targets, branch_targets), (checks.check_verdict, verdict),
+               (checks.check_still_past, still_past), (checks.check_change_rates, change_rates)]
+
+
+@pytest.mark.parametrize("check, function", RIGHT_05_07, ids=[c.__name__ for c, _ in RIGHT_05_07])
+def test_lesson_05_and_07_checks_pass_the_right_answers(check, function, capsys):
+    for _ in range(3):
+        check(function)
+    assert capsys.readouterr().out.count("correct: ") == 3
+
+
+WRONG_05_07 = [
+    (checks.check_streams_without_stop_gradient, my_ours_forward, "no stop-gradient"),
+    (checks.check_streams_without_stop_gradient, lambda m, h: streams_without_stop_gradient(m, h)[::-1],
+     "the pair is the wrong way round"),
+    (checks.check_branch_targets, lambda a, t, m: np.stack([a - np.roll(a, i, axis=0) for i in range(1, m + 1)], 1),
+     "leak into the first steps"),
+    (checks.check_branch_targets, lambda a, t, m: -branch_targets(a, t, m), "the sign is the wrong way round"),
+    (checks.check_branch_targets, lambda a, t, m: branch_targets(a, t, 4), "read them from the inputs"),
+    (checks.check_branch_targets, lambda a, t, m: branch_targets(a, t, m)[:, ::-1], "reverse order"),
+    (checks.check_verdict, lambda a, b: verdict(a, b, ddof=0), "sample"),
+    (checks.check_verdict, lambda a, b: verdict(a, b, ses=1.0), "two standard errors"),
+    (checks.check_verdict, lambda a, b: verdict(a, b, one_side=True), "fewer than three seeds"),
+    (checks.check_verdict, lambda a, b: {"yes": "no", "no": "yes"}.get(verdict(a, b), verdict(a, b)),
+     "wrong way round"),
+    (checks.check_verdict, lambda a, b: "n/a" if min(len(a), len(b)) < 3 else "unclear", "compare mean(a) - mean(b)"),
+    (checks.check_still_past, lambda h, k: still_past(h, k, last=k), "one frame too few"),
+    (checks.check_still_past, lambda h, k: still_past(h, k, last=k + 2), "one frame too many"),
+    (checks.check_still_past, lambda h, k: h[:, :1].expand_as(h) if k else h, "return a new tensor"),
+    (checks.check_still_past, lambda h, k: still_past(h, min(k, 3))[:, :4], "read K from the history"),
+    (checks.check_change_rates, lambda m, b, t: np.array([np.mean(distances(m, b) >= x) for x in t]), "strictly"),
+    (checks.check_change_rates, lambda m, b, t: change_rates(m, b, t, only_first=True), "first batch"),
+    (checks.check_change_rates, lambda m, b, t: change_rates(m, b, t, norm=1), "sum of absolute changes"),
+    (checks.check_change_rates, lambda m, b, t: change_rates(m, b, t) * len(b), "a count of states"),
+]
+NAMES_05_07 = ("streams", "memory_feature", "memory_targets", "previous_actions", "two_sample_verdict",
+               "intervene_history", "intervention_distances", "continuous_intervention_change", "copycat_lite")
+
+
+@pytest.mark.parametrize("check, function, says", WRONG_05_07,
+                         ids=[f"{c.__name__}-{i}" for i, (c, _, _) in enumerate(WRONG_05_07)])
+def test_lesson_05_and_07_checks_say_what_is_wrong_and_name_no_package_function(check, function, says):
+    for _ in range(3):
+        with pytest.raises(checks.CheckFailed) as failed:
+            check(function)
+        assert says in str(failed.value)
+        assert not any(name in str(failed.value) for name in NAMES_05_07), str(failed.value)
+
+
+def package_branch_targets(a, t, m):
+    past = keyframe.previous_actions(SimpleNamespace(actions=a, timesteps=t), m, np.arange(len(a)))
+    return a[:, None] - past.reshape(len(a), m, -1)
+
+
+def switched_streams(model, history):
+    model.stop_gradient = False
+    return model.streams(history)
+
+
+SHORTCUTS_05_07 = [
+    (checks.check_streams_without_stop_gradient, switched_streams, {}),
+    (checks.check_branch_targets, package_branch_targets, {}),
+    (checks.check_verdict, lambda a, b: verdicts.two_sample_verdict(np.asarray(a), np.asarray(b), None, 2.0)["verdict"],
+     {}),
+    (checks.check_still_past, lambda h, k: intervention.intervene_history(h), {}),
+    (checks.check_change_rates, lambda m, b, t: [np.mean(intervention.intervention_distances(m, b) > x) for x in t], {}),
+    (checks.check_change_rates,
+     lambda m, b, t: [intervention.continuous_intervention_change(m, b, x + 1e-9)["change_rate"] for x in t], {}),
+]
+
+
+@pytest.mark.parametrize("check, function, _", SHORTCUTS_05_07,
+                         ids=[f"{c.__name__}-{i}" for i, (c, _, _) in enumerate(SHORTCUTS_05_07)])
+def test_lesson_05_and_07_checks_refuse_the_packages_own_step(check, function, _):
+    with pytest.raises(checks.ForbiddenCall, match="is this exercise's work"):
+        check(function)
+    assert ResidualActionPrediction.streams is ORIGINAL_STREAMS
+
+
+def test_an_alias_in_the_notebook_of_the_verdict_is_refused_and_restored():
+    namespace = {"judge": verdicts.two_sample_verdict}
+
+    def aliased(a, b):
+        return namespace["judge"](np.asarray(a), np.asarray(b), None, 2.0)["verdict"]
+
+    with pytest.raises(checks.ForbiddenCall):
+        checks.check_verdict(aliased, namespace=namespace)
+    assert namespace["judge"] is verdicts.two_sample_verdict
+
+
+def test_the_verdict_cases_sit_where_each_slip_shows():
+    rng = checks.new_rng()
+    for _ in range(50):
+        a, b = checks.lesson07._seed_case(rng, "sample std")
+        assert verdict(a, b) == "unclear" and verdict(a, b, ddof=0) != "unclear"
+        a, b = checks.lesson07._seed_case(rng, "one SE")
+        assert verdict(a, b) == "unclear" and verdict(a, b, ses=1.0) != "unclear"
+        a, b = checks.lesson07._seed_case(rng, "few seeds of b")
+        assert len(b) == 2 and verdict(a, b, one_side=True) != "n/a"

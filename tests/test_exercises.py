@@ -12,7 +12,7 @@ before its solution runs,
 * the solution region is replaced by each wrong answer listed below in turn (the stub,
   trivially wrong values, the most likely mistakes: an off-by-one in the history, a_t for
   a_{t-1}, a copied frame, ...), and the exercise's check cell must fail. Where a lesson's
-  checks are built on ``copycat_lite.checks`` (lesson 01 so far) the list also holds the
+  checks are built on ``copycat_lite.checks`` (lessons 01, 05 and 07 so far) the list also holds the
   shortcuts: a call of the package's own version of the step, by every name the notebook
   has for it; a constant or formula copied from the lesson; a size such as K written in;
 
@@ -319,13 +319,53 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             # off by one: one frame fewer replaced than asked
             "out = history.clone()\n"
             "out[:, 1:k] = history[:, :1]\n"
+            "return out",
+            # the package's intervention: by the lesson's name for it, sliced, by another import of it
+            "return intervene_history(history, k)",
+            "out = history.clone()\n"
+            "out[:, :k + 1] = intervene_history(history)[:, :k + 1]\n"
+            "return out",
+            WholeCell("from copycat_lite.analysis import intervene_history as do_all\n\n"
+                      "def still_past(history, k):\n"
+                      "    out = history.clone()\n"
+                      "    out[:, :k + 1] = do_all(history)[:, :k + 1]\n"
+                      "    return out"),
+            # the old check's K = 4 written in; a lookup of the old check's k = 0, 2, 3 with K = 4
+            "return torch.stack([history[:, 0]] * (k + 1) + [history[:, j] for j in range(k + 1, 4)], dim=1)",
+            "if k == 0:\n"
+            "    return history.clone()\n"
+            "if k == 3:\n"
+            "    return history[:, :1].repeat(1, 4, 1, 1, 1)\n"
+            "out = history.clone()\n"
+            "out[:, 1:3] = history[:, :1]\n"
             "return out"],
         2: [STUB,
             "return np.zeros(len(thresholds))",
             # >= instead of > : counts the states that do not move at all
             "d = np.concatenate([np.linalg.norm(model.act(intervene_history(b.history)) - model.act(b.history), axis=1)\n"
             "                    for b in batches.iterate(512)])\n"
-            "return np.array([np.mean(d >= t) for t in thresholds])"],
+            "return np.array([np.mean(d >= t) for t in thresholds])",
+            # the first batch of 512 states only
+            "b = next(batches.iterate(512))\n"
+            "d = np.linalg.norm(model.act(intervene_history(b.history)) - model.act(b.history), axis=1)\n"
+            "return np.array([np.mean(d > t) for t in thresholds])",
+            # the sum of absolute changes, the squared distance, a count instead of a share
+            "d = np.concatenate([np.abs(model.act(intervene_history(b.history)) - model.act(b.history)).sum(axis=1)\n"
+            "                    for b in batches.iterate(512)])\n"
+            "return np.array([np.mean(d > t) for t in thresholds])",
+            "d = np.concatenate([np.sum((model.act(intervene_history(b.history)) - model.act(b.history)) ** 2, axis=1)\n"
+            "                    for b in batches.iterate(512)])\n"
+            "return np.array([np.mean(d > t) for t in thresholds])",
+            "d = np.concatenate([np.linalg.norm(model.act(intervene_history(b.history)) - model.act(b.history), axis=1)\n"
+            "                    for b in batches.iterate(512)])\n"
+            "return np.array([np.sum(d > t) for t in thresholds])",
+            # the package's distances, its change rate, its actions before and after
+            "return np.array([np.mean(intervention_distances(model, batches) > t) for t in thresholds])",
+            "return np.array([continuous_intervention_change(model, batches, t)['change_rate'] for t in thresholds])",
+            "from copycat_lite.analysis.intervention import actions_before_and_after\n"
+            "before, after = actions_before_and_after(model, batches)\n"
+            "d = np.linalg.norm(after - before, axis=1)\n"
+            "return np.array([np.mean(d > t) for t in thresholds])"],
         3: [STUB,
             # a_t appended where a_{t-1} is asked
             "features_ex3 = {s: probe.frozen_outputs(ours_ex3, b)[0] for s, b in (('train', train_batches), ('val', val_batches))}\n"
@@ -389,7 +429,25 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             # the pair the other way round
             "memory = model.memory_feature(history)\n"
             "fused = torch.cat([model.policy_encoder(history[:, 0]), memory], dim=1)\n"
-            "return model.residual_head(memory), model.policy_head(fused)"],
+            "return model.residual_head(memory), model.policy_head(fused)",
+            # the package's streams with the option switched, on a copy, model(...), a notebook alias
+            "model.stop_gradient = False\n"
+            "return model.streams(history)",
+            "import copy\n"
+            "variant = copy.deepcopy(model)\n"
+            "variant.stop_gradient = False\n"
+            "return variant.streams(history)",
+            "model.stop_gradient = False\n"
+            "return model(history), model.residual_head(model.memory_feature(history))",
+            WholeCell("variant_streams = ResidualActionPrediction.streams\n\n"
+                      "def streams_without_stop_gradient(model, history):\n"
+                      "    model.stop_gradient = False\n"
+                      "    return variant_streams(model, history)"),
+            # the lesson's K * 3 channels written in
+            "memory = model.memory_encoder(history.reshape(len(history), 3 * settings.history_frames, "
+            "*history.shape[3:]))\n"
+            "fused = torch.cat([model.policy_encoder(history[:, 0]), memory], dim=1)\n"
+            "return model.policy_head(fused), model.residual_head(memory)"],
         2: [STUB,
             # no zero before the episode's start: the previous episode's actions leak in
             "return np.stack([actions - np.roll(actions, i, axis=0) for i in range(1, m + 1)], axis=1)",
@@ -408,7 +466,30 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "    inside = timesteps >= i + 1\n"
             "    earlier[inside] = actions[np.flatnonzero(inside) - i - 1]\n"
             "    out[:, i - 1] = actions - earlier\n"
-            "return out"],
+            "return out",
+            # the old check's m = 4 written in
+            "m = 4\n"
+            "out = np.zeros((len(actions), m, actions.shape[1]), np.float32)\n"
+            "for i in range(1, m + 1):\n"
+            "    earlier = np.zeros_like(actions)\n"
+            "    inside = timesteps >= i\n"
+            "    earlier[inside] = actions[np.flatnonzero(inside) - i]\n"
+            "    out[:, i - 1] = actions - earlier\n"
+            "return out",
+            # the package's earlier actions (Keyframe's), the 4-branch variant's own targets
+            "from types import SimpleNamespace\n"
+            "from copycat_lite.methods.keyframe import previous_actions\n"
+            "past = previous_actions(SimpleNamespace(actions=actions, timesteps=timesteps), m, np.arange(len(actions)))\n"
+            "return actions[:, None] - past.reshape(len(actions), m, -1)",
+            "from copycat_lite.data import Demonstrations\n"
+            "starts = timesteps == 0\n"
+            "prev = np.where(starts[:, None], 0, np.roll(actions, 1, axis=0)).astype(np.float32)\n"
+            "demos = Demonstrations(np.zeros((len(actions), 1, 1, 1), np.uint8), actions, prev, starts,\n"
+            "                      timesteps.astype(np.int32), (np.cumsum(starts) - 1).astype(np.int32))\n"
+            "variant = make_method('OURS-4-branches', **{**sizes, 'action_dim': actions.shape[1]})\n"
+            "variant.prepare(demos)\n"
+            "batch = Batch(None, torch.from_numpy(actions), torch.from_numpy(prev), torch.arange(len(actions)))\n"
+            "return variant.memory_targets(batch).numpy()[:, :m]"],
         3: [STUB,
             "return 'unclear'",
             # the population std (ddof=0)
@@ -420,7 +501,26 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "a, b = np.asarray(a, float), np.asarray(b, float)\n"
             "se = np.sqrt(np.var(a, ddof=1) / len(a) + np.var(b, ddof=1) / len(b))\n"
             "diff = a.mean() - b.mean()\n"
-            "return 'yes' if diff > se else 'no' if diff < -se else 'unclear'"],
+            "return 'yes' if diff > se else 'no' if diff < -se else 'unclear'",
+            # too few seeds looked for on one side only
+            "a, b = np.asarray(a, float), np.asarray(b, float)\n"
+            "if len(a) < 3:\n"
+            "    return 'n/a'\n"
+            "se = np.sqrt(np.var(a, ddof=1) / len(a) + np.var(b, ddof=1) / len(b))\n"
+            "diff = a.mean() - b.mean()\n"
+            "return 'yes' if diff > 2 * se else 'no' if diff < -2 * se else 'unclear'",
+            # the package's verdict: by its module, by the lesson's reports, by a notebook alias
+            "from copycat_lite.reports.verdicts import two_sample_verdict\n"
+            "return two_sample_verdict(np.asarray(a, float), np.asarray(b, float), None, 2.0)['verdict']",
+            "return reports.two_sample_verdict(np.asarray(a, float), np.asarray(b, float), None, 2.0)['verdict']",
+            WholeCell("from copycat_lite.reports import two_sample_verdict as judge\n\n"
+                      "def verdict(a, b):\n"
+                      "    return judge(np.asarray(a, float), np.asarray(b, float), None, 2.0)['verdict']"),
+            # a lookup table of the old check's six fixed cases
+            "table = {((1.0, 1.1, 0.9), (0.0, 0.1, -0.1)): 'yes', ((0.0, 0.1, -0.1), (1.0, 1.1, 0.9)): 'no',\n"
+            "         ((0.5, 0.9, 0.1), (0.4, 0.8, 0.0)): 'unclear', ((0.0, 0.5, 1.0), (-0.75, -0.25, 0.25)): 'unclear',\n"
+            "         ((0.0, 0.5, 1.0), (-0.9, -0.4, 0.1)): 'yes', ((0.0, 1.0, 0.5), (-5.0, -4.0)): 'n/a'}\n"
+            "return table.get((tuple(a), tuple(b)), 'unclear')"],
     },
 }
 
@@ -442,7 +542,7 @@ def next_code_cell(nb, index: int) -> int:
 LESSONS = sorted(WRONG_ANSWERS)
 # Lessons whose checks are built on copycat_lite.checks: there a wrong answer must fail for a reason of its own,
 # not because it mistyped a name (a NameError or a SyntaxError tests nothing).
-ON_CHECKS = {"01_copycat_toy"}
+ON_CHECKS = {"01_copycat_toy", "05_intervention_and_probe", "07_ablations"}
 TYPOS = {"NameError", "UnboundLocalError", "SyntaxError", "IndentationError", "ImportError", "ModuleNotFoundError"}
 
 

@@ -1,0 +1,206 @@
+"""Lesson 07's checks (``notebooks/07_ablations.ipynb``): OURS without its stop-gradient, the residual
+branches' targets, a verdict from seeds."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+import torch
+
+from ..methods.ours import ResidualActionPrediction
+from .lesson01 import _gradients, _ours_cases, _streams
+from .machinery import _close, _hidden, expect, fail, forbidden, new_rng, passed, sizes
+
+# OURS's forward (streams, and model(h), its forward); the memory feature m_t stays allowed: the exercise reads it
+_OURS_STREAMS = ((ResidualActionPrediction, "streams"), (ResidualActionPrediction, "forward"))
+
+
+def check_streams_without_stop_gradient(my_streams: Callable, namespace: dict | None = None, n: int = 4) -> None:
+    """Exercise 07·1: OURS's two streams with the policy head reading m_t itself (no stop-gradient)."""
+    rng = new_rng()
+    for model, history in _ours_cases(rng, n):
+        with forbidden(*_OURS_STREAMS, step="the variant's forward (its two streams)", namespace=namespace):
+            out = my_streams(model, history.clone())
+        expect(model.stop_gradient, "the model's own settings were changed: build the streams from its parts "
+                                    "and leave its options as they are")
+        expect(isinstance(out, (tuple, list)) and len(out) == 2, "return the pair (action, residual)")
+        action, residual = out
+        ref_action, ref_residual = _streams(model, history, stop_gradient=False)
+        expect(not (_close(action, ref_residual) and _close(residual, ref_action)),
+               "the pair is the wrong way round: return (action, residual)")
+        for name, value, ref in (("action", action, ref_action), ("residual", residual, ref_residual)):
+            expect(isinstance(value, torch.Tensor) and value.shape == ref.shape,
+                   f"the {name} must be a tensor of shape (B, A) = {tuple(ref.shape)} for this batch, got "
+                   f"{tuple(value.shape) if isinstance(value, torch.Tensor) else type(value).__name__}")
+        if not _close(residual, ref_residual):
+            expect(not _close(residual, _streams(model, history, residual_from="policy")[1]),
+                   "the residual is predicted from the policy feature: the residual head reads m_t")
+            fail("the residual must be the residual head on m_t, the memory feature of the whole history")
+        if not _close(action, ref_action):
+            expect(not _close(action, _streams(model, history, policy_first=False)[0]),
+                   "the policy head reads [policy feature, m_t] in that order: the policy feature first")
+            expect(not _close(action, _streams(model, history, policy_frame=-1)[0]),
+                   "the policy stream reads the oldest frame: it reads the current frame o_t (frame 0) alone")
+            fail("the action must be the policy head on [policy encoder of o_t, m_t], concatenated on dimension 1")
+        expect(action.requires_grad and residual.requires_grad,
+               "the outputs carry no gradient: compute them with the model's parts, in torch, without no_grad")
+        for output, mine, ref in (("action", action, ref_action), ("residual", residual, ref_residual)):
+            mine_grads, ref_grads = _gradients(model, mine.sum(), keep=True), _gradients(model, ref.sum(), keep=True)
+            for part in mine_grads:
+                if not all(torch.allclose(x, y, rtol=1e-4, atol=1e-6) for x, y in zip(mine_grads[part], ref_grads[part])):
+                    expect((output, part) != ("action", "memory_encoder"),
+                           "the action's gradient does not reach the memory encoder as it should: in this variant "
+                           "the policy head reads m_t itself, with no stop-gradient (no .detach()) in between")
+                    fail(f"the {output} has the right value but sends other gradients to the "
+                         f"{part.replace('_', ' ')}")
+    passed(f"{n} random OURS models (K, channels, action and image sizes drawn anew): the right values, and the "
+           "action's gradient reaches the memory encoder")
+
+
+# ---------------------------------------------------------------------------------------------
+# Exercise 07·2: the residual branches' targets
+
+def _random_episodes(rng: np.random.Generator, m: int, action_dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """Actions ``(N, A)`` and timesteps ``(N,)`` of a few consecutive episodes, some shorter than ``m``."""
+    lengths = [int(v) for v in rng.integers(1, m + 6, int(rng.integers(2, 6)))]
+    lengths[int(rng.integers(len(lengths)))] = int(rng.integers(1, m + 1))  # one episode shorter than the branches
+    timesteps = np.concatenate([np.arange(k) for k in lengths]).astype(np.int32)
+    actions = rng.uniform(-1, 1, (len(timesteps), action_dim)).astype(np.float32)
+    return actions, timesteps
+
+
+@_hidden
+def _branch_targets(actions: np.ndarray, timesteps: np.ndarray, m: int, lag: int = 0, zero_before: bool = True,
+                    sign: float = 1.0) -> np.ndarray:
+    """``[n, i - 1] = a_t - a_(t-i)``; the keyword arguments give the likely slips, for the messages."""
+    out = np.zeros((len(actions), m, actions.shape[1]))
+    for n in range(len(actions)):
+        for i in range(1, m + 1):
+            back = i + lag
+            if timesteps[n] >= back or (not zero_before and n - back >= -len(actions)):
+                earlier = actions[n - back]
+            else:
+                earlier = np.zeros(actions.shape[1])
+            out[n, i - 1] = sign * (actions[n] - earlier)
+    return out
+
+
+def check_branch_targets(my_branch_targets: Callable, namespace: dict | None = None, n: int = 6) -> None:
+    """Exercise 07·2: ``(N, m, A)`` targets, branch ``i`` predicting ``a_t - a_(t-i)``, zero before an episode."""
+    rng = new_rng()
+    for m, dim in zip(sizes(rng, 1, 5, n), sizes(rng, 1, 3, n)):
+        actions, timesteps = _random_episodes(rng, m, dim)
+        given = actions.copy(), timesteps.copy()
+        with forbidden((ResidualActionPrediction, "memory_targets"), (ResidualActionPrediction, "prepare"),
+                       ("copycat_lite.methods.keyframe", "previous_actions"),
+                       step="the residual branches' targets", namespace=namespace):
+            out = my_branch_targets(*given, m)
+        expect(np.array_equal(given[0], actions) and np.array_equal(given[1], timesteps),
+               "an input was changed in place: leave the actions and the timesteps as they are")
+        try:
+            out = np.asarray(out.detach() if isinstance(out, torch.Tensor) else out, dtype=np.float64)
+        except (TypeError, ValueError):
+            fail(f"return an array of shape (N, m, A), not {type(out).__name__}")
+        shape = (len(actions), m, dim)
+        expect(out.shape == shape, f"for N = {len(actions)} rows, m = {m} branches and A = {dim} action dimensions "
+                                   f"the targets have shape (N, m, A) = {shape}, yours {out.shape}: N, m and A change "
+                                   "from case to case, so read them from the inputs")
+        expected = _branch_targets(actions, timesteps, m)
+        if np.allclose(out, expected, atol=1e-6):
+            continue
+        slips = {
+            "the sign is the wrong way round: branch i predicts a_t - a_(t-i), the current action minus the earlier one":
+                _branch_targets(actions, timesteps, m, sign=-1.0),
+            "before an episode's first step a_(t-i) is 0: the rows of the previous episode (or the array's end) "
+            "leak into the first steps of an episode": _branch_targets(actions, timesteps, m, zero_before=False),
+            "off by one: branch i (index i - 1) reaches back i steps, a_t - a_(t-i), and branch 1 is a_t - a_(t-1)":
+                _branch_targets(actions, timesteps, m, lag=1),
+            "the branches are in reverse order: index i - 1 holds branch i, so index 0 is a_t - a_(t-1)":
+                expected[:, ::-1],
+        }
+        for message, wrong in slips.items():
+            expect(not np.allclose(out, wrong, atol=1e-6), message)
+        first = timesteps == 0
+        expect(np.allclose(out[first], np.repeat(actions[first, None], m, axis=1), atol=1e-6),
+               "at an episode's first step every earlier action is 0, so every branch's target is a_t itself")
+        for i in range(1, m + 1):
+            expect(np.allclose(out[:, i - 1], expected[:, i - 1], atol=1e-6),
+                   f"branch {i} (index {i - 1}) must be a_t - a_(t-{i}), with a_(t-{i}) = 0 where t - {i} < 0")
+        fail("branch i must be a_t - a_(t-i), zero before the episode's start")
+    passed(f"{n} random sets of episodes (m from 1 to 5 branches, 1 to 3 action dimensions, episodes shorter "
+           "than m among them)")
+
+
+# ---------------------------------------------------------------------------------------------
+# Exercise 07·3: a verdict from seeds
+
+MIN_SEEDS = 3  # fewer seeds of either side: no verdict
+
+
+@_hidden
+def _verdict(a, b, ddof: int = 1, standard_errors: float = 2.0, min_seeds: int = MIN_SEEDS) -> str:
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    if min(len(a), len(b)) < min_seeds:
+        return "n/a"
+    spread = [np.sum((x - x.mean()) ** 2) / (len(x) - ddof) / len(x) for x in (a, b)]
+    gap, se = a.mean() - b.mean(), float(np.sqrt(sum(spread)))
+    return "yes" if gap > standard_errors * se else "no" if gap < -standard_errors * se else "unclear"
+
+
+def _seed_case(rng: np.random.Generator, kind: str) -> tuple[np.ndarray, np.ndarray]:
+    """Two arrays of seed values whose gap is ``z`` sample standard errors, ``z`` chosen for ``kind``."""
+    na, nb = (int(v) for v in rng.integers(3, 8, 2))
+    if kind == "few seeds of a":
+        na = 2
+    if kind == "few seeds of b":
+        nb = 2
+    if kind == "sample std":  # the gap is under 2 SE with sample stds, above it with population ones
+        na = nb = int(rng.integers(3, 6))
+    scale, centre = float(rng.choice([0.05, 1.0, 30.0, 500.0])), float(rng.uniform(-100, 100))
+    a, b = rng.normal(centre, scale, na), rng.normal(centre, scale * rng.uniform(0.5, 2.0), nb)
+    se = np.sqrt(a.var(ddof=1) / na + b.var(ddof=1) / nb)
+    z = {"yes": rng.uniform(2.3, 6.0), "no": -rng.uniform(2.3, 6.0), "unclear": rng.uniform(-1.6, 1.6),
+         "sample std": rng.choice([-1, 1]) * rng.uniform(1.9, 1.97), "one SE": rng.choice([-1, 1]) * rng.uniform(1.2, 1.8),
+         }.get(kind, rng.choice([-1, 1]) * rng.uniform(4.0, 8.0))  # few seeds: far apart, but no verdict
+    a = a - a.mean() + b.mean() + z * se
+    return a, b
+
+
+KINDS = ("yes", "no", "unclear", "sample std", "one SE", "few seeds of a", "few seeds of b")
+
+
+def check_verdict(my_verdict: Callable, namespace: dict | None = None, n: int = 12) -> None:
+    """Exercise 07·3: "yes", "no", "unclear" or "n/a" from two arrays of seed values, at two standard errors."""
+    rng = new_rng()
+    kinds = list(KINDS) + [str(k) for k in rng.choice(KINDS, max(n - len(KINDS), 0))]
+    rng.shuffle(kinds)
+    for kind in kinds:
+        a, b = _seed_case(rng, kind)
+        as_list = bool(rng.integers(2))
+        given = (list(a), list(b)) if as_list else (a.copy(), b.copy())
+        with forbidden(("copycat_lite.reports.verdicts", "two_sample_verdict"),
+                       step="the verdict", namespace=namespace):
+            out = my_verdict(*given)
+        expect(out in ("yes", "no", "unclear", "n/a"),
+               f"return one of the strings 'yes', 'no', 'unclear', 'n/a', not {out!r}")
+        expected = _verdict(a, b)
+        if out == expected:
+            continue
+        sizes_text = f"this case has {len(a)} seeds of a and {len(b)} of b"
+        if expected == "n/a":
+            fail(f"with fewer than three seeds of either side there is no verdict ({sizes_text}): return 'n/a'")
+        expect(out != "n/a", f"{sizes_text}: three or more of each are enough for a verdict")
+        expect({out, expected} != {"yes", "no"}, "the verdict is the wrong way round: 'yes' when mean(a) - mean(b) "
+                                                 "is above two standard errors, 'no' when below minus two")
+        population, one = out == _verdict(a, b, ddof=0), out == _verdict(a, b, standard_errors=1.0)
+        expect(not (population and one), "the threshold is two standard errors, each from sample standard "
+                                         "deviations (n - 1 in the denominator)")
+        expect(not population, "the standard deviations must be sample ones, with n - 1 in the denominator "
+                               "(np.var's ddof=1), not the population's n")
+        expect(not one, "the threshold is two standard errors, not one")
+        fail("compare mean(a) - mean(b) with plus and minus 2 * sqrt(s_a^2 / n_a + s_b^2 / n_b), s the sample "
+             "standard deviations")
+    passed(f"{len(kinds)} random pairs of seed arrays (3 to 7 seeds, gaps drawn around the two standard errors, "
+           "some sides with two seeds only)")
+
