@@ -33,6 +33,7 @@ from .experiments.runner import TIMING_KEYS, run_one
 from .experiments.world_spec import World
 from .experiments.worlds import world_class
 from .records import RecordError, load_records, read_record
+from .reports import DIGEST_KEYS, record_digest
 
 SPREAD = 2.0  # a difference within this many of the column's standard deviations is "within the spread"
 
@@ -105,9 +106,9 @@ def world_of_record(record: dict) -> World:
 
 def check_demonstrations(record: dict, digests: dict) -> list[str]:
     """The digests (``"train frames"``, ...) in which a collection differs from the record's; [] if the same."""
-    kept = record["config"].get("demonstrations") or {}
-    return [f"{split} {key.split('_')[0]}" for split in ("train", "val") for key in ("actions_sha256", "frames_sha256")
-            if kept.get(split, {}).get(key) is not None and kept[split][key] != digests[split][key]]
+    kept = {(split, key): record_digest(record, split, key) for split, key in DIGEST_KEYS}
+    return [f"{split} {key.split('_')[0]}" for (split, key), digest in kept.items()
+            if digest is not None and digest != digests[split][key]]
 
 
 def same_cpu_kind(record: dict) -> bool | None:

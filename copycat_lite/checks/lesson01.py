@@ -109,46 +109,56 @@ def check_stack(my_stack: Callable, namespace: dict | None = None, n: int = 8) -
     passed(f"{n} random histories (K from 2 to 6 frames, 1 to 4 channels) stacked o_t first")
 
 
+def compare_streams(model, history, out, stop_gradient: bool, residual_message: str, residual_fail: str,
+                    gradient_message: str, other_gradients: str = "") -> None:
+    """The checks of a two-stream forward (lesson 01's OURS, lesson 07's OURS without the stop-gradient): the pair,
+    the shapes, the values against the hidden streams (with the likely slips named), then the gradient each output
+    sends to each part. ``gradient_message``: what it means when the action's gradient to the memory encoder is
+    not the hidden streams'; ``other_gradients``: appended to the message for any other part (``{output}`` is
+    filled in)."""
+    expect(isinstance(out, (tuple, list)) and len(out) == 2, "return the pair (action, residual)")
+    action, residual = out
+    ref_action, ref_residual = _streams(model, history, stop_gradient=stop_gradient)
+    expect(not (_close(action, ref_residual) and _close(residual, ref_action)),
+           "the pair is the wrong way round: return (action, residual)")
+    for name, value, ref in (("action", action, ref_action), ("residual", residual, ref_residual)):
+        expect(isinstance(value, torch.Tensor) and value.shape == ref.shape,
+               f"the {name} must be a tensor of shape (B, A) = {tuple(ref.shape)} for this batch, got "
+               f"{tuple(value.shape) if isinstance(value, torch.Tensor) else type(value).__name__}")
+    if not _close(residual, ref_residual):
+        expect(not _close(residual, _streams(model, history, residual_from="policy")[1]), residual_message)
+        fail(residual_fail)
+    if not _close(action, ref_action):
+        expect(not _close(action, _streams(model, history, policy_first=False)[0]),
+               "the policy head reads [policy feature, m_t] in that order: the policy feature first")
+        expect(not _close(action, _streams(model, history, policy_frame=-1)[0]),
+               "the policy stream reads the oldest frame: it reads the current frame o_t (frame 0) alone")
+        fail("the action must be the policy head on [policy encoder of o_t, m_t], concatenated on dimension 1")
+    expect(action.requires_grad and residual.requires_grad,
+           "the outputs carry no gradient: compute them with the model's parts, in torch, without no_grad")
+    for output, mine, ref in (("action", action, ref_action), ("residual", residual, ref_residual)):
+        mine_grads, ref_grads = _gradients(model, mine.sum(), keep=True), _gradients(model, ref.sum(), keep=True)
+        for part in mine_grads:
+            if not all(torch.allclose(x, y, rtol=1e-4, atol=1e-6) for x, y in zip(mine_grads[part], ref_grads[part])):
+                expect((output, part) != ("action", "memory_encoder"), gradient_message)
+                fail(f"the {output} has the right value but sends other gradients to the {part.replace('_', ' ')}"
+                     + other_gradients.format(output=output))
+
+
 def check_ours_forward(my_ours_forward: Callable, namespace: dict | None = None, n: int = 4) -> None:
     """Exercise 01·2: OURS's two streams, with the stop-gradient between them."""
     rng = new_rng()
     for model, history in _ours_cases(rng, n):
         with forbidden(*_OURS_FORWARD, step="OURS's forward (its two streams)", namespace=namespace):
             out = my_ours_forward(model, history.clone())
-        expect(isinstance(out, (tuple, list)) and len(out) == 2, "return the pair (action, residual)")
-        action, residual = out
-        ref_action, ref_residual = _streams(model, history)
-        expect(not (_close(action, ref_residual) and _close(residual, ref_action)),
-               "the pair is the wrong way round: return (action, residual)")
-        for name, value, ref in (("action", action, ref_action), ("residual", residual, ref_residual)):
-            expect(isinstance(value, torch.Tensor) and value.shape == ref.shape,
-                   f"the {name} must be a tensor of shape (B, A) = {tuple(ref.shape)} for this batch, got "
-                   f"{tuple(value.shape) if isinstance(value, torch.Tensor) else type(value).__name__}")
-        if not _close(residual, ref_residual):
-            expect(not _close(residual, _streams(model, history, residual_from="policy")[1]),
-                   "the residual is predicted from the policy feature: the residual head reads m_t, "
-                   "the memory encoder's feature of the whole stacked history")
-            fail("the residual must be the residual head on m_t, the memory encoder's feature of the stacked "
-                 "history (all K frames, o_t first)")
-        if not _close(action, ref_action):
-            expect(not _close(action, _streams(model, history, policy_first=False)[0]),
-                   "the policy head reads [policy feature, m_t] in that order: the policy feature first")
-            expect(not _close(action, _streams(model, history, policy_frame=-1)[0]),
-                   "the policy stream reads the oldest frame: it reads the current frame o_t (frame 0) alone")
-            fail("the action must be the policy head on [policy encoder of o_t, m_t], concatenated on dimension 1")
-
-        expect(action.requires_grad and residual.requires_grad,
-               "the outputs carry no gradient: compute them with the model's parts, in torch, without no_grad")
-        for output, mine, ref in (("action", action, ref_action), ("residual", residual, ref_residual)):
-            mine_grads, ref_grads = _gradients(model, mine.sum(), keep=True), _gradients(model, ref.sum(), keep=True)
-            for part in mine_grads:
-                pairs = zip(mine_grads[part], ref_grads[part])
-                if not all(torch.allclose(x, y, rtol=1e-4, atol=1e-6) for x, y in pairs):
-                    expect((output, part) != ("action", "memory_encoder"),
-                           "the action's gradient reaches the memory encoder: the policy head must read m_t through "
-                           "a stop-gradient")
-                    fail(f"the {output} has the right value but sends other gradients to the {part.replace('_', ' ')}: "
-                         f"the {output} must be trained through its own stream only")
+        compare_streams(model, history, out, stop_gradient=True,
+                        residual_message="the residual is predicted from the policy feature: the residual head reads "
+                                         "m_t, the memory encoder's feature of the whole stacked history",
+                        residual_fail="the residual must be the residual head on m_t, the memory encoder's feature of "
+                                      "the stacked history (all K frames, o_t first)",
+                        gradient_message="the action's gradient reaches the memory encoder: the policy head must read "
+                                         "m_t through a stop-gradient",
+                        other_gradients=": the {output} must be trained through its own stream only")
     passed(f"{n} random OURS models (K, channels, action and image sizes drawn anew), and the action's gradient "
            "stops before m_t")
 

@@ -9,8 +9,8 @@ import numpy as np
 import torch
 
 from ..methods.ours import ResidualActionPrediction
-from .lesson01 import _gradients, _ours_cases, _streams
-from .machinery import _close, _hidden, expect, fail, forbidden, new_rng, passed, sizes
+from .lesson01 import _ours_cases, compare_streams
+from .machinery import _hidden, expect, fail, forbidden, new_rng, passed, sizes
 
 # OURS's forward (streams, and model(h), its forward); the memory feature m_t stays allowed: the exercise reads it
 _OURS_STREAMS = ((ResidualActionPrediction, "streams"), (ResidualActionPrediction, "forward"))
@@ -24,36 +24,13 @@ def check_streams_without_stop_gradient(my_streams: Callable, namespace: dict | 
             out = my_streams(model, history.clone())
         expect(model.stop_gradient, "the model's own settings were changed: build the streams from its parts "
                                     "and leave its options as they are")
-        expect(isinstance(out, (tuple, list)) and len(out) == 2, "return the pair (action, residual)")
-        action, residual = out
-        ref_action, ref_residual = _streams(model, history, stop_gradient=False)
-        expect(not (_close(action, ref_residual) and _close(residual, ref_action)),
-               "the pair is the wrong way round: return (action, residual)")
-        for name, value, ref in (("action", action, ref_action), ("residual", residual, ref_residual)):
-            expect(isinstance(value, torch.Tensor) and value.shape == ref.shape,
-                   f"the {name} must be a tensor of shape (B, A) = {tuple(ref.shape)} for this batch, got "
-                   f"{tuple(value.shape) if isinstance(value, torch.Tensor) else type(value).__name__}")
-        if not _close(residual, ref_residual):
-            expect(not _close(residual, _streams(model, history, residual_from="policy")[1]),
-                   "the residual is predicted from the policy feature: the residual head reads m_t")
-            fail("the residual must be the residual head on m_t, the memory feature of the whole history")
-        if not _close(action, ref_action):
-            expect(not _close(action, _streams(model, history, policy_first=False)[0]),
-                   "the policy head reads [policy feature, m_t] in that order: the policy feature first")
-            expect(not _close(action, _streams(model, history, policy_frame=-1)[0]),
-                   "the policy stream reads the oldest frame: it reads the current frame o_t (frame 0) alone")
-            fail("the action must be the policy head on [policy encoder of o_t, m_t], concatenated on dimension 1")
-        expect(action.requires_grad and residual.requires_grad,
-               "the outputs carry no gradient: compute them with the model's parts, in torch, without no_grad")
-        for output, mine, ref in (("action", action, ref_action), ("residual", residual, ref_residual)):
-            mine_grads, ref_grads = _gradients(model, mine.sum(), keep=True), _gradients(model, ref.sum(), keep=True)
-            for part in mine_grads:
-                if not all(torch.allclose(x, y, rtol=1e-4, atol=1e-6) for x, y in zip(mine_grads[part], ref_grads[part])):
-                    expect((output, part) != ("action", "memory_encoder"),
-                           "the action's gradient does not reach the memory encoder as it should: in this variant "
-                           "the policy head reads m_t itself, with no stop-gradient (no .detach()) in between")
-                    fail(f"the {output} has the right value but sends other gradients to the "
-                         f"{part.replace('_', ' ')}")
+        compare_streams(model, history, out, stop_gradient=False,
+                        residual_message="the residual is predicted from the policy feature: the residual head reads m_t",
+                        residual_fail="the residual must be the residual head on m_t, the memory feature of the whole "
+                                      "history",
+                        gradient_message="the action's gradient does not reach the memory encoder as it should: in "
+                                         "this variant the policy head reads m_t itself, with no stop-gradient (no "
+                                         ".detach()) in between")
     passed(f"{n} random OURS models (K, channels, action and image sizes drawn anew): the right values, and the "
            "action's gradient reaches the memory encoder")
 

@@ -8,25 +8,18 @@ never a return.
 
 from __future__ import annotations
 
-import glob
 from pathlib import Path
 
 import numpy as np
 
-from ..paths import RESULTS_DIR
 from ..records import load_records, record_set
+from .tables import variant_worlds
 from .training_sets import record_digest
 
 PRESET_LABEL = "(the preset)"
 REFERENCE_METHOD = "OURS-no-stop-gradient"  # the reference: OURS without its cure, on the preset's settings
 ADMISSIBLE_WORSENING = 0.05  # a recipe may make BCSO's and BCOH's fit at most 5% worse than the preset's
 TIE = 0.02  # candidates whose mean relative gaps lie this close to the smallest are a tie
-
-
-def _variant_worlds(name: str, task: str, root: Path | None) -> list[str]:
-    base = (RESULTS_DIR if root is None else Path(root)) / name
-    return [task] + sorted(p.name for p in base.glob(glob.escape(task) + "+*")
-                           if p.is_dir() and not p.name.endswith("-analysis"))
 
 
 def recipe_gaps(preset: str | None, task: str, seeds=(0, 1), root: Path | None = None) -> list[dict]:
@@ -42,7 +35,7 @@ def recipe_gaps(preset: str | None, task: str, seeds=(0, 1), root: Path | None =
     """
     name = record_set(preset)
     runs = {world: {(r["method"], r["seed"]): r for r in load_records(name, world, root=root)}
-            for world in _variant_worlds(name, task, root)}
+            for world in variant_worlds(name, task, root)}
     preset_runs = runs[task]
     rows = []
 

@@ -255,6 +255,13 @@ def learning_curve_rows(preset: str | None = None, task: str = "Hopper-v5", meth
     return rows
 
 
+def variant_worlds(name: str, task: str, root: Path | None = None) -> list[str]:
+    """``task`` and every recorded variant world of it (``task+KEY=VALUE``) in record set ``name``."""
+    base = (RESULTS_DIR if root is None else Path(root)) / name
+    return [task] + sorted(p.name for p in base.glob(glob.escape(task) + "+*")
+                           if p.is_dir() and not p.name.endswith("-analysis"))
+
+
 def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Path | None = None) -> list[dict]:
     """The preset's grid on ``task`` and every recorded variant of it (a tuning study), from the records.
 
@@ -269,9 +276,7 @@ def variant_rows(preset: str | None, task: str, methods=MUJOCO_METHODS, root: Pa
     same set, or not known to be).
     """
     name = record_set(preset)
-    base = (RESULTS_DIR if root is None else Path(root)) / name
-    worlds = [task] + sorted(p.name for p in base.glob(glob.escape(task) + "+*")
-                             if p.is_dir() and not p.name.endswith("-analysis"))
+    worlds = variant_worlds(name, task, root)
     demonstration_settings = world_class(task).demonstration_settings
     records = {world: load_records(name, world, root=root) for world in worlds}
     by_world = {world: {(r["method"], r["seed"]): r["metrics"] for r in recs} for world, recs in records.items()}
