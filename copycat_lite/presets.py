@@ -25,6 +25,11 @@ class ToySettings:
     image_size: int = 32
     history_frames: int = 3  # o_t, o_{t-1}, o_{t-2}: BCOH and OURS's memory stream see this many
     takeover_step: int = 15  # the expert drives the first steps; learners take over a moving car
+    # a pedestrian crossing past the junction (worlds/toy.py), the copycat's trigger; off in the preset's records
+    crossing: bool = False
+    # the world's copycat knob: the crossing pedestrians' typical pace, m/step; slower, the car stands longer
+    # before the lane clears and the history's "keep braking" grows stronger (no effect without the crossing)
+    pedestrian_speed: float = 0.15
     train_episodes: int = 30
     val_episodes: int = 10
     iterations: int = 1200

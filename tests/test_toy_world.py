@@ -41,9 +41,10 @@ def test_deterministic_under_seed():
     assert not np.array_equal(a[1][:50], c[1][:50])
 
 
+@pytest.mark.parametrize("crossing", [False, True])
 @pytest.mark.parametrize("traffic", ["regular", "dense"])
-def test_expert_succeeds_in_at_least_95_percent_of_episodes(traffic):
-    env = CopycatDrivingEnv(traffic=traffic)
+def test_expert_succeeds_in_at_least_95_percent_of_episodes(traffic, crossing):
+    env = CopycatDrivingEnv(traffic=traffic, crossing=crossing)
     outcomes = [run_policy(env, seed)[0] for seed in range(100)]
     assert outcomes.count("success") >= 95, outcomes
 
@@ -122,10 +123,17 @@ def test_collision_timeout_and_red_light_outcomes():
         *_, truncated, info = env.step(np.array([-1.0], np.float32))
     assert truncated and info["outcome"] == "timeout"
     # drive as the expert, but never brake once the lead car has turned off: the first red light is run
-    env = CopycatDrivingEnv(traffic="regular")
+    env = CopycatDrivingEnv(traffic="regular", crossing=True)
     outcome, *_ = run_policy(env, 0, lambda e: np.array([toy.expert_action(e.state) if e.state.lead.in_lane
-                                                         else 0.6], np.float32))
+                                                         or e.state.crossing_ahead() else 0.6], np.float32))
     assert outcome == "red_light"
+    # a pedestrian in the lane, driven into: a collision, and info names what was hit
+    env = CopycatDrivingEnv(crossing=True)
+    env.reset(seed=0)
+    ped, env.state.lead.x = env.state.pedestrians[0], 10.0  # the lead car has turned off
+    ped.mode, ped.x, env.state.car_y, env.state.speed = "walking", 0.0, env.state.pedestrians[0].y - 1.0, 1.0
+    *_, terminated, _, info = env.step(np.array([1.0], np.float32))
+    assert terminated and info["outcome"] == "collision" and info["hit"] == 3
 
 
 def test_bad_actions_sizes_and_conditions_are_refused():
@@ -160,3 +168,66 @@ def test_masks_mark_the_lead_car_and_the_lights():
     assert yellow[mask].mean() > yellow[~mask].mean() + 100
     env.state.car_y = env.state.lights[0].y - 10.0
     assert env.light_mask().any()
+
+
+def test_expert_waits_at_every_crossing_and_drives_on_once_the_lane_is_clear():
+    """The copycat's trigger: a stop behind a pedestrian, a long still wait, a restart nothing in the frame marks."""
+    env = CopycatDrivingEnv(crossing=True)
+    waits = []
+    for seed in range(30):
+        outcome, _, actions, infos = run_policy(env, seed)
+        assert outcome == "success" and infos[-1]["hit"] == 0
+        crossing = np.array([i["crossing"] for i in infos[:-1]], bool)
+        standing = np.array([i["speed"] for i in infos[:-1]]) < toy.HOLD_BRAKE_BELOW
+        assert np.all(actions[crossing & standing] == -1.0)  # it holds the brake while the pedestrian blocks
+        waits.append(int(np.sum(crossing & standing)))
+        after = np.flatnonzero(crossing)[-1] + 1  # the first step with the lane clear
+        if standing[after]:
+            assert actions[after] > 0  # and drives on at once
+    assert np.median(waits) >= 10 and max(waits) >= 40
+
+
+def test_a_pedestrian_in_view_is_on_its_way():
+    """Its intention is in every frame of a free road: it steps out before it comes into view, never turns back."""
+    env = CopycatDrivingEnv(crossing=True)
+    for seed in range(10):
+        env.reset(seed=seed)
+        ped = env.state.pedestrians[0]
+        expert = ToyExpert(env)
+        xs = []
+        while True:
+            *_, terminated, truncated, _ = env.step(expert())
+            if env.pedestrian_mask().any() and not env.state.lead.in_lane:
+                assert ped.mode != "waiting"
+                xs.append(ped.x)
+            if terminated or truncated:
+                break
+        assert xs and np.all(np.diff(xs) <= 0) and xs[-1] == toy.PED_STAND_X
+
+
+def test_pedestrian_mask_and_nearest():
+    env = CopycatDrivingEnv(crossing=True)
+    env.reset(seed=0)
+    ped = env.state.pedestrians[0]
+    env.state.car_y = ped.y - 8.0
+    env.state.lead.x = 10.0  # turned off
+    mask = env.pedestrian_mask()
+    frame = env.render_frame().astype(int)
+    assert mask.any()
+    magenta = frame[..., 0] + frame[..., 2] - 2 * frame[..., 1]
+    assert magenta[mask].mean() > magenta[~mask].mean() + 100
+    assert toy.NEAREST[env.state.nearest()] == "crossing"
+    env.state.car_y = ped.y + 5.0
+    assert toy.NEAREST[env.state.nearest()] in ("free", "light")
+
+
+def test_the_world_without_crossing_is_the_one_before_it():
+    """``crossing=False`` (the preset's records) draws and drives exactly as before the crossing existed."""
+    env = CopycatDrivingEnv()
+    env.reset(seed=5)
+    assert env.route_length == toy.ROUTE_LENGTH and not env.state.pedestrians
+    assert env.state.lights[0].y >= toy.JUNCTION_AT[env.state.traffic] + 20.0
+    _, _, _, infos = run_policy(env, 5)
+    assert all(i["crossing"] == 0.0 and i["nearest"] != 3 for i in infos)
+    with pytest.raises(ValueError, match="pedestrian_speed"):
+        CopycatDrivingEnv(crossing=True, pedestrian_speed=0.0)

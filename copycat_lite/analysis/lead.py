@@ -64,7 +64,8 @@ def lead_frames(settings: ToySettings, seeds: list[int] | None = None,
     """
     seeds = toy_validation_seeds(settings) if seeds is None else list(seeds)
     first_timestep = settings.takeover_step if first_timestep is None else first_timestep
-    env = CopycatDrivingEnv(image_size=settings.image_size)
+    env = CopycatDrivingEnv(image_size=settings.image_size, crossing=settings.crossing,
+                            pedestrian_speed=settings.pedestrian_speed)
     expert = ToyExpert(env)
     keep = {k: [] for k in ("history", "masks", "braking", "expert", "speed", "gap", "closing", "seed", "t")}
     k = settings.history_frames

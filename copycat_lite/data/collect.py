@@ -100,6 +100,7 @@ def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bo
 
     n_episodes = settings.train_episodes + settings.val_episodes
     config = {"world": TOY_WORLD, "image_size": settings.image_size, "episodes": n_episodes, "seed": DEMO_SEED,
+              **({"crossing": True, "pedestrian_speed": settings.pedestrian_speed} if settings.crossing else {}),
               "world_constants": world_constants()}
     path = cache_dir() / "demos" / f"toy-{config_hash(config)}.npz"
     expect = {"world": TOY_WORLD, "config_hash": config_hash(config)}
@@ -113,11 +114,12 @@ def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bo
             print(f"cached demonstrations unusable ({err}); collecting them again")
     if demos is None:
         demos = collect_demonstrations(
-            lambda: CopycatDrivingEnv(image_size=settings.image_size),
+            lambda: CopycatDrivingEnv(image_size=settings.image_size, crossing=settings.crossing,
+                                      pedestrian_speed=settings.pedestrian_speed),
             ToyExpert,
             n_episodes=n_episodes,
             seed=DEMO_SEED,
-            state_keys=("speed", "gap", "lead_speed", "closing_speed", "lead_acceleration", "dense"),
+            state_keys=("speed", "gap", "lead_speed", "closing_speed", "lead_acceleration", "dense", "crossing"),
             meta={**expect, "config": config},
             progress=progress,
         )

@@ -79,9 +79,10 @@ class ToyWorld(World):
     @classmethod
     def preset_settings(cls, preset: str | None, name: str | None = None) -> ToySettings:
         return get_preset(preset).toy
-    demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "train_episodes", "val_episodes")
+    demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "train_episodes", "val_episodes",
+                                                         "crossing", "pedestrian_speed")
     record_info: ClassVar[tuple[str, ...]] = ("speed", "gap", "lead_speed", "closing_speed", "dense", "red_light",
-                                              "red_lights_met", "red_lights_run")
+                                              "red_lights_met", "red_lights_run", "crossing", "nearest", "hit")
     outcomes: ClassVar[tuple[str, ...]] = ("success", "collision", "timeout", "red_light")
     # the velocity state (the velocity regularisation's v_t): the ego's speed and the gap's rate, ego minus lead
     # speed while the lead is in the lane (the expert acts on both; neither is drawn in the frame)
@@ -105,7 +106,9 @@ class ToyWorld(World):
 
         if condition not in CONDITIONS:
             raise ValueError(f"unknown condition {condition!r}; the conditions are: {', '.join(CONDITIONS)}")
-        return CopycatDrivingEnv(image_size=self.settings.image_size, traffic=traffic, **CONDITIONS[condition])
+        return CopycatDrivingEnv(image_size=self.settings.image_size, traffic=traffic,
+                                 crossing=self.settings.crossing, pedestrian_speed=self.settings.pedestrian_speed,
+                                 **CONDITIONS[condition])
 
     def evaluate_condition(self, policy, condition: str, episodes: int | None = None, traffic: str = "mixed",
                            keep_frames: bool = False, progress: bool = True) -> Evaluation:
@@ -128,6 +131,7 @@ class ToyWorld(World):
     def evaluation_metrics(self, model, evaluation, data) -> dict:
         """NoCrash's grid: outcome rates per condition and traffic, red lights obeyed, the copycat's signatures."""
         from ..analysis.memory import has_memory, memory_ablation_metrics
+        from ..analysis.restarts import restart_metrics
 
         val_demos = data[1]
         val_batches = self.batches(val_demos, model)
@@ -138,6 +142,10 @@ class ToyWorld(World):
             "mean_return": evaluation.mean_return(),
             "stalled_share": stalled_share(evaluation, self.takeover_step),
             "red_light_compliance": red_light_compliance(evaluation),
+            # the copycat measured: restarts per cause (missed share, median lag), timeouts by what the car stood behind
+            **restart_metrics(evaluation, self.takeover_step),
+            "pedestrian_collision_rate": float(np.mean([r.outcome == "collision" and r.info_traces["hit"][-1] == 3
+                                                        for r in evaluation.rollouts])),
             "eval_episodes": len(evaluation.rollouts),
             # the analyses' intervention (training records keep two of its numbers)
             "intervention_change_rate": intervention["intervention_change_rate"],

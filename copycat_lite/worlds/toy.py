@@ -1,4 +1,4 @@
-"""The copycat toy world: an ego car following a lead car through stop-and-go traffic.
+"""The copycat toy world: an ego car following a lead car through stop-and-go traffic, then alone.
 
 After the paper's Fig. 2 and its NoCrash benchmark (taught in
 ``notebooks/01_copycat_toy.ipynb``). The agent sees a small top-down image of the
@@ -21,6 +21,18 @@ predicts the next one almost everywhere. It holds the brake while waiting behind
 stopped lead; the one place the shortcut is fatal is the restart (the copycat keeps
 braking: a timeout).
 
+**Where the copycat strikes: a cleared crossing** (``crossing=True``; the default world
+has none, as its committed records were made without). Past the junction the lead car has
+turned off and the ego drives alone. A pedestrian steps out from the right kerb and
+walks slowly across; the expert stops before the crossing, holds the brake, and drives
+on the moment the pedestrian has cleared its lane. Nothing in the picture marks that
+moment: the pedestrian walks on a little and then stands at the far edge of the road,
+and the ego has been standing for 35-80 steps. One frame says "the lane is clear, go";
+a history of still frames says "I was braking, keep braking", and once the policy has
+missed the moment the scene stays still for good (a timeout at a cleared crossing).
+These restarts are the copycat's triggers (the restart when the lead car drives off,
+and at green, are others, cued by motion or colour; see ``restart_events``).
+
 **Why residuals carry the motion.** The expert's one-step action change is, to first
 order, the gap's change (the closing speed) times the action's sensitivity to the
 gap, plus the lead's acceleration: predicting ``a_t - a_{t-1}`` *requires* the
@@ -32,7 +44,8 @@ palette) x ``traffic`` (``"regular"``: two stops and one speed change of the lea
 route; ``"dense"``: three harder stops, two changes and less room to start with;
 ``"mixed"``: one of them drawn per episode, what the demonstrations use). Episodes
 end ``success`` (end of the route), ``collision`` (the lead car hit) or
-``timeout``; driving flat out ends in the lead car.
+``timeout``; driving flat out ends in the lead car. ``collision`` counts the lead car
+and the pedestrian alike (``info["hit"]``, a :data:`NEAREST` code, says which).
 
 Units: metres and steps. One step moves a car its speed in metres.
 """
@@ -40,60 +53,24 @@ Units: metres and steps. One step moves a car its speed in metres.
 from __future__ import annotations
 
 import hashlib
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from .traffic import SOURCE_SHA256 as _TRAFFIC_SHA256
+from .traffic import constants as _traffic_constants
+from .traffic import (  # noqa: F401  (the world's constants and road users, re-exported: toy.X reads them all)
+    BRAKE_GAIN, CAR_HALF_WIDTH, CAR_LENGTH, CROSSING_AFTER_JUNCTION, DENSITIES, DRAG, FREE_GAP, HOLD_BRAKE_BELOW,
+    JUNCTION_AT, LEAD_BRAKING_RANGE, LEAD_CHANGES, LEAD_CRUISE_RANGE, LEAD_START_GAP_RANGE, LEAD_STOPS,
+    LEAD_WAIT_RANGE, LIGHT_RED_RANGE, LIGHT_SIZE, LIGHT_TRIGGER_RANGE, LIGHTS, LIGHTS_AFTER_CROSSING, MAX_SPEED,
+    NEAREST, PED_HALF_SIZE, PED_SPEED_SPREAD, PED_STAND_X, PED_START_X, PEDESTRIAN_SPEED, ROAD_HALF_WIDTH,
+    ROUTE_LENGTH, ROUTE_LENGTH_WITH_CROSSING, STOP_LINE_WIDTH, THROTTLE_GAIN, TRAFFICS, VIEW_AHEAD, VIEW_HALF_WIDTH,
+    LeadCar, LeadEvent, Pedestrian, ToyState, TrafficLight, expert_acceleration, expert_action, idm_acceleration,
+)
+
 _SOURCE_SHA256 = hashlib.sha256(Path(__file__).read_bytes()).hexdigest()
-
-# --- ego dynamics -----------------------------------------------------------
-THROTTLE_GAIN = 0.08  # m/step^2 per unit of positive action
-BRAKE_GAIN = 0.16  # m/step^2 per unit of negative action
-DRAG = 0.04  # fraction of speed lost per step (full throttle tops out at 2 m/step)
-MAX_SPEED = 2.0  # m/step
-
-# --- the lead car -------------------------------------------------------------
-LEAD_CRUISE_RANGE = (0.6, 1.3)  # m/step, drawn per episode and again at each speed change
-LEAD_ACCELERATION = 0.04  # m/step^2 towards a higher cruise speed (and when it drives off)
-LEAD_EASE = 0.03  # m/step^2 towards a lower cruise speed
-LEAD_START_GAP_RANGE = {"regular": (8.0, 14.0), "dense": (5.0, 9.0)}  # m, bumper to bumper at reset
-LEAD_STOPS = {"regular": 2, "dense": 3}  # full stops per route
-LEAD_CHANGES = {"regular": 1, "dense": 2}  # changes of cruise speed per route
-LEAD_BRAKING_RANGE = {"regular": (0.03, 0.08), "dense": (0.06, 0.12)}  # m/step^2 of a stop
-LEAD_WAIT_RANGE = (15, 40)  # steps the lead stands at each stop
-DENSITIES = ("regular", "dense")  # NoCrash's traffic columns
-TRAFFICS = DENSITIES + ("mixed",)  # "mixed": one density drawn per episode
-JUNCTION_AT = {"regular": 95.0, "dense": 80.0}  # m along the route: the lead car turns off here, the lights follow
-LEAD_TURN_RATE = 0.5  # m/step sideways while it turns off
-FREE_GAP = 200.0  # m: the "gap" once no car is ahead in the lane
-
-# --- traffic lights -----------------------------------------------------------------
-LIGHTS = {"regular": 1, "dense": 2}  # traffic lights per route, past the junction, each with a stop line
-LIGHT_TRIGGER_RANGE = (22.0, 28.0)  # m: a light turns red when the ego is this far from its stop line
-LIGHT_MIN_DISTANCE = 15.0  # m: an ego already nearer when it would turn red drives through on green
-LIGHT_RED_RANGE = (50, 80)  # steps a light stays red, then green for good
-LIGHT_SIZE = 2.0  # m, the lamp's side, on the right kerb just before the stop line
-LIGHT_STOP_GAP = 4.0  # m: the expert stops this far before a red light's line (4 m of room for a learner's error)
-LIGHT_HOLD_BELOW = 0.2  # m/step: slower than this at a red light, the expert holds the brake
-STOP_LINE_WIDTH = 1.0  # m, across the road; drawn red while its light is red
-
-# --- the expert: the Intelligent Driver Model on the hidden state ---------------
-IDM_DESIRED_SPEED = 1.6  # m/step on a free road
-IDM_HEADWAY = 2.5  # steps: the time gap it keeps
-IDM_MIN_GAP = 2.5  # m: the gap it stops at
-IDM_ACCELERATION = 0.06  # m/step^2, its largest wish to speed up
-IDM_COMFORT_BRAKING = 0.08  # m/step^2
-HOLD_BRAKE_BELOW = 0.05  # m/step: standing (nearly) still and not wishing to go, it holds the brake
-
-# --- geometry (metres) ------------------------------------------------------
-ROAD_HALF_WIDTH = 4.0
-VIEW_HALF_WIDTH = 8.0
-CAR_HALF_WIDTH = 1.0
-CAR_LENGTH = 3.0
-VIEW_AHEAD = 29.0  # metres visible beyond the car's front bumper (at 32 px: 1 m per row)
 
 # --- conditions: the towns' road surfaces and the weathers' palettes ---------------
 TOWNS = {
@@ -105,17 +82,17 @@ TOWNS = {
 }
 WEATHERS = {
     "clear": {"grass": (70, 125, 70), "sidewalk": (165, 165, 160), "road": (60, 60, 66), "dash": (235, 235, 235),
-              "car": (40, 110, 230), "lead": (235, 170, 30), "red": (235, 40, 40), "green": (40, 215, 90)},
+              "car": (40, 110, 230), "lead": (235, 170, 30), "red": (235, 40, 40), "green": (40, 215, 90),
+              "pedestrian": (225, 70, 210)},
     "dusk": {"grass": (45, 70, 60), "sidewalk": (115, 110, 120), "road": (42, 40, 52), "dash": (190, 185, 150),
-             "car": (40, 110, 230), "lead": (235, 170, 30), "red": (165, 80, 75), "green": (95, 145, 90)},
+             "car": (40, 110, 230), "lead": (235, 170, 30), "red": (165, 80, 75), "green": (95, 145, 90),
+             "pedestrian": (160, 90, 160)},
 }
 # NoCrash's conditions (its Table 2): the training town and weather, a new weather, a new town, both new
 CONDITIONS = {"training": {"town": "A", "weather": "clear"}, "new_weather": {"town": "A", "weather": "dusk"},
               "new_town": {"town": "B", "weather": "clear"}, "new_town_weather": {"town": "B", "weather": "dusk"}}
 HELDOUT_CONDITIONS = ("new_weather", "new_town", "new_town_weather")
 COLORS = WEATHERS["clear"]
-
-
 def world_constants() -> dict:
     """Every constant that shapes the world, and its code's hash (the demonstrations' and models' cache key).
 
@@ -123,124 +100,12 @@ def world_constants() -> dict:
     not reuse demonstrations collected before it (it once did: a lamp moved, the cache stayed).
     """
     constants = {k: v for k, v in globals().items() if k.isupper() and isinstance(v, (int, float, tuple, dict))}
-    return {**constants, "source_sha256": _SOURCE_SHA256}
+    return {**_traffic_constants(), **constants, "source_sha256": config_sha256(_SOURCE_SHA256, _TRAFFIC_SHA256)}
 
 
-@dataclass
-class LeadEvent:
-    """Something the lead car does once its position passes ``y``: stop (and wait) or change its cruise speed."""
-
-    y: float
-    kind: str  # "stop" or "change"
-    braking: float = 0.0  # m/step^2 of a stop
-    wait: int = 0  # steps of a stop
-    cruise: float = 0.0  # the new cruise speed of a change
-
-
-@dataclass
-class LeadCar:
-    """The lead car: a scripted driver with a cruise speed, full stops and speed changes."""
-
-    y: float  # its rear bumper, along the route (m)
-    speed: float
-    cruise: float
-    events: list[LeadEvent]
-    turn_at: float = float("inf")  # it turns off the road once its rear passes this point
-    x: float = 0.0  # lateral offset: 0 in the lane, growing while it turns off
-    mode: str = "cruise"  # "cruise", "braking", "waiting", "turning"
-    braking: float = 0.0
-    wait_left: int = 0
-    acceleration: float = 0.0  # its last speed change (m/step^2), for the analyses
-
-    @property
-    def in_lane(self) -> bool:
-        """Whether it still overlaps the ego's lane (a turning car stops counting once it is a car's width out)."""
-        return self.x < 2 * CAR_HALF_WIDTH
-
-    def step(self) -> None:
-        if self.mode == "cruise" and self.y >= self.turn_at:
-            self.mode = "turning"
-        if self.mode == "turning":
-            self.x += LEAD_TURN_RATE
-        while self.events and self.y >= self.events[0].y and self.mode == "cruise":
-            event = self.events.pop(0)
-            if event.kind == "stop":
-                self.mode, self.braking, self.wait_left = "braking", event.braking, event.wait
-            else:
-                self.cruise = event.cruise
-        before = self.speed
-        if self.mode == "braking":
-            self.speed = max(self.speed - self.braking, 0.0)
-            if self.speed == 0.0:
-                self.mode = "waiting"
-        elif self.mode == "waiting":
-            self.wait_left -= 1
-            if self.wait_left <= 0:
-                self.mode = "cruise"
-        elif self.speed < self.cruise:
-            self.speed = min(self.speed + LEAD_ACCELERATION, self.cruise)
-        else:
-            self.speed = max(self.speed - LEAD_EASE, self.cruise)
-        self.acceleration = self.speed - before
-        self.y += self.speed
-
-
-@dataclass
-class TrafficLight:
-    """A traffic light with its stop line at ``y``: green, red once (when the ego comes near), then green for good."""
-
-    y: float
-    trigger: float  # the ego's distance to the line that turns it red
-    red_steps: int
-    state: str = "green"  # "green", "red", "spent" (green for good)
-    red_left: int = 0
-
-    def step(self, ego_front: float) -> None:
-        distance = self.y - ego_front
-        if self.state == "green" and LIGHT_MIN_DISTANCE <= distance <= self.trigger:
-            self.state, self.red_left = "red", self.red_steps
-        elif self.state == "green" and distance < LIGHT_MIN_DISTANCE:
-            self.state = "spent"  # the ego came too close before the lead had passed: it drives through on green
-        elif self.state == "red":
-            self.red_left -= 1
-            if self.red_left <= 0:
-                self.state = "spent"
-
-    @property
-    def red(self) -> bool:
-        """What the lamp shows (and what a crossing on red is counted by)."""
-        return self.state == "red"
-
-
-
-@dataclass
-class ToyState:
-    """The hidden state: everything the expert and the analyses see, the image policy never."""
-
-    t: int = 0
-    car_y: float = 0.0  # the ego's front bumper
-    speed: float = 0.0
-    prev_action: float = 0.0
-    traffic: str = "regular"
-    lead: LeadCar = field(default_factory=lambda: LeadCar(y=10.0, speed=1.0, cruise=1.0, events=[]))
-    lights: list[TrafficLight] = field(default_factory=list)
-    red_lights_run: int = 0  # stop lines crossed on red
-    red_lights_met: int = 0  # lights that were red while the ego was before their line
-
-    def red_light_ahead(self) -> TrafficLight | None:
-        """The nearest red light whose stop line is still ahead of the ego's front bumper."""
-        ahead = [light for light in self.lights if light.red and light.y > self.car_y]
-        return min(ahead, key=lambda light: light.y) if ahead else None
-
-    @property
-    def gap(self) -> float:
-        """Metres from the ego's front bumper to the lead's rear one (:data:`FREE_GAP` once it has turned off)."""
-        return self.lead.y - self.car_y if self.lead.in_lane else FREE_GAP
-
-    @property
-    def closing_speed(self) -> float:
-        """How fast the gap shrinks (m/step): the motion one frame does not show (0 once the lane is free)."""
-        return self.speed - self.lead.speed if self.lead.in_lane else 0.0
+def config_sha256(*digests: str) -> str:
+    """One digest for the world's two source files (the drawing and the road users)."""
+    return hashlib.sha256("".join(digests).encode()).hexdigest()
 
 
 class CopycatDrivingEnv(gym.Env):
@@ -258,12 +123,14 @@ class CopycatDrivingEnv(gym.Env):
     def __init__(
         self,
         image_size: int = 32,
-        route_length: float = 160.0,
+        route_length: float | None = None,
         max_steps: int = 600,
         town: str = "A",
         weather: str = "clear",
         traffic: str = "mixed",
         render_mode: str | None = None,
+        crossing: bool = False,
+        pedestrian_speed: float = PEDESTRIAN_SPEED,
     ):
         if image_size < 16:
             raise ValueError(f"image_size must be at least 16 pixels, got {image_size}")
@@ -272,7 +139,13 @@ class CopycatDrivingEnv(gym.Env):
         for name, value, known in (("town", town, TOWNS), ("weather", weather, WEATHERS), ("traffic", traffic, TRAFFICS)):
             if value not in known:
                 raise ValueError(f"unknown {name} {value!r}; the toy world's {name}s are: {', '.join(known)}")
+        if not 0.0 < pedestrian_speed <= 2.0:
+            raise ValueError(f"pedestrian_speed must be in (0, 2] m/step, got {pedestrian_speed}")
+        self.pedestrian_speed = float(pedestrian_speed)
         self.image_size = int(image_size)
+        self.crossing = bool(crossing)
+        if route_length is None:  # room for the crossing before the lights
+            route_length = ROUTE_LENGTH_WITH_CROSSING if self.crossing else ROUTE_LENGTH
         self.route_length = float(route_length)
         self.max_steps = int(max_steps)
         self.town, self.weather, self.traffic = town, weather, traffic
@@ -351,6 +224,11 @@ class CopycatDrivingEnv(gym.Env):
         return np.outer(self._cover_y(rel - LIGHT_SIZE, rel),
                         self._cover_x(ROAD_HALF_WIDTH + 0.3, ROAD_HALF_WIDTH + 0.3 + LIGHT_SIZE))
 
+    def _pedestrian_cover(self, ped: Pedestrian) -> np.ndarray:
+        rel = ped.y - self.state.car_y
+        return np.outer(self._cover_y(rel - PED_HALF_SIZE, rel + PED_HALF_SIZE),
+                        self._cover_x(ped.x - PED_HALF_SIZE, ped.x + PED_HALF_SIZE))
+
     def render_frame(self) -> np.ndarray:
         """The observation image of the current state."""
         image = self._background.copy()
@@ -364,6 +242,8 @@ class CopycatDrivingEnv(gym.Env):
             line = np.outer(self._cover_y(rel - STOP_LINE_WIDTH, rel), self._cover_x(-ROAD_HALF_WIDTH, ROAD_HALF_WIDTH))
             self._paint(image, line, self.colors["red" if light.red else "dash"])  # the stop line shows red too
             self._paint(image, self._lamp_cover(rel), self.colors["red" if light.red else "green"])
+        for ped in self.state.pedestrians:
+            self._paint(image, self._pedestrian_cover(ped), self.colors["pedestrian"])
         self._paint(image, self._lead_cover(), self.colors["lead"])
         car = np.outer(self._cover_y(-CAR_LENGTH, 0.0), self._cover_x(-CAR_HALF_WIDTH, CAR_HALF_WIDTH))
         self._paint(image, car, self.colors["car"])
@@ -379,6 +259,13 @@ class CopycatDrivingEnv(gym.Env):
         mask = np.zeros((self.image_size, self.image_size), bool)
         for light in self.state.lights:
             mask |= self._lamp_cover(light.y - self.state.car_y) > 0.25
+        return mask
+
+    def pedestrian_mask(self) -> np.ndarray:
+        """Boolean ``(H, W)`` mask of the pixels a pedestrian covers."""
+        mask = np.zeros((self.image_size, self.image_size), bool)
+        for ped in self.state.pedestrians:
+            mask |= self._pedestrian_cover(ped) > 0.25
         return mask
 
     def lead_mask(self) -> np.ndarray:
@@ -408,10 +295,15 @@ class CopycatDrivingEnv(gym.Env):
         start_gap = float(rng.uniform(*LEAD_START_GAP_RANGE[traffic]))
         return LeadCar(y=start_gap, speed=cruise, cruise=cruise, events=events, turn_at=junction)
 
-    def _spawn_lights(self, traffic: str) -> list[TrafficLight]:
+    def _spawn_pedestrians(self, traffic: str) -> list[Pedestrian]:
+        rng = self.np_random
+        return [Pedestrian(y=float(JUNCTION_AT[traffic] + rng.uniform(*CROSSING_AFTER_JUNCTION)),
+                           x=float(rng.uniform(*PED_START_X)),
+                           speed=float(self.pedestrian_speed * rng.uniform(*PED_SPEED_SPREAD)))]
+
+    def _spawn_lights(self, traffic: str, first: float) -> list[TrafficLight]:
         rng = self.np_random
         count = LIGHTS[traffic]
-        first = JUNCTION_AT[traffic] + 20.0
         slots = np.linspace(first, self.route_length - 12.0, count + 1)[:-1]
         room = (self.route_length - 12.0 - first) / count
         return [TrafficLight(y=float(start + rng.uniform(0.0, 0.5 * room)),
@@ -419,8 +311,16 @@ class CopycatDrivingEnv(gym.Env):
                              red_steps=int(rng.integers(LIGHT_RED_RANGE[0], LIGHT_RED_RANGE[1] + 1)))
                 for start in slots]
 
-    def _collided(self) -> bool:
-        return self.state.lead.in_lane and self.state.gap <= 0.0
+    def _hit(self) -> int:
+        """What the ego has run into, as a :data:`NEAREST` code: 1 the lead car, 3 a pedestrian, 0 nothing."""
+        st = self.state
+        if st.lead.in_lane and st.gap <= 0.0:
+            return 1
+        for ped in st.pedestrians:
+            rel = ped.y - st.car_y
+            if -CAR_LENGTH - PED_HALF_SIZE < rel < PED_HALF_SIZE and abs(ped.x) < CAR_HALF_WIDTH + PED_HALF_SIZE:
+                return 3
+        return 0
 
     def _info(self, outcome: str | None = None) -> dict:
         st = self.state
@@ -436,9 +336,12 @@ class CopycatDrivingEnv(gym.Env):
             "red_light": float(st.red_light_ahead() is not None),
             "red_lights_met": st.red_lights_met,
             "red_lights_run": st.red_lights_run,
+            "crossing": float(st.crossing_ahead() is not None),
+            "nearest": float(st.nearest()),
             "dense": float(st.traffic == "dense"),
             "expert_action": np.array([expert_action(st)], np.float32),
             "outcome": outcome,
+            "hit": float(self._hit()),
         }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -447,7 +350,12 @@ class CopycatDrivingEnv(gym.Env):
         traffic = self.traffic if self.traffic != "mixed" else str(rng.choice(("regular", "dense")))
         patches = rng.uniform(-1.0, 1.0, int(self.route_length + VIEW_AHEAD + 2 * CAR_LENGTH + 10))
         self._texture_cumsum = np.concatenate([[0.0], np.cumsum(TOWNS[self.town]["texture_contrast"] * patches)])
-        self.state = ToyState(traffic=traffic, lead=self._spawn_lead(traffic), lights=self._spawn_lights(traffic))
+        lead = self._spawn_lead(traffic)  # the draws in this order: a world without crossing is the one before it
+        pedestrians = self._spawn_pedestrians(traffic) if self.crossing else []
+        lights_from = (max(ped.y for ped in pedestrians) + LIGHTS_AFTER_CROSSING if pedestrians
+                       else JUNCTION_AT[traffic] + 20.0)
+        self.state = ToyState(traffic=traffic, lead=lead, pedestrians=pedestrians,
+                              lights=self._spawn_lights(traffic, first=lights_from))
         return self.render_frame(), self._info()
 
     def step(self, action):
@@ -463,6 +371,8 @@ class CopycatDrivingEnv(gym.Env):
         st.prev_action = a
         st.t += 1
         st.lead.step()
+        for ped in st.pedestrians:
+            ped.step(st.car_y, lane_free=not st.lead.in_lane)
         for light in st.lights:
             was_red = light.red
             if light.red and before < light.y <= st.car_y:
@@ -471,7 +381,7 @@ class CopycatDrivingEnv(gym.Env):
             if light.red and not was_red:
                 st.red_lights_met += 1
         outcome = None
-        if self._collided():
+        if self._hit():
             outcome = "collision"
         elif st.red_lights_run:
             outcome = "red_light"  # the crossing traffic's turn: the toy world ends the episode there
@@ -483,44 +393,6 @@ class CopycatDrivingEnv(gym.Env):
         terminated = outcome in ("collision", "red_light", "success")
         truncated = outcome == "timeout"
         return self.render_frame(), reward, terminated, truncated, self._info(outcome)
-
-
-def idm_acceleration(speed: float, gap: float, closing_speed: float) -> float:
-    """The Intelligent Driver Model's wished acceleration (m/step^2) behind an obstacle ``gap`` metres ahead."""
-    gap = max(gap, 1e-3)
-    wished_gap = IDM_MIN_GAP + max(0.0, speed * IDM_HEADWAY
-                                   + speed * closing_speed / (2.0 * np.sqrt(IDM_ACCELERATION * IDM_COMFORT_BRAKING)))
-    return IDM_ACCELERATION * (1.0 - (speed / IDM_DESIRED_SPEED) ** 4 - (wished_gap / gap) ** 2)
-
-
-def expert_acceleration(state: ToyState) -> float:
-    """The expert's wished acceleration: the IDM behind the lead car, and behind a red light's stop line.
-
-    It treats the stop line as a car standing :data:`LIGHT_STOP_GAP` - :data:`IDM_MIN_GAP` metres
-    past it, so it stops ``LIGHT_STOP_GAP`` metres before the line.
-    """
-    wished = idm_acceleration(state.speed, state.gap, state.closing_speed)
-    light = state.red_light_ahead()
-    if light is not None:
-        to_line = light.y - state.car_y - (LIGHT_STOP_GAP - IDM_MIN_GAP)
-        wished = min(wished, idm_acceleration(state.speed, to_line, state.speed))
-    return wished
-
-
-def expert_action(state: ToyState) -> float:
-    """The scripted expert's action: the pedal that gives the IDM's acceleration; the brake held while waiting.
-
-    It holds the brake when (nearly) standing and not wishing to go, and at a red light
-    as soon as it is slower than :data:`LIGHT_HOLD_BELOW`: it never creeps towards a red light's line.
-    """
-    wished = expert_acceleration(state)
-    if state.speed < HOLD_BRAKE_BELOW and wished < 0.1 * IDM_ACCELERATION:
-        return -1.0
-    if state.speed < LIGHT_HOLD_BELOW and state.red_light_ahead() is not None:
-        return -1.0
-    force = wished + DRAG * state.speed  # what the engine or the brake must supply
-    action = force / THROTTLE_GAIN if force > 0 else force / BRAKE_GAIN
-    return float(np.clip(action, -1.0, 1.0))
 
 
 class ToyExpert:
