@@ -65,3 +65,39 @@ def verdict_chart(rows: Sequence[dict], title: str = "The paper's claims, checke
     fig.suptitle(title)
     fig.tight_layout(rect=(0, 0.08, 1, 1))
     return fig
+
+
+METHOD_COLOURS = {"BCSO": "tab:grey", "BCOH": "tab:red", "OURS": "tab:blue"}
+
+
+def knob_chart(rows: Sequence[dict], knob: str, label: str | None = None,
+               panels=(("success", "success (%)"), ("missed", "crossing restarts missed (%)"))):
+    """The copycat knob: per method, each panel's metric (mean ± std over seeds, %) against the knob's value.
+
+    ``rows``: :func:`copycat_lite.reports.knob_rows` rows. The x axis is logarithmic (the values
+    double). Returns the matplotlib figure.
+    """
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(panels), figsize=(4.4 * len(panels), 3.4), squeeze=False)
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    for ax, (key, title) in zip(axes[0], panels):
+        for method in methods:
+            mine = sorted((r for r in rows if r["method"] == method and r[key] is not None), key=lambda r: r["value"])
+            if not mine:
+                continue
+            x = [r["value"] for r in mine]
+            y = [100 * r[key] for r in mine]
+            err = [100 * (r[f"{key}_std"] or 0.0) for r in mine]
+            ax.errorbar(x, y, yerr=err, marker="o", capsize=3, label=method, color=METHOD_COLOURS.get(method))
+        ax.set_xscale("log")
+        ax.set_xticks(sorted({r["value"] for r in rows}))
+        ax.set_xticklabels([f"{v:g}" for v in sorted({r["value"] for r in rows})])
+        ax.minorticks_off()
+        ax.set_xlabel(label or knob)
+        ax.set_title(title, fontsize=10)
+        ax.set_ylim(-5, 105)
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(fontsize=8)
+    fig.tight_layout()
+    return fig

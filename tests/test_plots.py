@@ -4,6 +4,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
+from copycat_lite import plots  # noqa: E402
 from copycat_lite.plots import verdict_chart  # noqa: E402
 
 
@@ -32,3 +33,14 @@ def test_rows_without_a_task_go_to_the_named_world_and_scale_applies():
     (ax,) = fig.axes
     assert ax.get_title() == "toy" and "success %" in ax.get_xlabel()
     assert ax.get_xlim()[1] >= 50  # (0.3 + 2 x 0.1) x 100
+
+
+def test_the_knob_chart_has_a_line_per_method_on_a_log_axis():
+    rows = [{"value": v, "method": m, "success": s, "success_std": 0.1, "missed": 1 - s, "missed_std": None}
+            for v, s in ((0.075, 0.1), (0.15, 0.4), (0.3, 0.9)) for m in ("BCOH", "OURS")]
+    fig = plots.knob_chart(rows, "pedestrian_speed", label="pedestrians' pace (m/step)")
+    success, missed = fig.axes
+    assert success.get_xscale() == "log" and len(success.lines) >= 2
+    assert [t.get_text() for t in success.get_legend().get_texts()] == ["BCOH", "OURS"]
+    assert success.get_xlabel() == "pedestrians' pace (m/step)"
+    assert "missed" in missed.get_title()

@@ -239,3 +239,65 @@ def test_the_recipe_is_the_admissible_variant_with_the_smallest_relative_gap(tmp
     assert choice["tasks"] == [task] and choice["chosen"] == "select_on=action_mse"
     assert reports.choose_recipe(rows, tie=0.0)["chosen"] == "a=1,b=2"  # without a tie the smallest gap wins
     assert reports.choose_recipe([r for r in rows if r["variant"] == "(the preset)"])["chosen"] == "(the preset)"
+
+
+def test_a_recipe_study_on_a_base_variant_reads_only_its_named_candidates(tmp_path):
+    """The toy world's crossing: the candidates share ``crossing=True``; a knob's variants are no candidates."""
+    base = "toy+crossing=True"
+    for seed in range(5):
+        _fit(tmp_path, base, "BCSO", seed, 0.05)
+        _fit(tmp_path, base, "BCOH", seed, 0.010)
+        _fit(tmp_path, base, "OURS", seed, 0.030)  # relative gap +2.0
+        _fit(tmp_path, f"{base},velocity_weight=0.05", "BCSO", seed, 0.051)
+        _fit(tmp_path, f"{base},velocity_weight=0.05", "BCOH", seed, 0.0102)
+        _fit(tmp_path, f"{base},velocity_weight=0.05", "OURS", seed, 0.012)  # relative gap +0.18
+        _fit(tmp_path, f"{base},pedestrian_speed=0.3", "OURS", seed, 0.001)  # the knob: never a candidate
+        _fit(tmp_path, "toy", "OURS", seed, 0.001)  # the world without the crossing: not this study's
+    rows = reports.recipe_gaps("smoke", "toy", seeds=range(5), root=tmp_path, base={"crossing": True},
+                               variants=[{"velocity_weight": 0.05}])
+    assert {r["variant"] for r in rows} == {"crossing=True", "velocity_weight=0.05"}
+    assert {r["changes"] for r in rows if r["variant"] == "velocity_weight=0.05"} == {1}
+    choice = reports.choose_recipe(rows)
+    assert choice["chosen"] == "velocity_weight=0.05"
+    gaps = {c["variant"]: c["mean_relative_gap"] for c in choice["candidates"]}
+    assert gaps == pytest.approx({"crossing=True": 2.0, "velocity_weight=0.05": 0.18})
+    with pytest.raises(ValueError, match="names its candidates"):
+        reports.recipe_gaps("smoke", "toy", root=tmp_path, base={"crossing": True})
+
+
+# -- the copycat knob (issue 40) ---------------------------------------------------------------------------
+
+def test_knob_rows_read_each_value_from_its_variant_and_the_preset_value_from_the_base(tmp_path):
+    base = {"crossing": True}
+    runs = {0.075: (0.1, 0.9), 0.15: (0.3, 0.6), 0.3: (0.8, 0.1)}  # BCOH's success and missed restarts
+    for value, (success, missed) in runs.items():
+        world = reports.knob_world("toy", "pedestrian_speed", value, base, preset="smoke")
+        for seed in range(3):
+            _write(tmp_path, world, "BCOH", seed, {"success_rate": success + 0.01 * seed, "restart_missed_crossing":
+                                                   missed, "restart_lag_crossing": None if missed == 1 else 2.0})
+    assert reports.knob_world("toy", "pedestrian_speed", 0.15, base, preset="smoke") == "toy+crossing=True"
+    assert reports.knob_world("toy", "pedestrian_speed", 0.3, base, preset="smoke") == \
+        "toy+crossing=True,pedestrian_speed=0.3"
+    rows = reports.knob_rows("smoke", "toy", "pedestrian_speed", [0.075, 0.15, 0.3, 0.6], base=base, root=tmp_path)
+    assert [(r["value"], r["method"], r["n"]) for r in rows] == [(0.075, "BCOH", 3), (0.15, "BCOH", 3),
+                                                                 (0.3, "BCOH", 3)]  # 0.6: no records, no row
+    assert rows[0]["success"] == pytest.approx(0.11) and rows[0]["success_std"] == pytest.approx(0.01)
+    assert rows[2]["missed"] == pytest.approx(0.1) and rows[2]["lag"] == 2.0 and rows[2]["hit"] is None
+    assert reports.knob_rows("smoke", "toy", "pedestrian_speed", [0.3], base=base, seeds=[0, 1],
+                             root=tmp_path)[0]["n"] == 2
+    table = reports.format_knob_rows(rows, "pedestrian_speed")
+    assert "| 0.3 | BCOH | 3 | 81 ± 1 | 10 ± 0 | 2.0 |" in table
+    with pytest.raises(ValueError, match="not a setting"):
+        reports.knob_rows("smoke", "toy", "lamp_size", [1.0], root=tmp_path)
+
+
+def test_the_crossing_table_lists_the_methods_in_order_with_the_copycat_columns(tmp_path):
+    for seed in (0, 1):
+        _write(tmp_path, "toy+crossing=True", "OURS", seed, {k: 0.5 for k in reports.CROSSING_COLUMNS})
+        _write(tmp_path, "toy+crossing=True", "BCOH", seed, {**{k: 0.1 for k in reports.CROSSING_COLUMNS},
+                                                             "restart_missed_light": None})
+    table = reports.crossing_table("smoke", "toy+crossing=True", root=tmp_path)
+    lines = table.splitlines()
+    assert "crossing restarts missed %" in lines[0]
+    assert lines[2].startswith("| BCOH |") and lines[3].startswith("| OURS |") and "n/a" in lines[2]
+    assert reports.crossing_table("smoke", "toy+crossing=True", seeds=[5], root=tmp_path) == "_no records_"

@@ -13,6 +13,7 @@ the executors) imports this package (``tests/test_layout.py``).
 * :mod:`.stopping` - did a run stop by its own early stopping, and replays of other rules;
 * :mod:`.recipes` - the OURS - BCOH offline gap of each recorded variant, and the pre-registered rule that
   chooses a recipe on it (``data/results/lite/mujoco-design.md``).
+* :mod:`.knob` - the copycat knob: one world parameter swept, per method (``toy-copycat-design.md``);
 * :mod:`.findings` - every claim on every world it is checked on, in three words (reproduced, reversed, not
   shown): the README's findings table (``python -m copycat_lite.reports.findings --write README.md``).
 """
@@ -20,6 +21,15 @@ the executors) imports this package (``tests/test_layout.py``).
 from ..paper import PAPER_METHODS
 from ..records import analysis_world
 from .costs import ABLATION_COST_LIKE, COST_PARTS, ablation_cost, cost_rows, grid_cost
+from .knob import (
+                   CROSSING_COLUMNS,
+                   CROSSING_LABELS,
+                   KNOB_METRICS,
+                   crossing_table,
+                   format_knob_rows,
+                   knob_rows,
+                   knob_world,
+)
 from .recipes import ADMISSIBLE_WORSENING, PRESET_LABEL, REFERENCE_METHOD, choose_recipe, recipe_gaps
 from .stopping import (
                      convergence_rows,
@@ -88,6 +98,8 @@ from .verdicts import (
 )
 
 __all__ = [
+    "CROSSING_COLUMNS", "CROSSING_LABELS", "KNOB_METRICS", "crossing_table", "format_knob_rows", "knob_rows",
+    "knob_world",
     "ADMISSIBLE_WORSENING", "PRESET_LABEL", "REFERENCE_METHOD", "choose_recipe", "recipe_gaps",
     "ABLATION_CLAIMS", "ABLATION_COST_LIKE", "ABLATION_REFERENCES", "ANALYSIS_COLUMNS", "ANALYSIS_LABELS",
     "ATTENTION_COLUMNS", "CONDITION_LABELS", "COST_PARTS", "DIGEST_KEYS", "MIN_VERDICT_SEEDS", "MUJOCO_METHODS",

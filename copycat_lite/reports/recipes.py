@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..experiments.world_spec import variant_world
 from ..records import load_records, record_set
 from .tables import variant_worlds
 from .training_sets import record_digest
@@ -22,8 +23,15 @@ ADMISSIBLE_WORSENING = 0.05  # a recipe may make BCSO's and BCOH's fit at most 5
 TIE = 0.02  # candidates whose mean relative gaps lie this close to the smallest are a tie
 
 
-def recipe_gaps(preset: str | None, task: str, seeds=(0, 1), root: Path | None = None) -> list[dict]:
+def recipe_gaps(preset: str | None, task: str, seeds=(0, 1), root: Path | None = None,
+                base: dict | None = None, variants: list[dict] | None = None) -> list[dict]:
     """One row per (variant, seed) of ``task``: OURS's, BCOH's and BCSO's validation action MSE and the gap.
+
+    ``base``: the settings every candidate shares, when the study is one of a variant world
+    (the toy world's crossing: ``{"crossing": True}``); its runs stand where the preset's do,
+    and its row's ``variant`` is its settings. ``variants``: the candidates, as settings on
+    top of ``base`` (``[{"velocity_weight": 0.05}]``); None: every recorded variant of ``task``
+    (with no ``base`` only). A candidate's ``variant`` names its settings beyond ``base``.
 
     A variant is the preset's world (``variant`` :data:`PRESET_LABEL`) or one of its recorded
     ``sweep --set`` variants; the preset's runs of :data:`REFERENCE_METHOD` form one more row set
@@ -34,17 +42,30 @@ def recipe_gaps(preset: str | None, task: str, seeds=(0, 1), root: Path | None =
     ``ours_residual_mse``: OURS's residual validation MSE where the record keeps it (``val_terms``).
     """
     name = record_set(preset)
-    runs = {world: {(r["method"], r["seed"]): r for r in load_records(name, world, root=root)}
-            for world in variant_worlds(name, task, root)}
-    preset_runs = runs[task]
+    base = dict(base or {})
+    base_world = variant_world(task, base)
+    if variants is None:
+        if base:
+            raise ValueError("a study on a base variant names its candidates (variants=[...])")
+        worlds = variant_worlds(name, task, root)
+    else:
+        worlds = [base_world] + [variant_world(task, {**base, **v}) for v in variants]
+    runs = {world: {(r["method"], r["seed"]): r for r in load_records(name, world, root=root)} for world in worlds}
+    preset_runs = runs[base_world]
+    base_items = set(base_world[len(task) + 1:].split(",")) if base else set()
     rows = []
+
+    def label(world):
+        if world == base_world:
+            return base_world[len(task) + 1:] if base else PRESET_LABEL
+        return ",".join(item for item in world[len(task) + 1:].split(",") if item not in base_items)
 
     def mse(record):
         return None if record is None else record["metrics"]["val_action_mse"]
 
     for world, found in runs.items():
-        variants = [("OURS", False)] + ([(REFERENCE_METHOD, True)] if world == task else [])
-        for ours_method, reference in variants:
+        methods = [("OURS", False)] + ([(REFERENCE_METHOD, True)] if world == base_world else [])
+        for ours_method, reference in methods:
             for seed in seeds:
                 ours = found.get((ours_method, seed))
                 if ours is None:
@@ -57,9 +78,8 @@ def recipe_gaps(preset: str | None, task: str, seeds=(0, 1), root: Path | None =
                 gap = mse(ours) - mse(bcoh) if same_rows else None
                 rows.append({
                     "task": task, "world": world, "seed": seed, "reference": reference,
-                    "variant": (PRESET_LABEL if world == task else world[len(task) + 1:])
-                    + (f", {ours_method}" if reference else ""),
-                    "changes": 0 if world == task else len(world[len(task) + 1:].split(",")),
+                    "variant": label(world) + (f", {ours_method}" if reference else ""),
+                    "changes": 0 if world == base_world else len(label(world).split(",")),
                     "ours": mse(ours), "bcoh": mse(bcoh), "bcso": mse(bcso),
                     "bcoh_preset": mse(base_bcoh), "bcso_preset": mse(base_bcso),
                     "bcoh_from": "variant" if own is not None else "preset", "same_rows": same_rows, "gap": gap,
