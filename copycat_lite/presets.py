@@ -45,6 +45,8 @@ class ToySettings:
     memory_final_relu: bool = True
     # w of the velocity regularisation (methods/base.py): (1 - w) * loss + w * MSE(v_t) per stream; 0: off
     velocity_weight: float = 0.0
+    # every module's imitation loss (methods/base.py): "mse", or "l1" (the paper's CARLA recipe); logs stay MSE
+    action_loss: str = "mse"
     device: str = "auto"  # where runs train and evaluate: "auto" (CUDA if present, else CPU), "cpu", "cuda", "cuda:1"
     # the toy's small networks gain little from bf16, and its records were made in fp32
     precision: str = "fp32"  # "fp32", "bf16" (autocast), or "auto" (bf16 on CUDA and on CPUs with native bf16)
@@ -106,6 +108,8 @@ class MujocoSettings:
     memory_final_relu: bool = True
     # w of the velocity regularisation (methods/base.py): (1 - w) * loss + w * MSE(qvel) per stream; 0: off
     velocity_weight: float = 0.0
+    # every module's imitation loss (methods/base.py): "mse" (the appendix's L2), or "l1"; logs stay MSE
+    action_loss: str = "mse"
     device: str = "auto"  # where runs train and evaluate: "auto" (CUDA if present, else CPU), "cpu", "cuda", "cuda:1"
     precision: str = "auto"  # "fp32", "bf16" (autocast), or "auto" (bf16 on CUDA and on CPUs with native bf16)
     iterations: int = 3000

@@ -128,6 +128,8 @@ class World:
             sizes.update(rounds=s.dagger_rounds, query_budget=s.dagger_queries)
         sizes.update(self.method_options(name))
         model = make_method(name, **sizes).set_action_bounds(low, high).to(self.device)
+        if s.action_loss != "mse":  # the default builds exactly what it built before the option existed
+            model.set_action_loss(s.action_loss)
         return prepare_model(model, self.precision)
 
     def method_options(self, name: str) -> dict[str, Any]:
@@ -260,11 +262,12 @@ def method_options_taken(cls: type) -> Callable[[str], bool]:
 
 def check_method_settings(settings) -> None:
     """One clear :class:`ValueError` for a bad value of the methods' opt-in settings."""
-    from ..methods.base import check_velocity_weight
+    from ..methods.base import check_action_loss, check_velocity_weight
 
     if not isinstance(settings.memory_final_relu, bool):
         raise ValueError(f"memory_final_relu must be true or false, got {settings.memory_final_relu!r}")
     check_velocity_weight(settings.velocity_weight)
+    check_action_loss(settings.action_loss)
 
 
 def variant_world(name: str, overrides: dict | None = None) -> str:

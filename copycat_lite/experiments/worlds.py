@@ -503,7 +503,7 @@ def make_world(name: str, preset: str | None = None, overrides: dict | None = No
     if unchanged:
         raise ValueError(f"{', '.join(unchanged)}: already the {preset} preset's value; a variant must change a setting")
     settings = replace(base, **overrides, **({} if device is None else {"device": device}))
-    check_method_settings(settings)  # memory_final_relu, velocity_weight: one clear error for a bad value
+    check_method_settings(settings)  # memory_final_relu, velocity_weight, action_loss: one clear error for a bad value
     world = cls(name=name, preset=preset, settings=settings, overrides=tuple(sorted(overrides.items())),
                 machine_precision=precision)
     # a bad name is one clear error now; whether the device exists is checked where the run executes

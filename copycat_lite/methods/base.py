@@ -21,7 +21,19 @@ A method is an ``nn.Module`` with
   (DAgger): the runner trains it in rounds, the tables label it an oracle, and its
   last round's curve is no early-stopped run;
 * ``velocity_weight`` - 0 (off) unless a method is built with the velocity regularisation
+  (below);
+* ``action_loss`` - ``"mse"`` (the MuJoCo recipe's L2, every preset's) or ``"l1"`` (the paper's
+  CARLA recipe), set by :meth:`Method.set_action_loss`: the imitation loss of every module
   (below).
+
+**The imitation loss** (``action_loss``). Every module loss a method trains on (the action,
+OURS's memory target, the velocity heads) goes through :meth:`Method.criterion`: the mean
+squared error by default, the mean absolute error with ``"l1"``. What is *logged* as an
+``*_mse`` (``action_mse``, ``residual_mse``, ...) stays a squared error whatever trains, so
+that validation action MSE compares recipes; the validation ``loss`` (what schedules, stops
+and selects unless ``select_on`` says otherwise) is the trained criterion. FCA's adversary
+keeps its MSE: it is the adversary's regression, not an imitation loss. At ``"mse"`` a model
+computes exactly what it did before the option existed.
 
 **Velocity regularisation** (opt-in, ``velocity_weight = w`` in [0, 1); the analogue of the
 paper's speed regularisation, its CARLA appendix: ``L_M = alpha L(r) + (1 - alpha) L(v)``,
@@ -30,14 +42,14 @@ velocity state ``v_t`` (the world names its keys: ``World.velocity_keys``) from 
 through a linear head of its own (:meth:`Method.init_velocity`, created after every other
 layer, and only when ``w > 0``: at ``w = 0`` a model has exactly the parameters, losses and
 random draws it had before the option existed). Each module's loss becomes
-``(1 - w) * its loss + w * MSE(velocity head(feature), v_t)`` (MSE: the MuJoCo recipe's L2).
+``(1 - w) * its loss + w * criterion(velocity head(feature), v_t)`` (the method's imitation loss).
 The targets are standardised per dimension with the mean and std of the training rows
 (:meth:`Method.prepare_velocity`, from ``prepare(demos, rows)``) and looked up through
 ``batch.rows``. Validation rows come from other demonstrations, which have no targets here:
 in eval mode the velocity term is left out, so the validation loss (and what schedules, stops
 and selects) is the method's own loss, as Keyframe's validation keeps its unweighted loss.
-Training logs the velocity MSE (``velocity_mse``, per stream ``velocity_mse_<stream>`` when a
-method has several).
+Training logs the velocity term (``velocity_mse``, or ``velocity_l1`` under L1; per stream
+``velocity_<loss>_<stream>`` when a method has several).
 
 Histories always carry ``history_frames`` frames, frame 0 the current one; a method
 that reads only ``o_t`` simply ignores the rest. ``act`` clips to the world's action
@@ -65,6 +77,7 @@ class Method(nn.Module):
     velocity_weight: float = 0.0  # the velocity regularisation's w (init_velocity): 0 is off
     velocity_keys: tuple[str, ...] = ()  # the demonstrations' state keys of v_t, when it is on
     velocity_dim: int = 0  # the width of v_t, when it is on
+    action_loss: str = "mse"  # every module's imitation loss (set_action_loss): "mse" or "l1"
 
     def __init__(self, history_frames: int, action_dim: int):
         super().__init__()
@@ -85,6 +98,25 @@ class Method(nn.Module):
         self.action_low.copy_(low)
         self.action_high.copy_(high)
         return self
+
+    def set_action_loss(self, action_loss: str) -> "Method":
+        """Train every module on ``action_loss`` (:data:`ACTION_LOSSES`); logs stay squared errors."""
+        check_action_loss(action_loss)
+        self.action_loss = action_loss
+        return self
+
+    def criterion(self, prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """A module's imitation loss, averaged over batch and dimensions: MSE, or L1 with ``action_loss="l1"``."""
+        return mse(prediction, target) if self.action_loss == "mse" else l1(prediction, target)
+
+    def per_sample_criterion(self, prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """:meth:`criterion` per sample ``(B,)``, averaged over the action dimensions (for weighted losses)."""
+        error = prediction - target
+        return torch.mean(error ** 2 if self.action_loss == "mse" else error.abs(), dim=1)
+
+    def logged_mse(self, loss: torch.Tensor, prediction: torch.Tensor, target: torch.Tensor) -> float:
+        """The MSE of ``prediction`` for the logs: ``loss`` itself when it is the MSE, else computed apart."""
+        return loss.item() if self.action_loss == "mse" else mse(prediction.detach(), target).item()
 
     def check_history(self, history: torch.Tensor) -> None:
         if history.ndim != 5 or history.shape[1] != self.history_frames:
@@ -146,7 +178,7 @@ class Method(nn.Module):
         self.velocity_targets = torch.from_numpy(targets).to(self.velocity_targets.device)
 
     def velocity_losses(self, batch: Batch, features: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """Each stream's ``MSE(velocity head(feature), v_t)`` on ``batch`` (standardised targets);
+        """Each stream's ``criterion(velocity head(feature), v_t)`` on ``batch`` (standardised targets);
         empty without the regularisation or in eval mode (validation rows have no targets)."""
         if not self.regularises_velocity or not self.training:
             return {}
@@ -154,13 +186,13 @@ class Method(nn.Module):
             raise RuntimeError(f"{self.name} regularises the velocity: call method.prepare(train_demos, rows) "
                                "before training")
         target = self.velocity_targets[batch.rows]
-        return {name: mse(self.velocity_heads[name](features[name]), target) for name in self.velocity_heads}
+        return {name: self.criterion(self.velocity_heads[name](features[name]), target) for name in self.velocity_heads}
 
     def with_velocity(self, loss: torch.Tensor, logs: dict, batch: Batch,
                       features: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict]:
-        """``(1 - w) * loss + w * (sum of the streams' velocity MSEs)`` and the logs with ``velocity_mse``
-        (the streams' mean) and, with several streams, ``velocity_mse_<stream>``; ``(loss, logs)``
-        unchanged without the regularisation or in eval mode.
+        """``(1 - w) * loss + w * (sum of the streams' velocity terms)`` and the logs with ``velocity_mse``
+        (``velocity_l1`` under L1; the streams' mean) and, with several streams, ``velocity_<loss>_<stream>``;
+        ``(loss, logs)`` unchanged without the regularisation or in eval mode.
 
         ``loss`` is the sum of the method's module losses: each module's loss is weighted by ``1 - w``
         and its stream's velocity MSE by ``w``.
@@ -170,9 +202,10 @@ class Method(nn.Module):
             return loss, logs
         w = self.velocity_weight
         velocity = sum(terms.values())
-        logs = {**logs, "velocity_mse": velocity.item() / len(terms)}
+        key = f"velocity_{self.action_loss}"
+        logs = {**logs, key: velocity.item() / len(terms)}
         if len(terms) > 1:
-            logs.update({f"velocity_mse_{name}": term.item() for name, term in terms.items()})
+            logs.update({f"{key}_{name}": term.item() for name, term in terms.items()})
         return (1.0 - w) * loss + w * velocity, logs
 
     def loss(self, batch: Batch) -> tuple[torch.Tensor, dict[str, float]]:
@@ -220,6 +253,16 @@ def check_velocity_weight(velocity_weight) -> None:
                          f"got {velocity_weight!r}")
 
 
+ACTION_LOSSES = ("mse", "l1")  # the imitation losses a method can train on (Method.set_action_loss)
+
+
+def check_action_loss(action_loss) -> None:
+    """One clear error for a loss that is not one of :data:`ACTION_LOSSES`."""
+    if action_loss not in ACTION_LOSSES:
+        raise ValueError(f"action_loss must be one of {', '.join(ACTION_LOSSES)} (mse: the MuJoCo recipe's L2, "
+                         f"the presets'; l1: the paper's CARLA recipe), got {action_loss!r}")
+
+
 def velocity_state(demos, keys) -> np.ndarray:
     """``(N, D)`` float64: the demonstrations' hidden-state ``keys`` side by side (a scalar key is one column)."""
     missing = [k for k in keys if k not in demos.state]
@@ -233,3 +276,8 @@ def velocity_state(demos, keys) -> np.ndarray:
 def mse(prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """Mean squared error over batch and action dimensions (the paper's L2 loss)."""
     return torch.mean((prediction - target) ** 2)
+
+
+def l1(prediction: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    """Mean absolute error over batch and action dimensions (the paper's CARLA loss)."""
+    return torch.mean(torch.abs(prediction - target))

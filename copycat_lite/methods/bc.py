@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import torch
 
-from .base import Method, mse
+from .base import Method
 from .networks import make_encoder, make_head, stack_frames
 
 
@@ -58,8 +58,9 @@ class BehaviouralCloning(Method):
 
     def loss(self, batch):
         feature = self.features(batch.history)
-        loss = mse(self.head(feature), batch.action)
-        return self.regularised(loss, {"action_mse": loss.item()}, batch, feature)
+        prediction = self.head(feature)
+        loss = self.criterion(prediction, batch.action)
+        return self.regularised(loss, {"action_mse": self.logged_mse(loss, prediction, batch.action)}, batch, feature)
 
 
 class BCSO(BehaviouralCloning):

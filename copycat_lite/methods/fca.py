@@ -111,9 +111,10 @@ class FightingCopycatAgents(Method):
 
     def loss(self, batch):
         embedding = self.features(batch.history)
-        action_loss = mse(self.head(embedding), batch.action)
+        prediction = self.head(embedding)
+        action_loss = self.criterion(prediction, batch.action)
         adversary_loss = self.adversary_mse(embedding, batch.action, batch.prev_action)
-        return self.with_velocity(action_loss, {"action_mse": action_loss.item(),
+        return self.with_velocity(action_loss, {"action_mse": self.logged_mse(action_loss, prediction, batch.action),
                                                 "adversary_mse": adversary_loss.item()}, batch, {"encoder": embedding})
 
     def train_step(self, batch, optimizer):
@@ -128,10 +129,11 @@ class FightingCopycatAgents(Method):
 
         # (2) encoder and head imitate a_t and make the updated adversary fail
         optimizer.zero_grad(set_to_none=True)
-        action_loss = mse(self.head(embedding), action)
+        prediction = self.head(embedding)
+        action_loss = self.criterion(prediction, action)
         fooled = self.adversary_mse(embedding, action, prev_action)
         capped = torch.minimum(fooled, self.uninformed_mse(prev_action))  # no reward past an uninformed adversary
-        logs = {"action_mse": action_loss.item(), "adversary_mse": adversary_loss.item(),
+        logs = {"action_mse": self.logged_mse(action_loss, prediction, action), "adversary_mse": adversary_loss.item(),
                 "adversary_mse_after": fooled.item()}
         generator_loss, logs = self.with_velocity(action_loss - self.adversary_weight * capped, logs, batch,
                                                   {"encoder": embedding})

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import torch
 
-from .base import mse
 from .bc import BCOH
 
 FILLS = ("copy", "blank")
@@ -79,6 +78,7 @@ class HistoricalDropout(BCOH):
             history, dropped = self.drop_history(history)
             dropped_fraction = dropped.float().mean().item()
         feature = self.features(history)
-        loss = mse(self.head(feature), batch.action)
-        return self.regularised(loss, {"action_mse": loss.item(), "dropped_fraction": dropped_fraction}, batch,
-                                feature)
+        prediction = self.head(feature)
+        loss = self.criterion(prediction, batch.action)
+        return self.regularised(loss, {"action_mse": self.logged_mse(loss, prediction, batch.action),
+                                       "dropped_fraction": dropped_fraction}, batch, feature)

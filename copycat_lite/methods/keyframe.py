@@ -137,16 +137,18 @@ class KeyframeWeighting:
 
     def loss(self, batch):
         feature = self.features(batch.history)
-        per_sample = torch.mean((self.head_of(feature) - batch.action) ** 2, dim=1)
-        action_mse = per_sample.mean()
+        prediction = self.head_of(feature)
+        per_sample = self.per_sample_criterion(prediction, batch.action)
+        unweighted = per_sample.mean()
+        action_mse = self.logged_mse(unweighted, prediction, batch.action)
         if not self.training:
-            return action_mse, {"action_mse": action_mse.item()}
+            return unweighted, {"action_mse": action_mse}
         if len(self.row_weights) == 0:
             raise RuntimeError(f"{self.name} needs its sample weights: call method.prepare(train_demos) before training")
         weights = self.row_weights[batch.rows]
         loss = torch.sum(weights * per_sample) / torch.sum(weights)
         # the velocity regularisation (off by default): (1 - w) * the weighted loss + w * velocity MSE
-        return self.regularised(loss, {"action_mse": action_mse.item(), "weighted_mse": loss.item(),
+        return self.regularised(loss, {"action_mse": action_mse, f"weighted_{self.action_loss}": loss.item(),
                                        "key_fraction": (weights > 1).float().mean().item()}, batch, feature)
 
 

@@ -85,10 +85,11 @@ class MemoryOnly(Method):
     def loss(self, batch):
         features = {}
         residual, learned = self.heads(batch.history, features)
-        residual_loss = mse(residual, residual_target(batch.action, batch.prev_action))
-        controller_loss = mse(learned, batch.action)
+        target = residual_target(batch.action, batch.prev_action)
+        residual_loss = self.criterion(residual, target)
+        controller_loss = self.criterion(learned, batch.action)
         driven = learned if self.controller == "learned" else batch.prev_action + residual
-        return self.with_velocity(residual_loss + controller_loss, {"action_mse": mse(driven, batch.action).item(),
-                                                                    "residual_mse": residual_loss.item(),
-                                                                    "controller_mse": controller_loss.item()},
-                                  batch, features)
+        return self.with_velocity(residual_loss + controller_loss, {
+            "action_mse": mse(driven, batch.action).item(),
+            "residual_mse": self.logged_mse(residual_loss, residual, target),
+            "controller_mse": self.logged_mse(controller_loss, learned, batch.action)}, batch, features)

@@ -50,7 +50,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from .base import Method, mse
+from .base import Method
 from .keyframe import previous_actions
 from .networks import make_encoder, make_head, stack_frames
 
@@ -148,9 +148,10 @@ class ResidualActionPrediction(Method):
             predicted, target = predicted[:, 0], residual_target(batch.action, batch.prev_action)
         else:
             target = self.memory_targets(batch)
-        memory_loss = mse(predicted, target)
-        action_loss = mse(action, batch.action)
+        memory_loss = self.criterion(predicted, target)
+        action_loss = self.criterion(action, batch.action)
         memory_term = "residual_mse" if self.memory_target == "residual" else "memory_mse"
+        logs = {"action_mse": self.logged_mse(action_loss, action, batch.action),
+                memory_term: self.logged_mse(memory_loss, predicted, target)}
         # the velocity regularisation (off by default, and in eval mode): (1 - w) * (L_M + L_pi) + w * (V_M + V_pi)
-        return self.with_velocity(memory_loss + action_loss,
-                                  {"action_mse": action_loss.item(), memory_term: memory_loss.item()}, batch, features)
+        return self.with_velocity(memory_loss + action_loss, logs, batch, features)

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import torch
 
-from .base import Method, mse
+from .base import Method
 from .keyframe import KeyframeWeighting
 from .networks import make_encoder, make_head, stack_frames
 
@@ -67,8 +67,9 @@ class TwoStreamBCOH(Method):
 
     def loss(self, batch):
         feature = self.features(batch.history)
-        loss = mse(self.head_of(feature), batch.action)
-        return self.regularised(loss, {"action_mse": loss.item()}, batch, feature)
+        prediction = self.head_of(feature)
+        loss = self.criterion(prediction, batch.action)
+        return self.regularised(loss, {"action_mse": self.logged_mse(loss, prediction, batch.action)}, batch, feature)
 
 
 class TwoStreamKeyframe(KeyframeWeighting, TwoStreamBCOH):
