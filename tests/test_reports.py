@@ -301,3 +301,25 @@ def test_the_crossing_table_lists_the_methods_in_order_with_the_copycat_columns(
     assert "crossing restarts missed %" in lines[0]
     assert lines[2].startswith("| BCOH |") and lines[3].startswith("| OURS |") and "n/a" in lines[2]
     assert reports.crossing_table("smoke", "toy+crossing=True", seeds=[5], root=tmp_path) == "_no records_"
+
+
+def test_knob_ordering_needs_every_neighbour_two_standard_errors_apart(tmp_path):
+    base = {"crossing": True}
+    success = {  # per value: BCSO, BCOH, OURS (their seeds add 0, 0.02, 0.04)
+        0.3: (0.2, 0.6, 0.9),  # ordered, far apart
+        0.15: (0.1, 0.1, 0.8),  # BCSO and BCOH level
+        0.6: (0.2, 0.9, 0.6),  # OURS below BCOH
+    }
+    for value, means in success.items():
+        world = reports.knob_world("toy", "pedestrian_speed", value, base, preset="smoke")
+        for method, mean in zip(("BCSO", "BCOH", "OURS"), means):
+            for seed in range(3):
+                _write(tmp_path, world, method, seed, {"success_rate": mean + 0.02 * seed})
+    world = reports.knob_world("toy", "pedestrian_speed", 0.075, base, preset="smoke")
+    for method in ("BCSO", "BCOH", "OURS"):
+        _write(tmp_path, world, method, 0, {"success_rate": 0.5})  # one seed: no verdict
+    rows = reports.knob_rows("smoke", "toy", "pedestrian_speed", [0.075, 0.15, 0.3, 0.6], base=base, root=tmp_path)
+    ordering = reports.knob_ordering(rows)
+    assert ordering == {0.075: None, 0.15: False, 0.3: True, 0.6: False}
+    assert reports.knob_ordering([r for r in rows if r["method"] != "OURS"]) == dict.fromkeys(ordering)
+    assert reports.knob_ordering(rows, order=("BCSO", "OURS"))[0.6] is True

@@ -27,6 +27,7 @@ from .knob import (
                    KNOB_METRICS,
                    crossing_table,
                    format_knob_rows,
+                   knob_ordering,
                    knob_rows,
                    knob_world,
 )
@@ -98,8 +99,8 @@ from .verdicts import (
 )
 
 __all__ = [
-    "CROSSING_COLUMNS", "CROSSING_LABELS", "KNOB_METRICS", "crossing_table", "format_knob_rows", "knob_rows",
-    "knob_world",
+    "CROSSING_COLUMNS", "CROSSING_LABELS", "KNOB_METRICS", "crossing_table", "format_knob_rows", "knob_ordering",
+    "knob_rows", "knob_world",
     "ADMISSIBLE_WORSENING", "PRESET_LABEL", "REFERENCE_METHOD", "choose_recipe", "recipe_gaps",
     "ABLATION_CLAIMS", "ABLATION_COST_LIKE", "ABLATION_REFERENCES", "ANALYSIS_COLUMNS", "ANALYSIS_LABELS",
     "ATTENTION_COLUMNS", "CONDITION_LABELS", "COST_PARTS", "DIGEST_KEYS", "MIN_VERDICT_SEEDS", "MUJOCO_METHODS",

@@ -16,6 +16,7 @@ import numpy as np
 from ..experiments.world_spec import variant_world
 from ..experiments.worlds import world_class
 from ..records import load_records, markdown_table, record_set, summary_table
+from .verdicts import two_sample_verdict
 
 KNOB_METRICS = {  # record metric -> what a row calls it
     "success_rate": "success",
@@ -104,3 +105,25 @@ def format_knob_rows(rows: list[dict], knob: str) -> str:
         lines.append(f"| {r['value']} | {r['method']} | {r['n']} | {pct(r, 'success')} | {pct(r, 'missed')} | "
                      f"{lag} | {pct(r, 'stalled')} | {pct(r, 'hit')} |")
     return "\n".join(lines)
+
+
+def knob_ordering(rows: list[dict], order=("BCSO", "BCOH", "OURS"), metric: str = "success",
+                  standard_errors: float = 2.0) -> dict:
+    """Per knob value of :func:`knob_rows`' ``rows``: whether ``order`` is ordered in ``metric``.
+
+    ``True`` when every neighbour in ``order`` is above the one before it by at least
+    ``standard_errors`` standard errors of the difference of the seed means (the verdicts'
+    test), ``False`` when some pair is not, ``None`` when a method of ``order`` has fewer seeds
+    than a verdict needs. The design's rule (``toy-copycat-design.md``, amendment of 08:31):
+    a value whose design seeds give ``True`` is re-run on the confirmation seeds.
+    """
+    found = {}
+    for value in dict.fromkeys(r["value"] for r in rows):
+        by = {r["method"]: np.asarray(r[f"{metric}_values"], float) for r in rows if r["value"] == value}
+        if any(m not in by for m in order):
+            found[value] = None
+            continue
+        verdicts = [two_sample_verdict(by[hi], by[lo], None, standard_errors)["verdict"]
+                    for lo, hi in zip(order, order[1:])]
+        found[value] = None if "n/a" in verdicts else all(v == "yes" for v in verdicts)
+    return found
