@@ -1,6 +1,7 @@
 """The exercise checks' machinery (``copycat_lite.checks``): the package's step switched off, random cases,
 hidden references, and lesson 01's checks on right and wrong functions outside the notebook."""
 
+import re
 import sys
 from types import SimpleNamespace
 
@@ -9,13 +10,14 @@ import pytest
 import torch
 
 from copycat_lite import checks, get_preset
-from copycat_lite.analysis import intervention
+from copycat_lite.analysis import information, intervention
 from copycat_lite.methods import keyframe, networks, ours
 from copycat_lite.methods.ours import ResidualActionPrediction
 from copycat_lite.reports import verdicts
 
 ORIGINAL_RESIDUAL_TARGET = ours.residual_target
 ORIGINAL_STREAMS = ResidualActionPrediction.__dict__["streams"]
+ORIGINAL_CONDITIONAL_ENTROPY = information.conditional_entropy
 
 
 def test_forbidden_switches_a_function_off_and_restores_it_after_an_error():
@@ -363,3 +365,88 @@ def test_the_verdict_cases_sit_where_each_slip_shows():
         assert verdict(a, b) == "unclear" and verdict(a, b, ses=1.0) != "unclear"
         a, b = checks.lesson07._seed_case(rng, "few seeds of b")
         assert len(b) == 2 and verdict(a, b, one_side=True) != "n/a"
+
+
+# Lessons 02, 03, 04 and 06's checks, outside the notebooks: the same three properties.
+
+def chain_terms(p):
+    h = information.entropy
+    return [h(p, (0,)), h(p, (0, 1)) - h(p, (0,)), h(p, (0, 1, 2)) - h(p, (0, 1))]
+
+
+def two_coordinate_covariance(rho, sigma, noise, reads="a_prev"):
+    s = np.sqrt(1 - rho ** 2)
+    m2 = [1.0, 0.0, 0.0, noise] if reads == "a_prev" else [rho, s, 0.0, noise]
+    mixing = np.array([[0.0, 1.0, sigma, 0.0], m2, [1.0, 0.0, 0.0, 0.0], [rho, s, 0.0, 0.0], [rho - 1, s, 0.0, 0.0]])
+    return mixing @ mixing.T
+
+
+TIGHT = (np.full((2, 2, 3), 0.0), np.array([0.0, 1.0]), np.array([0.0, 1.0, 2.0]))
+for _m in range(2):
+    for _i in range(2):
+        TIGHT[0][_m, _i, _i + _m] = 0.25
+LOOSE = (np.full((2, 2, 1), 0.25), np.array([0.0, 1.0]), np.array([0.0]))
+
+
+def test_lesson_02_tight_and_loose_check():
+    checks.check_tight_and_loose(TIGHT, LOOSE)
+    for tight, loose, says in ((TIGHT, TIGHT, "(b) the bound is loose by less"), (LOOSE, LOOSE, "(a) the bound is not"),
+                               ((2 * TIGHT[0], *TIGHT[1:]), LOOSE, "add up to 1"),
+                               ((TIGHT[0], TIGHT[1][:1], TIGHT[2]), LOOSE, "one value per index")):
+        with pytest.raises(checks.CheckFailed, match=re.escape(says)):
+            checks.check_tight_and_loose(tight, loose)
+
+
+RIGHT_02_06 = [(checks.check_chain_terms, chain_terms),
+               (checks.check_two_coordinate_covariance, two_coordinate_covariance)]
+
+WRONG_02_06 = [
+    (checks.check_chain_terms, lambda p: [information.entropy(p, (a,)) for a in range(3)], "one variable alone"),
+    (checks.check_chain_terms, lambda p: [information.entropy(p, (0,)), information.entropy(p, (0, 1)),
+                                          information.entropy(p, (0, 1, 2))], "is a joint entropy"),
+    (checks.check_chain_terms, lambda p: chain_terms(p)[:2], "return three numbers"),
+    (checks.check_chain_terms,
+     lambda p: [information.entropy(p, (0,)), information.entropy(p, (0, 1)) - information.entropy(p, (1,)),
+                chain_terms(p)[2]], "conditioned on the wrong variables"),
+    (checks.check_two_coordinate_covariance, lambda r, s, n: two_coordinate_covariance(r, s, n, reads="a"),
+     "m2 reads the current action"),
+    (checks.check_two_coordinate_covariance, lambda r, s, n: two_coordinate_covariance(0.5, s, n), "rho is written in"),
+    (checks.check_two_coordinate_covariance, lambda r, s, n: two_coordinate_covariance(r, s, 0.1), "noise is written in"),
+    (checks.check_two_coordinate_covariance, lambda r, s, n: two_coordinate_covariance(r, s, n)[:4, :4], "is 5x5"),
+]
+NAMES_02_06 = ("conditional_entropy", "mutual_information", "gaussian_copycat_covariance", "copycat_lite")
+
+SHORTCUTS_02_06 = [
+    (checks.check_chain_terms, lambda p: [information.entropy(p, (0,)), information.conditional_entropy(p, 1, 0),
+                                          information.conditional_entropy(p, 2, (0, 1))]),
+    (checks.check_chain_terms, lambda p: [information.entropy(p, (0,)),
+                                          information.entropy(p, (1,)) - information.mutual_information(p, 0, 1),
+                                          chain_terms(p)[2]]),
+    (checks.check_two_coordinate_covariance,
+     lambda r, s, n: np.pad(information.gaussian_copycat_covariance(r, 0.0, s), ((0, 1), (0, 1)))),
+]
+
+
+@pytest.mark.parametrize("check, function", RIGHT_02_06, ids=[c.__name__ for c, _ in RIGHT_02_06])
+def test_lesson_02_to_06_checks_pass_the_right_answers(check, function, capsys):
+    for _ in range(3):
+        check(function)
+    assert capsys.readouterr().out.count("correct: ") == 3
+
+
+@pytest.mark.parametrize("check, function, says", WRONG_02_06,
+                         ids=[f"{c.__name__}-{i}" for i, (c, _, _) in enumerate(WRONG_02_06)])
+def test_lesson_02_to_06_checks_say_what_is_wrong_and_name_no_package_function(check, function, says):
+    for _ in range(3):
+        with pytest.raises(checks.CheckFailed) as failed:
+            check(function)
+        assert says in str(failed.value)
+        assert not any(name in str(failed.value) for name in NAMES_02_06), str(failed.value)
+
+
+@pytest.mark.parametrize("check, function", SHORTCUTS_02_06,
+                         ids=[f"{c.__name__}-{i}" for i, (c, _) in enumerate(SHORTCUTS_02_06)])
+def test_lesson_02_to_06_checks_refuse_the_packages_own_step(check, function):
+    with pytest.raises(checks.ForbiddenCall, match="is this exercise's work"):
+        check(function)
+    assert information.conditional_entropy is ORIGINAL_CONDITIONAL_ENTROPY

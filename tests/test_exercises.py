@@ -12,7 +12,7 @@ before its solution runs,
 * the solution region is replaced by each wrong answer listed below in turn (the stub,
   trivially wrong values, the most likely mistakes: an off-by-one in the history, a_t for
   a_{t-1}, a copied frame, ...), and the exercise's check cell must fail. Where a lesson's
-  checks are built on ``copycat_lite.checks`` (lessons 01, 05 and 07 so far) the list also holds the
+  checks are built on ``copycat_lite.checks`` (lessons 01, 02, 05 and 07 so far) the list also holds the
   shortcuts: a call of the package's own version of the step, by every name the notebook
   has for it; a constant or formula copied from the lesson; a size such as K written in;
 
@@ -211,7 +211,16 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "return [info.entropy(p, (0,)), info.entropy(p, (0, 1)), info.entropy(p, (0, 1, 2))]",  # joints
             # conditioned on the wrong variable: H(X0 | X1) instead of H(X1 | X0)
             "return [info.entropy(p, (0,)), info.entropy(p, (0, 1)) - info.entropy(p, (1,)),\n"
-            "        info.entropy(p, (0, 1, 2)) - info.entropy(p, (0, 1))]"],
+            "        info.entropy(p, (0, 1, 2)) - info.entropy(p, (0, 1))]",
+            # the package's conditional entropies (the old check's reference), its mutual information
+            "return [info.entropy(p, (0,)), info.conditional_entropy(p, 1, 0), info.conditional_entropy(p, 2, (0, 1))]",
+            "return [info.entropy(p, (0,)), info.entropy(p, (1,)) - info.mutual_information(p, 0, 1),\n"
+            "        info.entropy(p, (0, 1, 2)) - info.entropy(p, (0, 1))]",
+            # the old check's joint shape (2, 3, 4) written in; its terms typed in
+            "q = np.asarray(p).reshape(2, 3, 4)\n"
+            "return [info.entropy(q, (0,)), info.entropy(q, (0, 1)) - info.entropy(q, (0,)),\n"
+            "        info.entropy(q, (0, 1, 2)) - info.entropy(q, (0, 1))]",
+            "return [0.6931, 1.0, 1.2]"],
         2: [STUB,
             # both joints tight: the loose one is not loose
             "prev_tight, action_tight = np.array([0.0, 1.0]), np.array([0.0, 1.0, 2.0])\n"
@@ -223,17 +232,43 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             # both loose: the tight one is not tight
             "prev_loose, action_loose = np.array([0.0, 1.0]), np.array([0.0])\n"
             "p_loose = np.full((2, 2, 1), 0.25)\n"
-            "p_tight, prev_tight, action_tight = p_loose, prev_loose, action_loose"],
+            "p_tight, prev_tight, action_tight = p_loose, prev_loose, action_loose",
+            # the lesson's tight_joint for both
+            "p_tight, prev_tight, action_tight = tight_joint(np.random.default_rng(5))\n"
+            "p_loose, prev_loose, action_loose = p_tight, prev_tight, action_tight",
+            # weights that do not add up to 1
+            "prev_tight, action_tight = np.array([0.0, 1.0]), np.array([0.0, 1.0, 2.0])\n"
+            "p_tight = np.zeros((2, 2, 3))\n"
+            "for m in range(2):\n"
+            "    for i, a_prev in enumerate(prev_tight):\n"
+            "        p_tight[m, i, np.searchsorted(action_tight, a_prev + m)] = 1.0\n"
+            "prev_loose, action_loose = np.array([0.0, 1.0]), np.array([0.0])\n"
+            "p_loose = np.full((2, 2, 1), 1.0)"],
         3: [STUB,
             # the second coordinate reads a_t instead of a_{t-1}
-            "s_ex3 = math.sqrt(1 - rho_ex3**2)\n"
-            "mixing_ex3 = np.array([[0.0, 1.0, SIGMA, 0.0], [rho_ex3, s_ex3, 0.0, 0.1], [1.0, 0.0, 0.0, 0.0],\n"
-            "                       [rho_ex3, s_ex3, 0.0, 0.0], [rho_ex3 - 1.0, s_ex3, 0.0, 0.0]])\n"
-            "cov_ex3 = mixing_ex3 @ mixing_ex3.T\n"
-            "terms_ex3 = gaussian_terms(cov_ex3, memory=(0, 1), prev=2, action=3, residual=4)",
-            # the one-number memory's covariance
-            "cov_ex3 = info.gaussian_copycat_covariance(rho_ex3, 0.0, SIGMA)\n"
-            "terms_ex3 = gaussian_terms(cov_ex3)"],
+            "s = math.sqrt(1 - rho**2)\n"
+            "mixing = np.array([[0.0, 1.0, sigma, 0.0], [rho, s, 0.0, noise], [1.0, 0.0, 0.0, 0.0],\n"
+            "                   [rho, s, 0.0, 0.0], [rho - 1.0, s, 0.0, 0.0]])\n"
+            "return mixing @ mixing.T",
+            # the one-number memory's covariance, padded to 5x5
+            "return np.pad(info.gaussian_copycat_covariance(rho, 0.0, sigma), ((0, 1), (0, 1)))",
+            # the exercise's rho = 0.5, the lesson's SIGMA, the reading noise 0.1 written in
+            "s = math.sqrt(1 - 0.5**2)\n"
+            "mixing = np.array([[0.0, 1.0, sigma, 0.0], [1.0, 0.0, 0.0, noise], [1.0, 0.0, 0.0, 0.0],\n"
+            "                   [0.5, s, 0.0, 0.0], [0.5 - 1.0, s, 0.0, 0.0]])\n"
+            "return mixing @ mixing.T",
+            "s = math.sqrt(1 - rho**2)\n"
+            "mixing = np.array([[0.0, 1.0, SIGMA, 0.0], [1.0, 0.0, 0.0, noise], [1.0, 0.0, 0.0, 0.0],\n"
+            "                   [rho, s, 0.0, 0.0], [rho - 1.0, s, 0.0, 0.0]])\n"
+            "return mixing @ mixing.T",
+            "s = math.sqrt(1 - rho**2)\n"
+            "mixing = np.array([[0.0, 1.0, sigma, 0.0], [1.0, 0.0, 0.0, 0.1], [1.0, 0.0, 0.0, 0.0],\n"
+            "                   [rho, s, 0.0, 0.0], [rho - 1.0, s, 0.0, 0.0]])\n"
+            "return mixing @ mixing.T",
+            # the matrix at the exercise's values, typed in
+            "return np.array([[1.25, 0.0, 0.0, 0.866025, 0.866025], [0.0, 1.01, 1.0, 0.5, -0.5],\n"
+            "                 [0.0, 1.0, 1.0, 0.5, -0.5], [0.866025, 0.5, 0.5, 1.0, 0.5],\n"
+            "                 [0.866025, -0.5, -0.5, 0.5, 1.0]])"],
     },
     "03_mujoco_image": {
         1: [STUB,
@@ -542,7 +577,7 @@ def next_code_cell(nb, index: int) -> int:
 LESSONS = sorted(WRONG_ANSWERS)
 # Lessons whose checks are built on copycat_lite.checks: there a wrong answer must fail for a reason of its own,
 # not because it mistyped a name (a NameError or a SyntaxError tests nothing).
-ON_CHECKS = {"01_copycat_toy", "05_intervention_and_probe", "07_ablations"}
+ON_CHECKS = {"01_copycat_toy", "02_mutual_information_bound", "05_intervention_and_probe", "07_ablations"}
 TYPOS = {"NameError", "UnboundLocalError", "SyntaxError", "IndentationError", "ImportError", "ModuleNotFoundError"}
 
 

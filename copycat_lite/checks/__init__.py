@@ -4,13 +4,13 @@ A check cell after an exercise calls one ``check_*`` function with the student's
 (``from copycat_lite import checks``; ``checks.check_stack(my_stack, namespace=globals())``).
 The shared machinery (hidden references, random cases, the package's step switched off,
 the failure messages) is :mod:`copycat_lite.checks.machinery`; each lesson's checks are a
-module of their own: :mod:`~copycat_lite.checks.lesson01`, :mod:`~copycat_lite.checks.lesson05`,
+module of their own: :mod:`~copycat_lite.checks.lesson01`, :mod:`~copycat_lite.checks.lesson02`, ...,
 :mod:`~copycat_lite.checks.lesson07`. Everything is re-exported here.
 """
 
 from __future__ import annotations
 
-from . import lesson01, lesson05, lesson07, machinery
+from . import lesson01, lesson02, lesson05, lesson07, machinery
 from .lesson01 import (
                        check_copycat_mse,
                        check_intervention,
@@ -19,6 +19,7 @@ from .lesson01 import (
                        check_residual_target,
                        check_stack,
 )
+from .lesson02 import check_chain_terms, check_tight_and_loose, check_two_coordinate_covariance
 from .lesson05 import check_change_rates, check_still_past
 from .lesson07 import (
                        check_branch_targets,
@@ -44,6 +45,7 @@ __all__ = [
                        "CheckFailed",
                        "ForbiddenCall",
                        "check_branch_targets",
+                       "check_chain_terms",
                        "check_change_rates",
                        "check_copycat_mse",
                        "check_intervention",
@@ -53,12 +55,15 @@ __all__ = [
                        "check_stack",
                        "check_still_past",
                        "check_streams_without_stop_gradient",
+                       "check_tight_and_loose",
+                       "check_two_coordinate_covariance",
                        "check_verdict",
                        "expect",
                        "fail",
                        "forbidden",
                        "history_shapes",
                        "lesson01",
+                       "lesson02",
                        "lesson05",
                        "lesson07",
                        "machinery",
