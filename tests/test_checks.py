@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from copycat_lite import checks, get_preset
-from copycat_lite.analysis import information, intervention
+from copycat_lite.analysis import action_change, information, intervention
 from copycat_lite.methods import keyframe, networks, ours
 from copycat_lite.methods.ours import ResidualActionPrediction
 from copycat_lite.reports import verdicts
@@ -397,8 +397,26 @@ def test_lesson_02_tight_and_loose_check():
             checks.check_tight_and_loose(tight, loose)
 
 
+def share_small_of(d, inside_only=True, reduce=np.sum):
+    inside = ~d.episode_starts if inside_only else np.ones(len(d.actions), bool)
+    return float(np.mean(reduce((d.actions[inside] - d.prev_actions[inside]) ** 2, axis=1) < 1e-2))
+
+
+def copycat_r2(d, per_joint=True, fit=True):
+    inside = ~d.episode_starts
+    a, p = d.actions[inside].astype(float), d.prev_actions[inside].astype(float)
+    if not fit:
+        fitted = p
+    elif per_joint:
+        fitted = np.stack([np.polyval(np.polyfit(p[:, j], a[:, j], 1), p[:, j]) for j in range(a.shape[1])], axis=1)
+    else:
+        fitted = np.polyval(np.polyfit(p.ravel(), a.ravel(), 1), p)
+    return float(1 - np.sum((a - fitted) ** 2) / np.sum((a - a.mean(0)) ** 2))
+
+
 RIGHT_02_06 = [(checks.check_chain_terms, chain_terms),
-               (checks.check_two_coordinate_covariance, two_coordinate_covariance)]
+               (checks.check_two_coordinate_covariance, two_coordinate_covariance),
+               (checks.check_share_small, share_small_of), (checks.check_copycat_r2, copycat_r2)]
 
 WRONG_02_06 = [
     (checks.check_chain_terms, lambda p: [information.entropy(p, (a,)) for a in range(3)], "one variable alone"),
@@ -413,8 +431,17 @@ WRONG_02_06 = [
     (checks.check_two_coordinate_covariance, lambda r, s, n: two_coordinate_covariance(0.5, s, n), "rho is written in"),
     (checks.check_two_coordinate_covariance, lambda r, s, n: two_coordinate_covariance(r, s, 0.1), "noise is written in"),
     (checks.check_two_coordinate_covariance, lambda r, s, n: two_coordinate_covariance(r, s, n)[:4, :4], "is 5x5"),
+    (checks.check_share_small, lambda d: share_small_of(d, inside_only=False), "the episode starts are counted"),
+    (checks.check_share_small, lambda d: share_small_of(d, reduce=np.max), "the largest joint's change"),
+    (checks.check_share_small, lambda d: share_small_of(d, reduce=np.mean), "averaged over the joints"),
+    (checks.check_share_small, lambda d: float(np.sum(np.sum((d.actions - d.prev_actions)[~d.episode_starts] ** 2, 1)
+                                                      < 1e-2) / len(d.actions)), "divided by every step"),
+    (checks.check_copycat_r2, lambda d: copycat_r2(d, per_joint=False), "one line is shared"),
+    (checks.check_copycat_r2, lambda d: copycat_r2(d, fit=False), "the plain copycat"),
+    (checks.check_copycat_r2, lambda d: 0.5, "one least-squares line"),
 ]
-NAMES_02_06 = ("conditional_entropy", "mutual_information", "gaussian_copycat_covariance", "copycat_lite")
+NAMES_02_06 = ("conditional_entropy", "mutual_information", "gaussian_copycat_covariance", "action_change",
+               "repeat_baseline", "copycat_lite")
 
 SHORTCUTS_02_06 = [
     (checks.check_chain_terms, lambda p: [information.entropy(p, (0,)), information.conditional_entropy(p, 1, 0),
@@ -424,6 +451,8 @@ SHORTCUTS_02_06 = [
                                           chain_terms(p)[2]]),
     (checks.check_two_coordinate_covariance,
      lambda r, s, n: np.pad(information.gaussian_copycat_covariance(r, 0.0, s), ((0, 1), (0, 1)))),
+    (checks.check_share_small, lambda d: sum(list(action_change.action_change_fractions(d).values())[:2])),
+    (checks.check_copycat_r2, lambda d: 1 - action_change.repeat_baseline(d)["ratio"]),
 ]
 
 
@@ -450,3 +479,32 @@ def test_lesson_02_to_06_checks_refuse_the_packages_own_step(check, function):
     with pytest.raises(checks.ForbiddenCall, match="is this exercise's work"):
         check(function)
     assert information.conditional_entropy is ORIGINAL_CONDITIONAL_ENTROPY
+
+
+def test_lesson_03_frame_check_reads_the_state_left_in_the_env():
+    mujoco = pytest.importorskip("mujoco")
+    from copycat_lite.worlds import MujocoImageEnv
+
+    try:
+        env = MujocoImageEnv("Hopper-v5", image_size=16)
+    except Exception as error:  # no OpenGL here
+        pytest.skip(f"no renderer: {error}")
+    env.reset(seed=0)
+
+    def frame_of(env, qpos, qvel, velocities=True, forward=True):
+        env.mj_data.qpos[:] = qpos
+        if velocities:
+            env.mj_data.qvel[:] = qvel
+        if forward:
+            mujoco.mj_forward(env.mj_model, env.mj_data)
+        return env.renderer.render(env.mj_data)
+
+    try:
+        checks.check_frame_of(frame_of, env)
+        for wrong, says in ((lambda e, q, v: frame_of(e, q, v, velocities=False), "write qvel"),
+                            (lambda e, q, v: frame_of(e, q, v, forward=False), "the pose before the one you wrote"),
+                            (lambda e, q, v: e.renderer.render(e.mj_data), "is not the pose given")):
+            with pytest.raises(checks.CheckFailed, match=says):
+                checks.check_frame_of(wrong, env)
+    finally:
+        env.close()

@@ -12,7 +12,7 @@ before its solution runs,
 * the solution region is replaced by each wrong answer listed below in turn (the stub,
   trivially wrong values, the most likely mistakes: an off-by-one in the history, a_t for
   a_{t-1}, a copied frame, ...), and the exercise's check cell must fail. Where a lesson's
-  checks are built on ``copycat_lite.checks`` (lessons 01, 02, 05 and 07 so far) the list also holds the
+  checks are built on ``copycat_lite.checks`` (lessons 01, 02, 03, 05 and 07 so far) the list also holds the
   shortcuts: a call of the package's own version of the step, by every name the notebook
   has for it; a constant or formula copied from the lesson; a size such as K written in;
 
@@ -277,7 +277,17 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "share_small = float(np.mean(np.sum((d.actions - d.prev_actions) ** 2, axis=1) < 1e-2))",
             # the largest joint's change instead of the sum over joints
             "inside = ~np.asarray(d.episode_starts, bool)\n"
-            "share_small = float(np.mean(np.max((d.actions[inside] - d.prev_actions[inside]) ** 2, axis=1) < 1e-2))"],
+            "share_small = float(np.mean(np.max((d.actions[inside] - d.prev_actions[inside]) ** 2, axis=1) < 1e-2))",
+            # the package's Table 1 bins, by the lesson's import; the lesson's own table of the first task, copied
+            "bins = action_change_fractions(d)\n"
+            "share_small = bins['[0, 1e-3)'] + bins['[1e-3, 1e-2)']",
+            "share_small = fractions[TASKS[0]]['[0, 1e-3)'] + fractions[TASKS[0]]['[1e-3, 1e-2)']",
+            # Table 1's first edge for the exercise's; Hopper's three joints written in
+            "inside = ~np.asarray(d.episode_starts, bool)\n"
+            "share_small = float(np.mean(np.sum((d.actions[inside] - d.prev_actions[inside]) ** 2, axis=1) < 1e-3))",
+            "inside = ~np.asarray(d.episode_starts, bool)\n"
+            "change = (d.actions[inside] - d.prev_actions[inside]).reshape(-1, 3)\n"
+            "share_small = float(np.mean(np.sum(change ** 2, axis=1) < 1e-2))"],
         2: [STUB,
             # a copied frame: renders nothing
             "return frame_a_ex2.copy()",
@@ -286,24 +296,46 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             # sets the pose but never runs the kinematics (mj_forward)
             "env.mj_data.qpos[:] = qpos\n"
             "env.mj_data.qvel[:] = qvel\n"
-            "return env.renderer.render(env.mj_data)"],
+            "return env.renderer.render(env.mj_data)",
+            # never writes qvel: the frame is right, and "velocities are invisible" would test nothing
+            "env.mj_data.qpos[:] = qpos\n"
+            "mujoco.mj_forward(env.mj_model, env.mj_data)\n"
+            "return env.renderer.render(env.mj_data)",
+            # steps the simulation instead of computing the kinematics
+            "env.mj_data.qpos[:] = qpos\n"
+            "env.mj_data.qvel[:] = qvel\n"
+            "mujoco.mj_step(env.mj_model, env.mj_data)\n"
+            "return env.renderer.render(env.mj_data)",
+            # the frame of a reset (the exercise's seed 3), whatever the state asked for
+            "return env.reset(seed=3)[0]"],
         3: [STUB,
-            "r2_copycat = {task: 0.5 for task in TASKS}",
+            "r2 = 0.5",
             # one slope shared by every joint instead of one per joint
-            "r2_copycat = {}\n"
-            "for task in TASKS:\n"
-            "    inside = ~np.asarray(demos[task].episode_starts, bool)\n"
-            "    x, y = demos[task].prev_actions[inside].ravel(), demos[task].actions[inside].ravel()\n"
-            "    beta, c = np.polyfit(x, y, 1)\n"
-            "    a = demos[task].actions[inside]\n"
-            "    r2_copycat[task] = 1 - np.sum((a - beta * demos[task].prev_actions[inside] - c) ** 2) / "
-            "np.sum((a - a.mean(0)) ** 2)",
+            "inside = ~np.asarray(d.episode_starts, bool)\n"
+            "x, y = d.prev_actions[inside].ravel(), d.actions[inside].ravel()\n"
+            "beta, c = np.polyfit(x, y, 1)\n"
+            "a = d.actions[inside]\n"
+            "r2 = float(1 - np.sum((a - beta * d.prev_actions[inside] - c) ** 2) / np.sum((a - a.mean(0)) ** 2))",
             # the plain copycat a_t = a_{t-1}, no fit
-            "r2_copycat = {}\n"
-            "for task in TASKS:\n"
-            "    inside = ~np.asarray(demos[task].episode_starts, bool)\n"
-            "    a, p = demos[task].actions[inside], demos[task].prev_actions[inside]\n"
-            "    r2_copycat[task] = 1 - np.sum((a - p) ** 2) / np.sum((a - a.mean(0)) ** 2)"],
+            "inside = ~np.asarray(d.episode_starts, bool)\n"
+            "a, p = d.actions[inside], d.prev_actions[inside]\n"
+            "r2 = float(1 - np.sum((a - p) ** 2) / np.sum((a - a.mean(0)) ** 2))",
+            # episode starts in the fit
+            "a, a_prev = d.actions, d.prev_actions\n"
+            "fitted = np.stack([np.polyval(np.polyfit(a_prev[:, j], a[:, j], 1), a_prev[:, j]) for j in range(a.shape[1])], axis=1)\n"
+            "r2 = float(1 - np.sum((a - fitted) ** 2) / np.sum((a - a.mean(0)) ** 2))",
+            # the mean of the joints' own R^2
+            "inside = ~np.asarray(d.episode_starts, bool)\n"
+            "a, a_prev = d.actions[inside], d.prev_actions[inside]\n"
+            "fitted = np.stack([np.polyval(np.polyfit(a_prev[:, j], a[:, j], 1), a_prev[:, j]) for j in range(a.shape[1])], axis=1)\n"
+            "r2 = float(np.mean(1 - np.sum((a - fitted) ** 2, axis=0) / np.sum((a - a.mean(0)) ** 2, axis=0)))",
+            # the package's repeat baseline, by the lesson's import
+            "r2 = float(1 - repeat_baseline(d)['ratio'])",
+            # three joints written in
+            "inside = ~np.asarray(d.episode_starts, bool)\n"
+            "a, a_prev = d.actions[inside][:, :3], d.prev_actions[inside][:, :3]\n"
+            "fitted = np.stack([np.polyval(np.polyfit(a_prev[:, j], a[:, j], 1), a_prev[:, j]) for j in range(a.shape[1])], axis=1)\n"
+            "r2 = float(1 - np.sum((a - fitted) ** 2) / np.sum((a - a.mean(0)) ** 2))"],
     },
     "04_train_all_methods": {
         1: [STUB,
@@ -577,7 +609,8 @@ def next_code_cell(nb, index: int) -> int:
 LESSONS = sorted(WRONG_ANSWERS)
 # Lessons whose checks are built on copycat_lite.checks: there a wrong answer must fail for a reason of its own,
 # not because it mistyped a name (a NameError or a SyntaxError tests nothing).
-ON_CHECKS = {"01_copycat_toy", "02_mutual_information_bound", "05_intervention_and_probe", "07_ablations"}
+ON_CHECKS = {"01_copycat_toy", "02_mutual_information_bound", "03_mujoco_image", "05_intervention_and_probe",
+             "07_ablations"}
 TYPOS = {"NameError", "UnboundLocalError", "SyntaxError", "IndentationError", "ImportError", "ModuleNotFoundError"}
 
 

@@ -10,7 +10,7 @@ module of their own: :mod:`~copycat_lite.checks.lesson01`, :mod:`~copycat_lite.c
 
 from __future__ import annotations
 
-from . import lesson01, lesson02, lesson05, lesson07, machinery
+from . import lesson01, lesson02, lesson03, lesson05, lesson07, machinery
 from .lesson01 import (
                        check_copycat_mse,
                        check_intervention,
@@ -20,6 +20,7 @@ from .lesson01 import (
                        check_stack,
 )
 from .lesson02 import check_chain_terms, check_tight_and_loose, check_two_coordinate_covariance
+from .lesson03 import check_copycat_r2, check_frame_of, check_share_small
 from .lesson05 import check_change_rates, check_still_past
 from .lesson07 import (
                        check_branch_targets,
@@ -48,10 +49,13 @@ __all__ = [
                        "check_chain_terms",
                        "check_change_rates",
                        "check_copycat_mse",
+                       "check_copycat_r2",
+                       "check_frame_of",
                        "check_intervention",
                        "check_ours_forward",
                        "check_ours_loss",
                        "check_residual_target",
+                       "check_share_small",
                        "check_stack",
                        "check_still_past",
                        "check_streams_without_stop_gradient",
@@ -64,6 +68,7 @@ __all__ = [
                        "history_shapes",
                        "lesson01",
                        "lesson02",
+                       "lesson03",
                        "lesson05",
                        "lesson07",
                        "machinery",
