@@ -114,7 +114,7 @@ def knob_ordering(rows: list[dict], order=("BCSO", "BCOH", "OURS"), metric: str 
     ``True`` when every neighbour in ``order`` is above the one before it by at least
     ``standard_errors`` standard errors of the difference of the seed means (the verdicts'
     test), ``False`` when some pair is not, ``None`` when a method of ``order`` has fewer seeds
-    than a verdict needs. The design's rule (``toy-copycat-design.md``, amendment of 08:31):
+    than a verdict needs. The design's rule (``toy-copycat-design.md``, amendment of 08:24):
     a value whose design seeds give ``True`` is re-run on the confirmation seeds.
     """
     found = {}
