@@ -10,7 +10,7 @@ import pytest
 import torch
 
 from copycat_lite import checks, get_preset
-from copycat_lite.analysis import action_change, information, intervention
+from copycat_lite.analysis import action_change, attention, information, intervention
 from copycat_lite.methods import keyframe, networks, ours
 from copycat_lite.methods.ours import ResidualActionPrediction
 from copycat_lite.reports import verdicts
@@ -414,9 +414,30 @@ def copycat_r2(d, per_joint=True, fit=True):
     return float(1 - np.sum((a - fitted) ** 2) / np.sum((a - a.mean(0)) ** 2))
 
 
+def throttle_attribution(model, history, masks, score=0, empty_as_zero=False):
+    maps = attention.method_grad_cam(model, history, score=score)
+    share, _ = attention.mass_inside(maps, masks)
+    share = np.nan_to_num(share) if empty_as_zero else share
+    return maps, float(np.nanmean(share)) if np.isfinite(share).any() else float("nan")
+
+
+def box_share(maps, top, left, height, width, short=0):
+    positive = np.clip(maps, 0, None)
+    inside = positive[:, top: top + height - short, left: left + width - short].sum(axis=(1, 2))
+    total = positive.sum(axis=(1, 2))
+    return np.where(total > 0, inside / np.where(total > 0, total, 1), np.nan)
+
+
+def box_mask(maps, top, left, height, width):
+    mask = np.zeros(np.shape(maps), bool)
+    mask[:, top: top + height, left: left + width] = True
+    return mask
+
+
 RIGHT_02_06 = [(checks.check_chain_terms, chain_terms),
                (checks.check_two_coordinate_covariance, two_coordinate_covariance),
-               (checks.check_share_small, share_small_of), (checks.check_copycat_r2, copycat_r2)]
+               (checks.check_share_small, share_small_of), (checks.check_copycat_r2, copycat_r2),
+               (checks.check_throttle_attribution, throttle_attribution), (checks.check_box_share, box_share)]
 
 WRONG_02_06 = [
     (checks.check_chain_terms, lambda p: [information.entropy(p, (a,)) for a in range(3)], "one variable alone"),
@@ -439,9 +460,18 @@ WRONG_02_06 = [
     (checks.check_copycat_r2, lambda d: copycat_r2(d, per_joint=False), "one line is shared"),
     (checks.check_copycat_r2, lambda d: copycat_r2(d, fit=False), "the plain copycat"),
     (checks.check_copycat_r2, lambda d: 0.5, "one least-squares line"),
+    (checks.check_throttle_attribution, lambda m, h, k: throttle_attribution(m, h, k, score="brake"), "braking score"),
+    (checks.check_throttle_attribution, lambda m, h, k: throttle_attribution(m, h, k, empty_as_zero=True),
+     "an empty map counts"),
+    (checks.check_throttle_attribution, lambda m, h, k: (throttle_attribution(m, h, k)[0], float(np.mean(k))),
+     "the chance level"),
+    (checks.check_box_share, lambda m, t, l, h, w: box_share(m, t, l, h, w, short=1), "off by one"),
+    (checks.check_box_share, lambda m, t, l, h, w: (m * box_mask(m, t, l, h, w)).sum(axis=(1, 2)) / m.sum(axis=(1, 2)),
+     "no share: return nan"),
+    (checks.check_box_share, lambda m, t, l, h, w: box_share(m, t, l, h, w)[:1], "one share per map"),
 ]
 NAMES_02_06 = ("conditional_entropy", "mutual_information", "gaussian_copycat_covariance", "action_change",
-               "repeat_baseline", "copycat_lite")
+               "repeat_baseline", "lead_attribution", "method_grad_cam", "mass_inside", "copycat_lite")
 
 SHORTCUTS_02_06 = [
     (checks.check_chain_terms, lambda p: [information.entropy(p, (0,)), information.conditional_entropy(p, 1, 0),
@@ -453,6 +483,7 @@ SHORTCUTS_02_06 = [
      lambda r, s, n: np.pad(information.gaussian_copycat_covariance(r, 0.0, s), ((0, 1), (0, 1)))),
     (checks.check_share_small, lambda d: sum(list(action_change.action_change_fractions(d).values())[:2])),
     (checks.check_copycat_r2, lambda d: 1 - action_change.repeat_baseline(d)["ratio"]),
+    (checks.check_box_share, lambda m, t, l, h, w: attention.mass_inside(m, box_mask(m, t, l, h, w))[0]),
 ]
 
 

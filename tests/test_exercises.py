@@ -12,7 +12,7 @@ before its solution runs,
 * the solution region is replaced by each wrong answer listed below in turn (the stub,
   trivially wrong values, the most likely mistakes: an off-by-one in the history, a_t for
   a_{t-1}, a copied frame, ...), and the exercise's check cell must fail. Where a lesson's
-  checks are built on ``copycat_lite.checks`` (lessons 01, 02, 03, 05 and 07 so far) the list also holds the
+  checks are built on ``copycat_lite.checks`` (lessons 01, 02, 03, 05, 06 and 07 so far) the list also holds the
   shortcuts: a call of the package's own version of the step, by every name the notebook
   has for it; a constant or formula copied from the lesson; a size such as K written in;
 
@@ -449,24 +449,47 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
     "06_attention_maps": {
         1: [STUB,
             # empty maps
-            "throttle_maps = np.zeros(frames.masks[rows_all].shape)\n"
-            "throttle_share = float('nan')",
+            "maps = np.zeros(masks.shape)\n"
+            "share = float('nan')",
             # the braking maps under another name
-            "throttle_maps = attention.method_grad_cam(models['BCOH'], frames.history[rows_all], score='brake')\n"
-            "share_ex1, _ = attention.mass_inside(throttle_maps, frames.masks[rows_all])\n"
-            "throttle_share = float(np.nanmean(share_ex1))",
+            "maps = attention.method_grad_cam(model, history, score='brake')\n"
+            "share_each, _ = attention.mass_inside(maps, masks)\n"
+            "share = float(np.nanmean(share_each))",
             # the right maps, the share of the frame (chance) instead of the share on the lead car
-            "throttle_maps = attention.method_grad_cam(models['BCOH'], frames.history[rows_all], score=0)\n"
-            "_, chance_ex1 = attention.mass_inside(throttle_maps, frames.masks[rows_all])\n"
-            "throttle_share = float(np.mean(chance_ex1))"],
+            "maps = attention.method_grad_cam(model, history, score=0)\n"
+            "_, chance = attention.mass_inside(maps, masks)\n"
+            "share = float(np.mean(chance))",
+            # empty maps counted as a share of 0
+            "maps = attention.method_grad_cam(model, history, score=0)\n"
+            "share_each, _ = attention.mass_inside(maps, masks)\n"
+            "share = float(np.mean(np.nan_to_num(share_each)))",
+            # the package's lead-car measure for the share (by the lesson's import, on the lesson's rows)
+            "maps = attention.method_grad_cam(model, history, score=0)\n"
+            "share = lead.lead_attribution(model, frames, rows_all, score=0)['attribution_share']",
+            # the lesson's BCOH and braking frames written in, whatever the model and histories given
+            "maps = attention.method_grad_cam(models['BCOH'], frames.history[rows_all], score=0)\n"
+            "share_each, _ = attention.mass_inside(maps, frames.masks[rows_all])\n"
+            "share = float(np.nanmean(share_each))"],
         2: [STUB,
             # a trained model of the same architecture
-            "untrained_model = models['Keyframe']\n"
-            "untrained = lead.lead_attribution(untrained_model, frames, rows_all, score='brake')",
-            # another seed than the one asked for
-            "torch.manual_seed(0)\n"
-            "untrained_model = toy_world.build_method('BCOH').eval()\n"
-            "untrained = lead.lead_attribution(untrained_model, frames, rows_all, score='brake')"],
+            "model = models['BCOH']\n"
+            "found = lead.lead_attribution(model, frames, rows, score='brake')",
+            # the exercise's seed 1 written in; no seed at all
+            "torch.manual_seed(1)\n"
+            "model = world.build_method('BCOH').eval()\n"
+            "found = lead.lead_attribution(model, frames, rows, score='brake')",
+            "model = world.build_method('BCOH').eval()\n"
+            "found = lead.lead_attribution(model, frames, rows, score='brake')",
+            # the throttle score; the lesson's rows instead of those given
+            "torch.manual_seed(seed)\n"
+            "model = world.build_method('BCOH').eval()\n"
+            "found = lead.lead_attribution(model, frames, rows, score=0)",
+            "torch.manual_seed(seed)\n"
+            "model = world.build_method('BCOH').eval()\n"
+            "found = lead.lead_attribution(model, frames, rows_all, score='brake')",
+            # the trained model, loaded the way section 2 loads it
+            "model = analyses.toy_model('BCOH', LIVE_SEED, preset.name, (train_demos, val_demos)).model\n"
+            "found = lead.lead_attribution(model, frames, rows, score='brake')"],
         3: [STUB,
             "return np.zeros(len(maps))",
             # off by one: the box one row and one column short
@@ -477,7 +500,21 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             # negative attribution kept
             "inside = maps[:, top : top + height, left : left + width].sum(axis=(1, 2))\n"
             "total = maps.sum(axis=(1, 2))\n"
-            "return inside / total"],
+            "return inside / total",
+            # the box transposed
+            "positive = np.clip(maps, 0, None)\n"
+            "inside = positive[:, left : left + width, top : top + height].sum(axis=(1, 2))\n"
+            "total = positive.sum(axis=(1, 2))\n"
+            "return np.where(total > 0, inside / np.where(total > 0, total, 1), np.nan)",
+            # the package's mass_inside on a box mask (the old check's reference)
+            "box = np.zeros(np.shape(maps), bool)\n"
+            "box[:, top : top + height, left : left + width] = True\n"
+            "return attention.mass_inside(maps, box)[0]",
+            # the old check's box (rows 2..4, columns 3..8) written in
+            "positive = np.clip(maps, 0, None)\n"
+            "inside = positive[:, 2:5, 3:9].sum(axis=(1, 2))\n"
+            "total = positive.sum(axis=(1, 2))\n"
+            "return np.where(total > 0, inside / np.where(total > 0, total, 1), np.nan)"],
     },
     "07_ablations": {
         1: [STUB,
@@ -610,7 +647,7 @@ LESSONS = sorted(WRONG_ANSWERS)
 # Lessons whose checks are built on copycat_lite.checks: there a wrong answer must fail for a reason of its own,
 # not because it mistyped a name (a NameError or a SyntaxError tests nothing).
 ON_CHECKS = {"01_copycat_toy", "02_mutual_information_bound", "03_mujoco_image", "05_intervention_and_probe",
-             "07_ablations"}
+             "06_attention_maps", "07_ablations"}
 TYPOS = {"NameError", "UnboundLocalError", "SyntaxError", "IndentationError", "ImportError", "ModuleNotFoundError"}
 
 

@@ -10,7 +10,7 @@ module of their own: :mod:`~copycat_lite.checks.lesson01`, :mod:`~copycat_lite.c
 
 from __future__ import annotations
 
-from . import lesson01, lesson02, lesson03, lesson05, lesson07, machinery
+from . import lesson01, lesson02, lesson03, lesson05, lesson06, lesson07, machinery
 from .lesson01 import (
                        check_copycat_mse,
                        check_intervention,
@@ -22,6 +22,7 @@ from .lesson01 import (
 from .lesson02 import check_chain_terms, check_tight_and_loose, check_two_coordinate_covariance
 from .lesson03 import check_copycat_r2, check_frame_of, check_share_small
 from .lesson05 import check_change_rates, check_still_past
+from .lesson06 import check_box_share, check_throttle_attribution, check_untrained_attribution
 from .lesson07 import (
                        check_branch_targets,
                        check_streams_without_stop_gradient,
@@ -45,6 +46,7 @@ from .machinery import (
 __all__ = [
                        "CheckFailed",
                        "ForbiddenCall",
+                       "check_box_share",
                        "check_branch_targets",
                        "check_chain_terms",
                        "check_change_rates",
@@ -59,8 +61,10 @@ __all__ = [
                        "check_stack",
                        "check_still_past",
                        "check_streams_without_stop_gradient",
+                       "check_throttle_attribution",
                        "check_tight_and_loose",
                        "check_two_coordinate_covariance",
+                       "check_untrained_attribution",
                        "check_verdict",
                        "expect",
                        "fail",
@@ -70,6 +74,7 @@ __all__ = [
                        "lesson02",
                        "lesson03",
                        "lesson05",
+                       "lesson06",
                        "lesson07",
                        "machinery",
                        "new_rng",

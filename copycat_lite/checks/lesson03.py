@@ -32,12 +32,14 @@ def _changing_actions(rng: np.random.Generator, dim: int) -> Demonstrations:
     joints or more) above it in their sum while every joint alone, or their mean, stays below it; the first actions
     are small."""
     lengths = [int(v) for v in rng.integers(4, 40, int(rng.integers(2, 6)))]
+    kinds = ["zero", "small", "large", "spread", "one joint"]
+    lengths[0] = max(lengths[0], len(kinds) + 1)
     rows = []
-    for k in lengths:
+    for episode, k in enumerate(lengths):
         action = rng.uniform(-1, 1, dim) * np.sqrt(0.006 / dim)  # a small first action: a_(-1) = 0 is no change
         rows.append(action)
-        for _ in range(k - 1):
-            kind = rng.choice(["zero", "small", "large", "spread", "one joint"], p=[0.15, 0.3, 0.25, 0.15, 0.15])
+        for step in range(k - 1):
+            kind = kinds[step] if episode == 0 and step < len(kinds) else rng.choice(kinds, p=[0.15, 0.3, 0.25, 0.15, 0.15])
             if kind == "spread" and dim > 1:
                 squares = rng.uniform(SMALL * 1.3 / dim, SMALL * 0.95, dim)  # each below, the sum above
             elif kind == "one joint" and dim > 1:  # one joint above, the mean over the joints below
