@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-from copycat_lite import checks, get_preset
+from copycat_lite import checks, get_preset, records
 from copycat_lite.analysis import action_change, attention, information, intervention
-from copycat_lite.methods import keyframe, networks, ours
+from copycat_lite.methods import keyframe, make_method, networks, ours
 from copycat_lite.methods.ours import ResidualActionPrediction
 from copycat_lite.reports import verdicts
 
@@ -434,10 +434,25 @@ def box_mask(maps, top, left, height, width):
     return mask
 
 
+def drop_history(history, dropped, upto=None, invert=False):
+    out = history.clone()
+    rows = ~dropped if invert else dropped
+    out[rows, 1:upto] = history[rows, :1]
+    return out
+
+
+def table_cell(records, ddof=1):
+    values = np.array([r["metrics"]["mean_return"] for r in records])
+    if not len(values):
+        return None, None
+    return float(values.mean()), float(values.std(ddof=ddof)) if len(values) > 1 else 0.0
+
+
 RIGHT_02_06 = [(checks.check_chain_terms, chain_terms),
                (checks.check_two_coordinate_covariance, two_coordinate_covariance),
                (checks.check_share_small, share_small_of), (checks.check_copycat_r2, copycat_r2),
-               (checks.check_throttle_attribution, throttle_attribution), (checks.check_box_share, box_share)]
+               (checks.check_throttle_attribution, throttle_attribution), (checks.check_box_share, box_share),
+               (checks.check_drop_history, drop_history), (checks.check_table_cell, table_cell)]
 
 WRONG_02_06 = [
     (checks.check_chain_terms, lambda p: [information.entropy(p, (a,)) for a in range(3)], "one variable alone"),
@@ -469,9 +484,18 @@ WRONG_02_06 = [
     (checks.check_box_share, lambda m, t, l, h, w: (m * box_mask(m, t, l, h, w)).sum(axis=(1, 2)) / m.sum(axis=(1, 2)),
      "no share: return nan"),
     (checks.check_box_share, lambda m, t, l, h, w: box_share(m, t, l, h, w)[:1], "one share per map"),
+    (checks.check_drop_history, lambda h, d: drop_history(h, d, invert=True), "the mask is the wrong way round"),
+    (checks.check_drop_history, lambda h, d: drop_history(h, d, upto=2), "every past frame, 1 .. K-1"),
+    (checks.check_drop_history, lambda h, d: drop_history(h, torch.ones_like(d)), "every sample was dropped"),
+    (checks.check_drop_history, lambda h, d: h, "a new tensor"),
+    (checks.check_table_cell, lambda r: table_cell(r, ddof=0), "population std"),
+    (checks.check_table_cell, lambda r: (table_cell(r)[0], None) if len(r) == 1 else table_cell(r), "a std of 0"),
+    (checks.check_table_cell, lambda r: (1000.0, 100.0) if r else (None, None), "the mean must be the average"),
+    (checks.check_table_cell, lambda r: (0.0, 0.0) if not r else table_cell(r), "no cell"),
 ]
 NAMES_02_06 = ("conditional_entropy", "mutual_information", "gaussian_copycat_covariance", "action_change",
-               "repeat_baseline", "lead_attribution", "method_grad_cam", "mass_inside", "copycat_lite")
+               "repeat_baseline", "lead_attribution", "method_grad_cam", "mass_inside", "drop_history",
+               "HistoricalDropout", "summarise", "reward_table", "copycat_lite")
 
 SHORTCUTS_02_06 = [
     (checks.check_chain_terms, lambda p: [information.entropy(p, (0,)), information.conditional_entropy(p, 1, 0),
@@ -484,6 +508,13 @@ SHORTCUTS_02_06 = [
     (checks.check_share_small, lambda d: sum(list(action_change.action_change_fractions(d).values())[:2])),
     (checks.check_copycat_r2, lambda d: 1 - action_change.repeat_baseline(d)["ratio"]),
     (checks.check_box_share, lambda m, t, l, h, w: attention.mass_inside(m, box_mask(m, t, l, h, w))[0]),
+    (checks.check_drop_history,
+     lambda h, d: make_method("HD", history_frames=h.shape[1], action_dim=1, image_size=h.shape[-1],
+                              feature_dim=4).drop_history(h)[0]),
+    (checks.check_drop_history, lambda h, d: torch.where(d[:, None, None, None, None],
+                                                         intervention.intervene_history(h), h)),
+    (checks.check_table_cell, lambda r: (lambda s: (s.mean, s.std))(records.summarise(
+        x["metrics"]["mean_return"] for x in r))),
 ]
 
 

@@ -12,7 +12,7 @@ before its solution runs,
 * the solution region is replaced by each wrong answer listed below in turn (the stub,
   trivially wrong values, the most likely mistakes: an off-by-one in the history, a_t for
   a_{t-1}, a copied frame, ...), and the exercise's check cell must fail. Where a lesson's
-  checks are built on ``copycat_lite.checks`` (lessons 01, 02, 03, 05, 06 and 07 so far) the list also holds the
+  checks are built on ``copycat_lite.checks`` (every lesson) the list also holds the
   shortcuts: a call of the package's own version of the step, by every name the notebook
   has for it; a constant or formula copied from the lesson; a size such as K written in;
 
@@ -362,21 +362,48 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             # the current frame replaced by the past one
             "out = history.clone()\n"
             "out[dropped, :1] = history[dropped, 1:2]\n"
+            "return out",
+            # the package's dropout (a model built to the history's sizes), the intervention of lesson 01
+            "hd = METHODS['HD'](history_frames=history.shape[1], action_dim=1, image_size=history.shape[-1], feature_dim=4)\n"
+            "out, _ = hd.drop_history(history)\n"
+            "return out",
+            "from copycat_lite.analysis import intervene_history\n"
+            "out = history.clone()\n"
+            "out[dropped] = intervene_history(history)[dropped]\n"
+            "return out",
+            # the old check's three frames written in
+            "out = history.clone()\n"
+            "out[dropped, 1:3] = history[dropped, :1]\n"
             "return out"],
         2: [STUB,
             # the population std (ddof=0) instead of the table's sample std
             "values = np.array([r['metrics']['mean_return'] for r in records])\n"
             "cell_mean = float(values.mean()) if len(values) else None\n"
             "cell_std = float(values.std()) if len(values) else None",
-            "cell_mean, cell_std = 0.0, 0.0"],
+            "cell_mean, cell_std = 0.0, 0.0",
+            # no std for a single record
+            "values = np.array([r['metrics']['mean_return'] for r in records])\n"
+            "cell_mean = float(values.mean()) if len(values) else None\n"
+            "cell_std = float(values.std(ddof=1)) if len(values) > 1 else None",
+            # the package's summary, the table's own cell (the old check's reference), numbers typed in
+            "from copycat_lite.records import summarise\n"
+            "s = summarise(r['metrics']['mean_return'] for r in records)\n"
+            "cell_mean, cell_std = s.mean, s.std",
+            "row = next(r for r in reports.reward_table(FIRST_RECIPE) if r['task'] == 'Hopper-v5' and r['method'] == 'BCOH')\n"
+            "cell_mean, cell_std = row['mean'], row['std']",
+            "cell_mean, cell_std = 1000.0, 100.0"],
         3: [STUB,
-            "loss_paper_lr, loss_our_lr = 1, 0",
+            # the live run of section 2 for both, numbers typed in
+            "paper_run = our_run = training\n"
+            "loss_paper_lr, loss_our_lr = 1.0, 0.0",
             # the same learning rate twice
             "_, paper_run, _ = runner.train_method(short.with_settings(learning_rate=1e-3), 'BCSO', SEED, progress=False)\n"
             "our_run = paper_run\n"
             "loss_paper_lr, loss_our_lr = paper_run.best_val_loss, our_run.best_val_loss",
-            # numbers typed in
-            "loss_paper_lr, loss_our_lr = copy_mean, 0.5 * copy_mean"],
+            # one run, the other loss typed in from the lesson's mean-action number
+            "_, paper_run, _ = runner.train_method(short.with_settings(learning_rate=0.1), 'BCSO', SEED, progress=False)\n"
+            "our_run = training\n"
+            "loss_paper_lr, loss_our_lr = paper_run.best_val_loss, 0.5 * copy_mean"],
     },
     "05_intervention_and_probe": {
         1: [STUB,
@@ -646,8 +673,8 @@ def next_code_cell(nb, index: int) -> int:
 LESSONS = sorted(WRONG_ANSWERS)
 # Lessons whose checks are built on copycat_lite.checks: there a wrong answer must fail for a reason of its own,
 # not because it mistyped a name (a NameError or a SyntaxError tests nothing).
-ON_CHECKS = {"01_copycat_toy", "02_mutual_information_bound", "03_mujoco_image", "05_intervention_and_probe",
-             "06_attention_maps", "07_ablations"}
+ON_CHECKS = {"01_copycat_toy", "02_mutual_information_bound", "03_mujoco_image", "04_train_all_methods",
+             "05_intervention_and_probe", "06_attention_maps", "07_ablations"}
 TYPOS = {"NameError", "UnboundLocalError", "SyntaxError", "IndentationError", "ImportError", "ModuleNotFoundError"}
 
 

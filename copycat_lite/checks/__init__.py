@@ -10,7 +10,7 @@ module of their own: :mod:`~copycat_lite.checks.lesson01`, :mod:`~copycat_lite.c
 
 from __future__ import annotations
 
-from . import lesson01, lesson02, lesson03, lesson05, lesson06, lesson07, machinery
+from . import lesson01, lesson02, lesson03, lesson04, lesson05, lesson06, lesson07, machinery
 from .lesson01 import (
                        check_copycat_mse,
                        check_intervention,
@@ -21,6 +21,7 @@ from .lesson01 import (
 )
 from .lesson02 import check_chain_terms, check_tight_and_loose, check_two_coordinate_covariance
 from .lesson03 import check_copycat_r2, check_frame_of, check_share_small
+from .lesson04 import check_adam_runs, check_drop_history, check_table_cell
 from .lesson05 import check_change_rates, check_still_past
 from .lesson06 import check_box_share, check_throttle_attribution, check_untrained_attribution
 from .lesson07 import (
@@ -46,12 +47,14 @@ from .machinery import (
 __all__ = [
                        "CheckFailed",
                        "ForbiddenCall",
+                       "check_adam_runs",
                        "check_box_share",
                        "check_branch_targets",
                        "check_chain_terms",
                        "check_change_rates",
                        "check_copycat_mse",
                        "check_copycat_r2",
+                       "check_drop_history",
                        "check_frame_of",
                        "check_intervention",
                        "check_ours_forward",
@@ -61,6 +64,7 @@ __all__ = [
                        "check_stack",
                        "check_still_past",
                        "check_streams_without_stop_gradient",
+                       "check_table_cell",
                        "check_throttle_attribution",
                        "check_tight_and_loose",
                        "check_two_coordinate_covariance",
@@ -73,6 +77,7 @@ __all__ = [
                        "lesson01",
                        "lesson02",
                        "lesson03",
+                       "lesson04",
                        "lesson05",
                        "lesson06",
                        "lesson07",

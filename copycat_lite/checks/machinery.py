@@ -22,8 +22,8 @@ the result ("the frames are in the wrong order: o_t must come first"), never whi
 function would give the answer, and never the expected value (a number in a message is a
 number to copy).
 
-This module holds the machinery; each lesson's checks are a module of their own (``lesson01``,
-``lesson05``, ``lesson07``), and ``copycat_lite.checks`` re-exports them all.
+This module holds the machinery; each lesson's checks are a module of their own (``lesson01`` to
+``lesson07``), and ``copycat_lite.checks`` re-exports them all.
 """
 
 from __future__ import annotations
