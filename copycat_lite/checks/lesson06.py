@@ -176,7 +176,7 @@ def check_untrained_attribution(my_untrained_attribution: Callable, world, frame
         with torch.random.fork_rng(devices=[]):
             torch.manual_seed(seed)
             fresh = world.build_method("BCOH")
-        expect(getattr(model, "name", None) == "BCOH", "the model must be a BCOH, built by the world")
+        expect(type(model) is type(fresh), "the model must be a BCOH, built by the world")
         mine, ref = model.state_dict(), fresh.state_dict()
         expect(mine.keys() == ref.keys() and all(mine[k].shape == ref[k].shape for k in ref),
                "the model must have the world's BCOH architecture: build it with the world")
