@@ -153,3 +153,19 @@ def test_the_readme_block_is_the_table_of_the_committed_records():
     assert findings.readme_block(text) == expected, (
         "README.md's findings table is not what the committed records give: run "
         "`python -m copycat_lite.reports.findings --write README.md`")
+
+
+def test_the_crossing_worlds_get_a_column_each_with_only_the_claims_they_have_records_for(fabricated):
+    chosen, preset = list(findings.CROSSING_WORLDS)
+    _seeds(fabricated, preset, "BCSO", [0.1, 0.12, 0.14, 0.16, 0.18], "success_rate")
+    _seeds(fabricated, preset, "BCOH", [0.1, 0.15, 0.12, 0.2, 0.11], "success_rate")
+    _seeds(fabricated, preset, "OURS", [0.8, 0.82, 0.84, 0.86, 0.88], "success_rate",
+           memory_zeros_success_rate=[0.0, 0.02, 0.0, 0.01, 0.0])
+    rows = reports.findings_rows("lite", "lite-grid1", root=fabricated)
+    crossing = {(r["a"], r["b"]): r for r in rows if r["world"] == preset}
+    assert set(crossing) == {("BCOH", "BCSO"), ("OURS", "BCSO"), ("OURS", "BCOH"), ("OURS", "OURS with m_t = 0")}
+    assert crossing["OURS", "BCOH"]["finding"] == "reproduced" and crossing["BCOH", "BCSO"]["finding"] == "not shown"
+    assert not [r for r in rows if r["world"] == chosen]  # no records there: no column
+    head = reports.format_findings_table(rows).split("\n")[0]
+    assert "toy crossing, the preset's recipe" in head and "the rule's recipe" not in head
+    assert findings.world_label(chosen) == "toy crossing, the rule's recipe"

@@ -53,12 +53,19 @@ SOURCES = ("table3", "table10", "lesson01", "ablations")
 MEMORY_CLAIM = ("OURS", "OURS with m_t = 0", "the policy uses its memory: OURS > OURS with m_t = 0",
                 "success_rate", "memory_zeros_success_rate")
 
+# lesson 01's crossing (issue 40, ``toy-copycat-design.md``): the recipe its rule chose, then the preset's
+# recipe, which the knob and the route figure use too; a column each where it has records. Only the claims
+# whose two methods both have records there are checked (the preset's recipe has BCSO, BCOH and OURS)
+CROSSING_WORLDS = {"toy+crossing=True,velocity_weight=0.05": "toy crossing, the rule's recipe",
+                   "toy+crossing=True": "toy crossing, the preset's recipe"}
+
 BEGIN, END = "<!-- findings:begin -->", "<!-- findings:end -->"
 
 
 def world_label(world: str) -> str:
-    """A world's column head: ``toy world``, or the MuJoCo task without its version (``Walker2d``)."""
-    return "toy world" if world == TOY else world.split("-v")[0]
+    """A world's column head: ``toy world``, a crossing's (:data:`CROSSING_WORLDS`), or the MuJoCo task
+    without its version (``Walker2d``)."""
+    return "toy world" if world == TOY else CROSSING_WORLDS.get(world) or world.split("-v")[0]
 
 
 def _reason(verdict: str, a: str, b: str, n_a: int, n_b: int, standard_errors: float) -> str:
@@ -81,11 +88,13 @@ def _row(source, world, record_set, metric, a, b, claim, verdict: dict, n_a, n_b
             "standard_errors": standard_errors, "reason": _reason(verdict["verdict"], a, b, n_a, n_b, standard_errors)}
 
 
-def _toy_rows(record_set: str, root, standard_errors: float) -> list[dict]:
-    """The Table 3 claims on the toy world's success rate (every recorded seed of the seven methods), and
-    lesson 01's memory check; the paper has no toy numbers, so each claim is checked as ``a > b``."""
+def _toy_rows(record_set: str, root, standard_errors: float, world: str = TOY,
+              only_recorded: bool = False) -> list[dict]:
+    """The Table 3 claims on a toy world's success rate (every recorded seed of the seven methods), and
+    lesson 01's memory check; the paper has no toy numbers, so each claim is checked as ``a > b``.
+    ``only_recorded``: leave out the claims a method of which has no record in ``world``."""
     values: dict[tuple[str, str], list[float]] = {}
-    for record in load_records(record_set, TOY, root=root):
+    for record in load_records(record_set, world, root=root):
         if record["method"] in METHODS:
             for key, value in record["metrics"].items():
                 if isinstance(value, (int, float)) and not isinstance(value, bool):
@@ -99,8 +108,10 @@ def _toy_rows(record_set: str, root, standard_errors: float) -> list[dict]:
     rows = []
     for source, claim, a, b, values_a, values_b in checks:
         va, vb = np.array(values.get(values_a, [])), np.array(values.get(values_b, []))
+        if only_recorded and not (len(va) and len(vb)):
+            continue
         verdict = two_sample_verdict(va, vb, None, standard_errors)
-        rows.append(_row(source, TOY, record_set, "success_rate", a, b, claim, verdict, len(va), len(vb), None,
+        rows.append(_row(source, world, record_set, "success_rate", a, b, claim, verdict, len(va), len(vb), None,
                          standard_errors))
     return rows
 
@@ -132,6 +143,8 @@ def findings_rows(toy_records: str = TOY_RECORDS, mujoco_records: str = MUJOCO_R
     * the toy world (``toy_records``, every recorded seed of the seven methods, success rate): the
       paper's Table 3 claims (``a > b``: the paper has no number here), and lesson 01's check that
       OURS's policy uses its memory (its success against its success with ``m_t = 0``, the same records);
+      the same on each of lesson 01's crossing worlds (:data:`CROSSING_WORLDS`) with records, where
+      both methods of a claim have records;
     * each MuJoCo-Image task with records in ``mujoco_records`` (``tasks``, default Table 3's and Table
       10's): that table's claims on the return, :func:`claim_verdicts` (on Hopper the paper's own
       ordering Keyframe > OURS);
@@ -148,6 +161,8 @@ def findings_rows(toy_records: str = TOY_RECORDS, mujoco_records: str = MUJOCO_R
     """
     tasks = (*MAIN_TASKS, *EXTRA_TASKS) if tasks is None else tuple(tasks)
     rows = _toy_rows(toy_records, root, standard_errors)
+    for world in CROSSING_WORLDS:
+        rows += _toy_rows(toy_records, root, standard_errors, world, only_recorded=True)
     rows += _mujoco_rows(mujoco_records, tasks, root, standard_errors)
     rows += _ablation_rows(toy_records, TOY, "success_rate", root, standard_errors)
     recorded = [task for task in tasks if load_records(mujoco_records, task, root=root)]
@@ -201,7 +216,7 @@ def format_findings_table(rows: list[dict], legend: bool = True) -> str:
         described.setdefault(_read_from([r for r in rows if r["world"] == w]), []).append(world_label(w))
     read_from = "; ".join(f"{', '.join(labels)} {text}" for text, labels in described.items())
     ablated = [world_label(w) for w in worlds
-               if w != TOY and any(r["source"] == "ablations" and r["world"] == w for r in rows)]
+               if w != TOY and w not in CROSSING_WORLDS and any(r["source"] == "ablations" and r["world"] == w for r in rows)]
     where_ablated = (f"; the MuJoCo-Image ablations on {', '.join(ablated)}, the task where OURS comes closest to "
                      "a gain over BCOH (lesson 07)") if ablated else ""
     lines += ["", f"*Reproduced* or *reversed*: the difference of the two means lies beyond "
