@@ -323,3 +323,18 @@ def test_knob_ordering_needs_every_neighbour_two_standard_errors_apart(tmp_path)
     assert ordering == {0.075: None, 0.15: False, 0.3: True, 0.6: False}
     assert reports.knob_ordering([r for r in rows if r["method"] != "OURS"]) == dict.fromkeys(ordering)
     assert reports.knob_ordering(rows, order=("BCSO", "OURS"))[0.6] is True
+
+
+def test_record_verdicts_check_each_claim_whose_methods_have_records():
+    def rec(method, value):
+        return {"method": method, "metrics": {"success_rate": value}}
+    records = [rec("BCSO", v) for v in (0.1, 0.12, 0.14)] + [rec("BCOH", v) for v in (0.5, 0.1, 0.9)] \
+        + [rec("OURS", v) for v in (0.8, 0.82, 0.84)] + [{"method": "OURS", "metrics": {}}]
+    rows = reports.record_verdicts(records, task="design seeds")
+    by = {(r["a"], r["b"]): r for r in rows}
+    assert set(by) == {("BCOH", "BCSO"), ("OURS", "BCSO"), ("OURS", "BCOH")}  # no Keyframe, FCA, HD or DAgger
+    assert by["OURS", "BCSO"]["verdict"] == "yes" and by["OURS", "BCSO"]["diff"] == pytest.approx(0.7)
+    assert by["OURS", "BCOH"]["verdict"] == "unclear" and by["OURS", "BCOH"]["n_a"] == 3  # the empty record: skipped
+    assert all(r["task"] == "design seeds" and r["paper_diff"] is None for r in rows)
+    reversed_ = reports.record_verdicts(records, claims=[("BCSO", "OURS", "BCSO above OURS")])
+    assert [r["verdict"] for r in reversed_] == ["no"]

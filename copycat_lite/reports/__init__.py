@@ -94,6 +94,7 @@ from .verdicts import (
                      history_blind_runs,
                      ordering_verdicts,
                      paper_claims,
+                     record_verdicts,
                      two_sample_verdict,
                      verdict_counts, ORDERING_MEASURES,
 )
@@ -113,7 +114,7 @@ __all__ = [
     "paper_claims", "paper_rewards", "paper_table4", "record_digest", "record_tasks", "replay_early_stop",
     "rerun_pairs", "return_digits", "reward_table", "reward_table_of", "table4_markdown", "task_digits",
     "tolerance_rows", "toy_conditions_rows", "toy_conditions_table", "toy_table", "training_set",
-    "two_sample_verdict", "variant_rows", "verdict_counts", "ORDERING_MEASURES",
+    "record_verdicts", "two_sample_verdict", "variant_rows", "verdict_counts", "ORDERING_MEASURES",
     "findings_rows", "format_findings_table",
 ]
 

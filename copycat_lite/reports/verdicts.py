@@ -93,6 +93,31 @@ def claim_verdicts(preset: str | None = None, tasks=None, claims=None, standard_
     return rows
 
 
+def record_verdicts(records: list[dict], claims=None, metric: str = "success_rate", task: str | None = None,
+                    standard_errors: float = 2.0) -> list[dict]:
+    """The claims ``(a, b, words)`` (default: Table 3's) checked on ``records`` as ``a > b`` in ``metric``.
+
+    For worlds the paper has no numbers for (the toy world and its variants), on whatever seeds
+    ``records`` hold (pass the design or the confirmation seeds' records to judge them apart).
+    One row per claim whose two methods both have records, in :func:`plots.verdict_chart`'s shape:
+    ``claim``, ``task`` (the chart's panel), ``a``, ``b``, ``n_a``, ``n_b``, ``diff``, ``se``,
+    ``verdict`` (:func:`two_sample_verdict`) and ``paper_diff`` (None: the claim's sign is ``a > b``).
+    """
+    values: dict[str, list[float]] = {}
+    for r in records:
+        value = r["metrics"].get(metric)
+        if value is not None:
+            values.setdefault(r["method"], []).append(float(value))
+    rows = []
+    for a, b, words in (TABLE3_CLAIMS if claims is None else claims):
+        if a not in values or b not in values:
+            continue
+        va, vb = np.asarray(values[a]), np.asarray(values[b])
+        rows.append({"claim": words, "task": task, "a": a, "b": b, "n_a": len(va), "n_b": len(vb), "paper_diff": None,
+                     **two_sample_verdict(va, vb, None, standard_errors)})
+    return rows
+
+
 def two_sample_verdict(va: np.ndarray, vb: np.ndarray, paper_diff: float | None, standard_errors: float) -> dict:
     """``diff`` (mean a - mean b), its standard error and the verdict on the paper's sign (see :func:`claim_verdicts`)."""
     if len(va) < 2 or len(vb) < 2:
