@@ -308,11 +308,16 @@ NAMES_05_07 = ("streams", "memory_feature", "memory_targets", "previous_actions"
 @pytest.mark.parametrize("check, function, says", WRONG_05_07,
                          ids=[f"{c.__name__}-{i}" for i, (c, _, _) in enumerate(WRONG_05_07)])
 def test_lesson_05_and_07_checks_say_what_is_wrong_and_name_no_package_function(check, function, says):
+    assert_says_what_is_wrong(check, function, says, NAMES_05_07)
+
+
+def assert_says_what_is_wrong(check, function, says, names):
+    """Three runs of ``check`` on a wrong ``function``: each fails saying ``says``, and names none of ``names``."""
     for _ in range(3):
         with pytest.raises(checks.CheckFailed) as failed:
             check(function)
         assert says in str(failed.value)
-        assert not any(name in str(failed.value) for name in NAMES_05_07), str(failed.value)
+        assert not any(name in str(failed.value) for name in names), str(failed.value)
 
 
 def package_branch_targets(a, t, m):
@@ -528,11 +533,7 @@ def test_lesson_02_to_06_checks_pass_the_right_answers(check, function, capsys):
 @pytest.mark.parametrize("check, function, says", WRONG_02_06,
                          ids=[f"{c.__name__}-{i}" for i, (c, _, _) in enumerate(WRONG_02_06)])
 def test_lesson_02_to_06_checks_say_what_is_wrong_and_name_no_package_function(check, function, says):
-    for _ in range(3):
-        with pytest.raises(checks.CheckFailed) as failed:
-            check(function)
-        assert says in str(failed.value)
-        assert not any(name in str(failed.value) for name in NAMES_02_06), str(failed.value)
+    assert_says_what_is_wrong(check, function, says, NAMES_02_06)
 
 
 @pytest.mark.parametrize("check, function", SHORTCUTS_02_06,

@@ -65,16 +65,22 @@ def _share_small(d: Demonstrations, inside_only: bool = True, reduce: str = "sum
     return float(count / (inside.sum() if denominator == "inside" else len(d.actions)))
 
 
+def _run_on_demos(function: Callable, d: Demonstrations, step: str, namespace: dict | None):
+    """``function(d)`` with Table 1's functions switched off, and ``d`` checked to be left as it was."""
+    before = d.actions.copy(), d.prev_actions.copy()
+    with forbidden(*_TABLE1, step=step, namespace=namespace):
+        out = function(d)
+    expect(np.array_equal(d.actions, before[0]) and np.array_equal(d.prev_actions, before[1]),
+           "the demonstrations were changed in place: leave them as they are")
+    return out
+
+
 def check_share_small(my_share_small: Callable, namespace: dict | None = None, n: int = 6) -> None:
     """Exercise 03·1: the share of the steps inside episodes with ||a_t - a_(t-1)||^2 < 1e-2."""
     rng = new_rng()
     for dim in sizes(rng, 1, 6, n):
         d = _changing_actions(rng, dim)
-        before = d.actions.copy(), d.prev_actions.copy()
-        with forbidden(*_TABLE1, step="the share of small changes", namespace=namespace):
-            out = my_share_small(d)
-        expect(np.array_equal(d.actions, before[0]) and np.array_equal(d.prev_actions, before[1]),
-               "the demonstrations were changed in place: leave them as they are")
+        out = _run_on_demos(my_share_small, d, "the share of small changes", namespace)
         expect(isinstance(out, (float, np.floating)) and not isinstance(out, bool),
                f"return a float, not {type(out).__name__}")
         expected = _share_small(d)
@@ -186,11 +192,7 @@ def check_copycat_r2(my_copycat_r2: Callable, namespace: dict | None = None, n: 
     rng = new_rng()
     for dim in sizes(rng, 1, 6, n):
         d = _linear_copycat_actions(rng, dim)
-        before = d.actions.copy(), d.prev_actions.copy()
-        with forbidden(*_TABLE1, step="the linear copycat's R^2", namespace=namespace):
-            out = my_copycat_r2(d)
-        expect(np.array_equal(d.actions, before[0]) and np.array_equal(d.prev_actions, before[1]),
-               "the demonstrations were changed in place: leave them as they are")
+        out = _run_on_demos(my_copycat_r2, d, "the linear copycat's R^2", namespace)
         try:
             out = float(out)
         except (TypeError, ValueError):
