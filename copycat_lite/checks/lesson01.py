@@ -9,12 +9,13 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from ..data import Batch, Demonstrations
+from ..data import Batch
 from ..methods.ours import ResidualActionPrediction
 from .machinery import (
     _close,
     _frame_name,
     _hidden,
+    demonstrations,
     expect,
     fail,
     forbidden,
@@ -274,15 +275,7 @@ def check_intervention(my_intervention: Callable, namespace: dict | None = None,
 
 def _random_demonstrations(rng: np.random.Generator, action_dim: int, takeover: int):
     lengths = [int(v) for v in rng.integers(takeover + 2, takeover + 12, int(rng.integers(2, 5)))]
-    timesteps = np.concatenate([np.arange(n) for n in lengths]).astype(np.int32)
-    episodes = np.concatenate([[i] * n for i, n in enumerate(lengths)]).astype(np.int32)
-    starts = timesteps == 0
-    actions = np.cumsum(rng.normal(0, 0.2, (len(timesteps), action_dim)), axis=0).astype(np.float32)
-    prev = np.zeros_like(actions)
-    prev[1:] = actions[:-1]
-    prev[starts] = 0.0
-    frames = np.zeros((len(timesteps), 2, 2, 3), np.uint8)
-    return Demonstrations(frames, actions, prev, starts, timesteps, episodes)
+    return demonstrations(np.cumsum(rng.normal(0, 0.2, (sum(lengths), action_dim)), axis=0), lengths)
 
 
 @_hidden

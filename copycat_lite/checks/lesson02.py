@@ -76,10 +76,9 @@ def check_chain_terms(chain_terms: Callable, namespace: dict | None = None, n: i
 # Exercise 02·2: a tight and a loose bound
 
 @_hidden
-def _theorem1(p: np.ndarray, prev_values, action_values) -> tuple[float, float]:
-    """(the objective I(m; a | a'), the slack I(r; a' | m)) of a joint p[m, a', a], in nats."""
-    p = np.asarray(p, np.float64)
-    prev_values, action_values = np.asarray(prev_values, np.float64), np.asarray(action_values, np.float64)
+def _theorem1(p: np.ndarray, prev_values: np.ndarray, action_values: np.ndarray) -> tuple[float, float]:
+    """(the objective I(m; a | a'), the slack I(r; a' | m)) of a joint p[m, a', a], in nats (float64 arrays,
+    as :func:`_valid_joint` returns them)."""
     # I(m; a | a') = H(m, a') + H(a, a') - H(m, a', a) - H(a')
     objective = _h(p, (0, 1)) + _h(p, (1, 2)) - _h(p, (0, 1, 2)) - _h(p, (1,))
     residuals = np.round(action_values[None, :] - prev_values[:, None], 9)
@@ -147,6 +146,10 @@ def _two_coordinate_covariance(rho: float, sigma: float, noise: float) -> np.nda
     return np.triu(c) + np.triu(c, 1).T
 
 
+def _same_covariance(a: np.ndarray, b: np.ndarray, entrywise: bool = False):
+    return (np.isclose if entrywise else np.allclose)(a, b, rtol=1e-9, atol=1e-12)
+
+
 def check_two_coordinate_covariance(my_covariance: Callable, namespace: dict | None = None, n: int = 6) -> None:
     """Exercise 02·3: ``my_covariance(rho, sigma, noise)``, the 5x5 covariance of (m1, m2, a_prev, a, r)."""
     rng = new_rng()
@@ -161,17 +164,17 @@ def check_two_coordinate_covariance(my_covariance: Callable, namespace: dict | N
         expect(out.shape == (5, 5), f"the covariance of (m1, m2, a_prev, a, r) is 5x5; yours has shape {out.shape}")
         expect(np.allclose(out, out.T, atol=1e-12), "a covariance matrix is symmetric")
         expected = _two_coordinate_covariance(rho, sigma, noise)
-        if np.allclose(out, expected, rtol=1e-9, atol=1e-12):
+        if _same_covariance(out, expected):
             continue
         reads_action = expected.copy()  # m2 = a_t + noise n2
         reads_action[1] = [expected[0, 3], 1 + noise ** 2, rho, 1.0, 1 - rho]
         reads_action[:, 1] = reads_action[1]
-        expect(not np.allclose(out, reads_action, rtol=1e-9, atol=1e-12),
+        expect(not _same_covariance(out, reads_action),
                "m2 reads the current action a_t: in this exercise it reads the previous one, m2 = a_prev + noise n2")
         for name, fixed in (("rho", (0.5, sigma, noise)), ("sigma", (rho, 0.5, noise)), ("noise", (rho, sigma, 0.1))):
-            expect(not np.allclose(out, _two_coordinate_covariance(*fixed), rtol=1e-9, atol=1e-12),
+            expect(not _same_covariance(out, _two_coordinate_covariance(*fixed)),
                    f"{name} is written in: it changes from case to case, so read it from the function's arguments")
-        off = ~np.isclose(out, expected, rtol=1e-9, atol=1e-12)
+        off = ~_same_covariance(out, expected, entrywise=True)
         wrong = [i for i in range(5) if off[i, i] or off[i].sum() > 1]  # a variable's own row, not one entry of it
         if not wrong or len(wrong) == 5:
             fail("the covariances are off: write each of m1, m2, a_prev, a, r as a combination of the independent "

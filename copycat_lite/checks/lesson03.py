@@ -8,23 +8,11 @@ from collections.abc import Callable
 import numpy as np
 
 from ..data import Demonstrations
-from .machinery import _hidden, expect, fail, forbidden, new_rng, passed, sizes
+from .machinery import _hidden, demonstrations, expect, fail, forbidden, new_rng, passed, rule_out, sizes
 
 _ACTION_CHANGE = "copycat_lite.analysis.action_change"
 _TABLE1 = tuple((_ACTION_CHANGE, name) for name in ("action_change_fractions", "action_change_table", "repeat_baseline"))
 SMALL = 1e-2  # the exercise's threshold on ||a_t - a_(t-1)||^2
-
-
-def _demonstrations(actions: np.ndarray, lengths: list[int]) -> Demonstrations:
-    """Demonstrations of consecutive episodes with these actions (a_(t-1) = 0 at each start)."""
-    timesteps = np.concatenate([np.arange(k) for k in lengths]).astype(np.int32)
-    episodes = np.concatenate([[i] * k for i, k in enumerate(lengths)]).astype(np.int32)
-    starts = timesteps == 0
-    actions = actions.astype(np.float32)
-    prev = np.zeros_like(actions)
-    prev[1:] = actions[:-1]
-    prev[starts] = 0.0
-    return Demonstrations(np.zeros((len(actions), 2, 2, 3), np.uint8), actions, prev, starts, timesteps, episodes)
 
 
 def _changing_actions(rng: np.random.Generator, dim: int) -> Demonstrations:
@@ -53,14 +41,19 @@ def _changing_actions(rng: np.random.Generator, dim: int) -> Demonstrations:
                 squares = np.zeros(dim)
             action = np.clip(action + rng.choice([-1, 1], dim) * np.sqrt(squares), -3, 3)
             rows.append(action)
-    return _demonstrations(np.array(rows), lengths)
+    return demonstrations(np.array(rows), lengths)
+
+
+def _inside(d: Demonstrations, inside_only: bool) -> np.ndarray:
+    """The rows inside episodes (the starts left out), or every row."""
+    return ~np.asarray(d.episode_starts, bool) if inside_only else np.ones(len(d.actions), bool)
 
 
 @_hidden
 def _share_small(d: Demonstrations, inside_only: bool = True, reduce: str = "sum", denominator: str = "inside"):
     change = d.actions.astype(np.float64) - d.prev_actions.astype(np.float64)
     squared = {"sum": np.sum, "max": np.max, "mean": np.mean}[reduce](change ** 2, axis=1)
-    inside = ~np.asarray(d.episode_starts, bool) if inside_only else np.ones(len(d.actions), bool)
+    inside = _inside(d, inside_only)
     count = np.sum(squared[inside] < SMALL)
     return float(count / (inside.sum() if denominator == "inside" else len(d.actions)))
 
@@ -96,8 +89,7 @@ def check_share_small(my_share_small: Callable, namespace: dict | None = None, n
                 _share_small(d, reduce="max")
             slips["the squares are averaged over the joints: ||a_t - a_(t-1)||^2 is their sum"] = \
                 _share_small(d, reduce="mean")
-        for message, wrong in slips.items():
-            expect(abs(out - wrong) > 1e-9 or abs(wrong - expected) < 1e-9, message)
+        rule_out(slips, out, expected, apart=1e-9, same=1e-9)
         fail("the share must count the steps inside episodes whose squared change, summed over the joints, is "
              "below 1e-2, over all the steps inside episodes")
     passed(f"{n} random sets of episodes (1 to 6 joints, changes on both sides of the threshold)")
@@ -165,12 +157,12 @@ def _linear_copycat_actions(rng: np.random.Generator, dim: int) -> Demonstration
         for _ in range(k - 1):
             action = beta * action + c + noise * rng.normal(0.0, 1.0, dim)
             rows.append(action)
-    return _demonstrations(np.array(rows) * rng.uniform(0.2, 2.0, dim), lengths)
+    return demonstrations(np.array(rows) * rng.uniform(0.2, 2.0, dim), lengths)
 
 
 @_hidden
 def _r2(d: Demonstrations, inside_only: bool = True, fit: str = "per joint", pooled: bool = True) -> float:
-    inside = ~np.asarray(d.episode_starts, bool) if inside_only else np.ones(len(d.actions), bool)
+    inside = _inside(d, inside_only)
     y, x = d.actions[inside].astype(np.float64), d.prev_actions[inside].astype(np.float64)
     if fit == "per joint":
         xc, yc = x - x.mean(0), y - y.mean(0)
@@ -208,8 +200,7 @@ def check_copycat_r2(my_copycat_r2: Callable, namespace: dict | None = None, n: 
             slips["one line is shared by every joint: fit one slope and one intercept per joint"] = _r2(d, fit="shared")
             slips["that is the mean of the joints' own R^2: pool the squared errors and the variances over the joints "
                   "first, R^2 = 1 - sum(SSE) / sum(SST)"] = _r2(d, pooled=False)
-        for message, wrong in slips.items():
-            expect(abs(out - wrong) > 1e-5 or abs(wrong - expected) < 1e-4, message)
+        rule_out(slips, out, expected, apart=1e-5, same=1e-4)
         fail("R^2 must be 1 - SSE / SST with one least-squares line a_t = beta_j a_(t-1) + c_j per joint, fitted "
              "inside episodes, both sums over the steps and the joints")
     passed(f"{n} random sets of episodes (1 to 6 joints, each with its own line, scale and noise)")

@@ -8,9 +8,10 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from ..data import Demonstrations, HistoryBatches
+from ..data import HistoryBatches
 from .machinery import (
     _hidden,
+    demonstrations,
     expect,
     fail,
     forbidden,
@@ -106,15 +107,8 @@ class _LinearPolicy:
 def _random_batches(rng: np.random.Generator) -> HistoryBatches:
     frames, channels, size = int(rng.integers(2, 6)), int(rng.integers(1, 4)), int(rng.integers(3, 7))
     lengths = [int(v) for v in rng.integers(8, 160, int(rng.integers(2, 9)))]
-    timesteps = np.concatenate([np.arange(k) for k in lengths]).astype(np.int32)
-    episodes = np.concatenate([[i] * k for i, k in enumerate(lengths)]).astype(np.int32)
-    starts = timesteps == 0
-    images = rng.integers(0, 256, (len(timesteps), size, size, channels), dtype=np.uint8)
-    actions = rng.uniform(-1, 1, (len(timesteps), 1)).astype(np.float32)
-    prev = np.zeros_like(actions)
-    prev[1:] = actions[:-1]
-    prev[starts] = 0.0
-    demos = Demonstrations(images, actions, prev, starts, timesteps, episodes)
+    images = rng.integers(0, 256, (sum(lengths), size, size, channels), dtype=np.uint8)
+    demos = demonstrations(rng.uniform(-1, 1, (sum(lengths), 1)), lengths, images)
     return HistoryBatches(demos, frames, first_timestep=int(rng.integers(0, 3)))
 
 

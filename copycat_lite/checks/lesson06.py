@@ -9,7 +9,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from .machinery import _hidden, expect, fail, forbidden, new_rng, passed, random_frames, seeded, sizes
+from .machinery import _hidden, expect, fail, forbidden, new_rng, passed, random_frames, rule_out, seeded, sizes
 
 _ATTENTION, _LEAD = "copycat_lite.analysis.attention", "copycat_lite.analysis.lead"
 
@@ -48,6 +48,7 @@ def _grad_cam(model, history: torch.Tensor, score: str | int = 0, relu: bool = T
 
 
 def _shares(maps: np.ndarray, masks: np.ndarray) -> np.ndarray:
+    """Each map's share of its positive mass inside its mask (one mask, or one per map); nan without any."""
     positive = np.clip(np.asarray(maps, np.float64), 0, None)
     total, inside = positive.sum(axis=(1, 2)), (positive * masks).sum(axis=(1, 2))
     return np.where(total > 0, inside / np.where(total > 0, total, 1.0), np.nan)
@@ -141,8 +142,7 @@ def check_throttle_attribution(my_throttle_attribution: Callable, namespace: dic
                      float(np.mean(masks)),
                  "that is the share of all the maps' mass together: average each map's own share":
                      float((positive * masks).sum() / positive.sum())}
-        for message, wrong in slips.items():
-            expect(abs(share - wrong) > 1e-9 or abs(wrong - right) < 1e-6, message)
+        rule_out(slips, share, right, apart=1e-9, same=1e-6)
         fail("the share must be the mean, over the maps with any positive mass, of each map's positive mass inside "
              "its mask over its whole positive mass")
     passed(f"{n} random BCOH models (history of 2 to 4 frames, 12 to 20 px, 1 to 3 action dimensions) and masks: the "
@@ -151,6 +151,12 @@ def check_throttle_attribution(my_throttle_attribution: Callable, namespace: dic
 
 # ---------------------------------------------------------------------------------------------
 # Exercise 06·2: a randomised model
+
+def _same_entry(mine, right) -> bool:
+    """One entry of the lead-car measure's dict: both None, or both numbers and close."""
+    return (right is None and mine is None) or (
+        right is not None and mine is not None and bool(np.isclose(mine, right, rtol=1e-5, atol=1e-9)))
+
 
 def check_untrained_attribution(my_untrained_attribution: Callable, world, frames, rows,
                                 namespace: dict | None = None, n: int = 2) -> None:
@@ -190,12 +196,8 @@ def check_untrained_attribution(my_untrained_attribution: Callable, world, frame
         expect(found["frames"] == len(some), "measure the rows you are given, all of them")
         throttle = lead.lead_attribution(fresh, frames, some, score=0)
         for key, value in expected.items():
-            same = (value is None and found[key] is None) or (
-                value is not None and found[key] is not None and np.isclose(found[key], value, rtol=1e-5, atol=1e-9))
-            if not same:
-                expect(not all((v is None and found[k] is None) or (v is not None and found[k] is not None and
-                                                                    np.isclose(found[k], v, rtol=1e-5, atol=1e-9))
-                               for k, v in throttle.items()),
+            if not _same_entry(found[key], value):
+                expect(not all(_same_entry(found[k], v) for k, v in throttle.items()),
                        "that is the throttle score's attribution: measure the braking score, as section 4 does")
                 fail(f"the measure's {key!r} differs from this model's on these rows, with the braking score")
     passed(f"{n} random seeds and sets of rows: an untrained BCOH of each seed, and its lead-car attribution")
@@ -208,12 +210,12 @@ def check_untrained_attribution(my_untrained_attribution: Callable, world, frame
 def _box_share(maps: np.ndarray, top: int, left: int, height: int, width: int, shrink: int = 0,
                positive_only: bool = True) -> np.ndarray:
     maps = np.asarray(maps, np.float64)
-    kept = np.clip(maps, 0, None) if positive_only else maps
     box = np.zeros(maps.shape[1:], bool)
     box[top:top + height - shrink, left:left + width - shrink] = True
-    total, inside = kept.sum(axis=(1, 2)), (kept * box).sum(axis=(1, 2))
+    if positive_only:
+        return _shares(maps, box)
     with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(total > 0, inside / np.where(total > 0, total, 1.0), np.nan) if positive_only else inside / total
+        return (maps * box).sum(axis=(1, 2)) / maps.sum(axis=(1, 2))
 
 
 def check_box_share(my_box_share: Callable, namespace: dict | None = None, n: int = 8) -> None:

@@ -38,6 +38,8 @@ from typing import Any, NoReturn
 import numpy as np
 import torch
 
+from ..data import Demonstrations
+
 
 class CheckFailed(AssertionError):
     """An exercise's result is wrong; the message says how."""
@@ -189,6 +191,21 @@ def random_actions(rng: np.random.Generator, *shape: int) -> torch.Tensor:
     return torch.from_numpy(rng.uniform(-1, 1, shape).astype(np.float32))
 
 
+def demonstrations(actions: np.ndarray, lengths: list[int], images: np.ndarray | None = None) -> Demonstrations:
+    """Demonstrations of consecutive episodes of these ``lengths`` with these ``actions`` (float32), each
+    a_(t-1) the step before's and 0 at each episode's start; ``images`` blank 2x2 frames unless given."""
+    timesteps = np.concatenate([np.arange(k) for k in lengths]).astype(np.int32)
+    episodes = np.concatenate([[i] * k for i, k in enumerate(lengths)]).astype(np.int32)
+    starts = timesteps == 0
+    actions = np.asarray(actions).astype(np.float32)
+    prev = np.zeros_like(actions)
+    prev[1:] = actions[:-1]
+    prev[starts] = 0.0
+    if images is None:
+        images = np.zeros((len(actions), 2, 2, 3), np.uint8)
+    return Demonstrations(images, actions, prev, starts, timesteps, episodes)
+
+
 def history_shapes(rng: np.random.Generator, n: int = 6, batch=(1, 5), frames=(2, 6), channels=(1, 4),
                    height=(3, 9), width=(3, 9)) -> list[tuple[int, int, int, int, int]]:
     """``n`` shapes ``(B, K, C, H, W)``, each size drawn in its range (bounds included)."""
@@ -201,6 +218,13 @@ def seeded(rng: np.random.Generator, build: Callable[[], Any]) -> Any:
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(int(rng.integers(2**31)))
         return build()
+
+
+def rule_out(slips: dict[str, float], out: float, expected: float, apart: float, same: float) -> None:
+    """:func:`fail` with the first slip's message whose value ``out`` is (within ``apart``), unless that value is
+    also the right one (within ``same`` of ``expected``)."""
+    for message, wrong in slips.items():
+        expect(abs(out - wrong) > apart or abs(wrong - expected) < same, message)
 
 
 def _close(a: torch.Tensor, b: torch.Tensor, rtol: float = 1e-5, atol: float = 1e-6) -> bool:
