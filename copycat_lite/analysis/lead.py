@@ -14,10 +14,11 @@ import numpy as np
 import torch
 
 from ..data import frames_to_history
+from ..data.collect import toy_env
 from ..methods import Method
 from ..presets import ToySettings
 from ..seeding import DEMO_SEED
-from ..worlds.toy import CopycatDrivingEnv, ToyExpert
+from ..worlds.toy import ToyExpert
 from .attention import (
     dilate,
     gradcam_layers,
@@ -64,8 +65,7 @@ def lead_frames(settings: ToySettings, seeds: list[int] | None = None,
     """
     seeds = toy_validation_seeds(settings) if seeds is None else list(seeds)
     first_timestep = settings.takeover_step if first_timestep is None else first_timestep
-    env = CopycatDrivingEnv(image_size=settings.image_size, crossing=settings.crossing,
-                            pedestrian_speed=settings.pedestrian_speed)
+    env = toy_env(settings)
     expert = ToyExpert(env)
     keep = {k: [] for k in ("history", "masks", "braking", "expert", "speed", "gap", "closing", "seed", "t")}
     k = settings.history_frames

@@ -23,6 +23,7 @@ from ..evaluate import Evaluation, Rollout
 from ..worlds.toy import HOLD_BRAKE_BELOW, NEAREST
 
 CAUSES = tuple(NEAREST.values())  # "free", "lead", "light", "crossing"
+CODES = {cause: code for code, cause in NEAREST.items()}  # and back: a cause's NEAREST code
 
 
 @dataclass(frozen=True)
@@ -76,3 +77,9 @@ def restart_metrics(evaluation: Evaluation, takeover_step: int) -> dict:
         metrics[f"restart_lag_{cause}"] = float(np.median(lags)) if lags else None
         metrics[f"timeout_{cause}_rate"] = causes.count(cause) / n
     return metrics
+
+
+def pedestrian_collision_rate(evaluation: Evaluation) -> float:
+    """The share of episodes that ended running into a pedestrian (``info["hit"]`` at the crossing's code)."""
+    return float(np.mean([roll.outcome == "collision" and roll.info_traces["hit"][-1] == CODES["crossing"]
+                          for roll in evaluation.rollouts]))

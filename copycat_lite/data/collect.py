@@ -89,6 +89,15 @@ def collect_demonstrations(
 
 
 
+def toy_env(settings: ToySettings, **options):
+    """The toy env of ``settings``: its image size and world (the crossing, the pedestrians' pace);
+    ``options``: the env's other arguments (traffic, weather, town)."""
+    from ..worlds.toy import CopycatDrivingEnv
+
+    return CopycatDrivingEnv(image_size=settings.image_size, crossing=settings.crossing,
+                             pedestrian_speed=settings.pedestrian_speed, **options)
+
+
 def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bool = True
                        ) -> tuple[Demonstrations, Demonstrations]:
     """The toy expert's (train, validation) demonstrations of a preset, cached under the config's hash.
@@ -96,7 +105,7 @@ def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bo
     The same demonstrations serve every method and seed of a preset: seeds vary the
     networks' initialisation and the batches, as in the paper.
     """
-    from ..worlds.toy import CopycatDrivingEnv, ToyExpert, world_constants
+    from ..worlds.toy import ToyExpert, world_constants
 
     n_episodes = settings.train_episodes + settings.val_episodes
     config = {"world": TOY_WORLD, "image_size": settings.image_size, "episodes": n_episodes, "seed": DEMO_SEED,
@@ -114,8 +123,7 @@ def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bo
             print(f"cached demonstrations unusable ({err}); collecting them again")
     if demos is None:
         demos = collect_demonstrations(
-            lambda: CopycatDrivingEnv(image_size=settings.image_size, crossing=settings.crossing,
-                                      pedestrian_speed=settings.pedestrian_speed),
+            lambda: toy_env(settings),
             ToyExpert,
             n_episodes=n_episodes,
             seed=DEMO_SEED,

@@ -102,13 +102,11 @@ class ToyWorld(World):
 
     def make_env(self, condition: str = "training", traffic: str = "mixed"):
         """The toy env of a NoCrash condition (:data:`CONDITIONS`) and traffic (``mixed``: drawn per episode)."""
-        from ..worlds.toy import CopycatDrivingEnv
+        from ..data.collect import toy_env
 
         if condition not in CONDITIONS:
             raise ValueError(f"unknown condition {condition!r}; the conditions are: {', '.join(CONDITIONS)}")
-        return CopycatDrivingEnv(image_size=self.settings.image_size, traffic=traffic,
-                                 crossing=self.settings.crossing, pedestrian_speed=self.settings.pedestrian_speed,
-                                 **CONDITIONS[condition])
+        return toy_env(self.settings, traffic=traffic, **CONDITIONS[condition])
 
     def evaluate_condition(self, policy, condition: str, episodes: int | None = None, traffic: str = "mixed",
                            keep_frames: bool = False, progress: bool = True) -> Evaluation:
@@ -131,7 +129,7 @@ class ToyWorld(World):
     def evaluation_metrics(self, model, evaluation, data) -> dict:
         """NoCrash's grid: outcome rates per condition and traffic, red lights obeyed, the copycat's signatures."""
         from ..analysis.memory import has_memory, memory_ablation_metrics
-        from ..analysis.restarts import restart_metrics
+        from ..analysis.restarts import pedestrian_collision_rate, restart_metrics
 
         val_demos = data[1]
         val_batches = self.batches(val_demos, model)
@@ -144,8 +142,7 @@ class ToyWorld(World):
             "red_light_compliance": red_light_compliance(evaluation),
             # the copycat measured: restarts per cause (missed share, median lag), timeouts by what the car stood behind
             **restart_metrics(evaluation, self.takeover_step),
-            "pedestrian_collision_rate": float(np.mean([r.outcome == "collision" and r.info_traces["hit"][-1] == 3
-                                                        for r in evaluation.rollouts])),
+            "pedestrian_collision_rate": pedestrian_collision_rate(evaluation),
             "eval_episodes": len(evaluation.rollouts),
             # the analyses' intervention (training records keep two of its numbers)
             "intervention_change_rate": intervention["intervention_change_rate"],

@@ -67,7 +67,7 @@ def knob_rows(preset: str | None, world: str, knob: str, values, base: dict | No
     A metric a run did not meet (no crossing restart: no lag) is left out of its mean; ``n``
     counts the runs. ``seeds``: only these (None: every recorded seed).
     """
-    if knob not in {f for f in world_class(world).preset_settings(preset).__dataclass_fields__}:
+    if knob not in world_class(world).preset_settings(preset).__dataclass_fields__:
         raise ValueError(f"{knob!r} is not a setting of the {world} world")
     name = record_set(preset)
     rows = []
