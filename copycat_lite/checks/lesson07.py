@@ -55,8 +55,8 @@ def _branch_targets(actions: np.ndarray, timesteps: np.ndarray, m: int, lag: int
     for n in range(len(actions)):
         for i in range(1, m + 1):
             back = i + lag
-            if timesteps[n] >= back or (not zero_before and n - back >= -len(actions)):
-                earlier = actions[n - back]
+            if timesteps[n] >= back or not zero_before:  # the slip wraps as np.roll does, however far back
+                earlier = actions[(n - back) % len(actions)]
             else:
                 earlier = np.zeros(actions.shape[1])
             out[n, i - 1] = sign * (actions[n] - earlier)
