@@ -133,9 +133,12 @@ def test_the_smoke_grid_through_ray_gives_the_local_executors_records(tmp_path, 
     # tests/test_mujoco_runs.py's, so the executors need not both train all seven
     methods = ("BCSO", "OURS", "DAgger")
     assert set(methods) <= set(METHODS)
-    local = sweep(worlds, methods, executor=LocalExecutor(2), results_root=tmp_path / "local", progress=False)
-    ray = sweep(worlds, methods, executor=RayExecutor(num_cpus=2), results_root=tmp_path / "ray", progress=False)
-    assert len(ray) == len(local) == len(methods) * (2 + 1)  # toy: two smoke seeds; Hopper: one
+    # one seed of each world: the seeds are the runner's to spread (tests/test_runner.py), not the executor's
+    local = sweep(worlds, methods, seeds=[0], executor=LocalExecutor(2), results_root=tmp_path / "local",
+                  progress=False)
+    ray = sweep(worlds, methods, seeds=[0], executor=RayExecutor(num_cpus=2), results_root=tmp_path / "ray",
+                progress=False)
+    assert len(ray) == len(local) == len(methods) * 2
     for world in ("toy", "Hopper-v5"):
         by_local = {(r["method"], r["seed"]): r["metrics"] for r in load_records("smoke", world, root=tmp_path / "local")}
         by_ray = {(r["method"], r["seed"]): r["metrics"] for r in load_records("smoke", world, root=tmp_path / "ray")}
@@ -145,7 +148,7 @@ def test_the_smoke_grid_through_ray_gives_the_local_executors_records(tmp_path, 
                       and metrics.get(k) != by_local[key].get(k)}
             assert not differ, (world, key, differ)
     # records are the source of truth: a second Ray sweep finds everything recorded and runs nothing
-    assert sweep(worlds, methods, executor=RayExecutor(num_cpus=2), results_root=tmp_path / "ray",
+    assert sweep(worlds, methods, seeds=[0], executor=RayExecutor(num_cpus=2), results_root=tmp_path / "ray",
                  progress=False) == []
 
 
