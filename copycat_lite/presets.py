@@ -30,6 +30,8 @@ class ToySettings:
     # the world's copycat knob: the crossing pedestrians' typical pace, m/step; slower, the car stands longer
     # before the lane clears and the history's "keep braking" grows stronger (no effect without the crossing)
     pedestrian_speed: float = 0.15
+    # the share of routes whose crossing has a pedestrian (the others cross an empty one); 1: every route's
+    crossing_share: float = 1.0
     train_episodes: int = 30
     val_episodes: int = 10
     iterations: int = 1200

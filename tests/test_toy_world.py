@@ -231,3 +231,27 @@ def test_the_world_without_crossing_is_the_one_before_it():
     assert all(i["crossing"] == 0.0 and i["nearest"] != 3 for i in infos)
     with pytest.raises(ValueError, match="pedestrian_speed"):
         CopycatDrivingEnv(crossing=True, pedestrian_speed=0.0)
+
+
+def test_a_crossing_share_empties_some_crossings_and_keeps_every_route():
+    """``crossing_share`` < 1: that share of routes has its pedestrian; each route is otherwise the one of
+    ``crossing_share=1`` on the same seed (same traffic, lead car and lights), and a share of 1 changes nothing."""
+    every, some = CopycatDrivingEnv(crossing=True), CopycatDrivingEnv(crossing=True, crossing_share=0.5)
+    with_pedestrian = 0
+    for seed in range(40):
+        every.reset(seed=seed)
+        some.reset(seed=seed)
+        assert (some.state.traffic, some.state.lead.y, some.state.lead.events) == \
+            (every.state.traffic, every.state.lead.y, every.state.lead.events)
+        assert [(light.y, light.red_steps) for light in some.state.lights] == \
+            [(light.y, light.red_steps) for light in every.state.lights]
+        assert some.state.pedestrians in ([], every.state.pedestrians)
+        with_pedestrian += bool(some.state.pedestrians)
+    assert 10 <= with_pedestrian <= 30  # seeded: a fair coin per route lands here (Binomial(40, 0.5): 99.8%)
+    one = CopycatDrivingEnv(crossing=True, crossing_share=1.0)
+    one.reset(seed=3)
+    every.reset(seed=3)
+    assert one.state.pedestrians == every.state.pedestrians and len(one.state.pedestrians) == 1
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError, match="crossing_share"):
+            CopycatDrivingEnv(crossing=True, crossing_share=bad)

@@ -95,7 +95,8 @@ def toy_env(settings: ToySettings, **options):
     from ..worlds.toy import CopycatDrivingEnv
 
     return CopycatDrivingEnv(image_size=settings.image_size, crossing=settings.crossing,
-                             pedestrian_speed=settings.pedestrian_speed, **options)
+                             pedestrian_speed=settings.pedestrian_speed, crossing_share=settings.crossing_share,
+                             **options)
 
 
 def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bool = True
@@ -110,6 +111,8 @@ def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bo
     n_episodes = settings.train_episodes + settings.val_episodes
     config = {"world": TOY_WORLD, "image_size": settings.image_size, "episodes": n_episodes, "seed": DEMO_SEED,
               **({"crossing": True, "pedestrian_speed": settings.pedestrian_speed} if settings.crossing else {}),
+              # a share below 1 is another collection; at 1 the key stays the one the committed records name
+              **({"crossing_share": settings.crossing_share} if settings.crossing and settings.crossing_share < 1 else {}),
               "world_constants": world_constants()}
     path = cache_dir() / "demos" / f"toy-{config_hash(config)}.npz"
     expect = {"world": TOY_WORLD, "config_hash": config_hash(config)}

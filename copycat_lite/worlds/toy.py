@@ -32,6 +32,9 @@ a history of still frames says "I was braking, keep braking", and once the polic
 missed the moment the scene stays still for good (a timeout at a cleared crossing).
 These restarts are the copycat's triggers (the restart when the lead car drives off,
 and at green, are others, cued by motion or colour; see ``restart_events``).
+With ``crossing_share`` below 1, only that share of the routes has a pedestrian (the
+others drive the same road with an empty crossing): the episodes where history helps and
+nothing invites the copycat, beside those where it does.
 
 **Why residuals carry the motion.** The expert's one-step action change is, to first
 order, the gap's change (the closing speed) times the action's sensitivity to the
@@ -131,6 +134,7 @@ class CopycatDrivingEnv(gym.Env):
         render_mode: str | None = None,
         crossing: bool = False,
         pedestrian_speed: float = PEDESTRIAN_SPEED,
+        crossing_share: float = 1.0,
     ):
         if image_size < 16:
             raise ValueError(f"image_size must be at least 16 pixels, got {image_size}")
@@ -141,7 +145,11 @@ class CopycatDrivingEnv(gym.Env):
                 raise ValueError(f"unknown {name} {value!r}; the toy world's {name}s are: {', '.join(known)}")
         if not 0.0 < pedestrian_speed <= 2.0:
             raise ValueError(f"pedestrian_speed must be in (0, 2] m/step, got {pedestrian_speed}")
+        if not 0.0 < crossing_share <= 1.0:
+            raise ValueError(f"crossing_share must be in (0, 1] (the share of routes whose crossing has a "
+                             f"pedestrian), got {crossing_share}")
         self.pedestrian_speed = float(pedestrian_speed)
+        self.crossing_share = float(crossing_share)
         self.image_size = int(image_size)
         self.crossing = bool(crossing)
         if route_length is None:  # room for the crossing before the lights
@@ -356,6 +364,9 @@ class CopycatDrivingEnv(gym.Env):
                        else JUNCTION_AT[traffic] + 20.0)
         self.state = ToyState(traffic=traffic, lead=lead, pedestrians=pedestrians,
                               lights=self._spawn_lights(traffic, first=lights_from))
+        if pedestrians and self.crossing_share < 1.0 and rng.uniform() >= self.crossing_share:
+            # no one crosses on this route; drawn last, so that the route is the one of every route's crossing
+            self.state.pedestrians = []
         return self.render_frame(), self._info()
 
     def step(self, action):
