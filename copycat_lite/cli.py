@@ -8,6 +8,7 @@
     python -m copycat_lite sweep --worlds Hopper-v5 --preset paper --executor ray --address auto   # a Ray cluster
     python -m copycat_lite table --preset lite                               # the toy table and Table 3
     python -m copycat_lite variants --world Hopper-v5                        # what tuning measured
+    python -m copycat_lite recipe --worlds HalfCheetah-v5 Hopper-v5          # the recipe rule on the variants
     python -m copycat_lite collect Hopper-v5                                 # demonstrations into the cache
     python -m copycat_lite analyse --world toy [--table]                     # intervention, probes, attention
     python -m copycat_lite experts show | train TASK | finalize TASK         # the TRPO experts
@@ -31,7 +32,7 @@ from .records import ARCHIVES, record_set, record_set_preset
 WORLD_HELP = f"toy or a MuJoCo-Image task ({', '.join(ALL_TASKS)})"
 PRESET_HELP = "smoke, lite or paper (default: $COPYCAT_PRESET, else lite)"
 RECORDS_HELP = PRESET_HELP[:-1] + f"; or an archived record set: {', '.join(ARCHIVES)})"
-READS_RECORDS = ("table", "variants")  # commands that only read records: an archived set is a valid --preset
+READS_RECORDS = ("table", "variants", "recipe")  # commands that only read records: an archived set is a valid --preset
 
 
 def _seed(text: str) -> int:
@@ -95,6 +96,16 @@ def build_parser() -> argparse.ArgumentParser:
                                                "preset's runs on the same seeds")
     variants.add_argument("--preset", default=None, help=RECORDS_HELP)
     variants.add_argument("--world", default="Hopper-v5", help="the world (default: Hopper-v5)")
+
+    recipe = sub.add_parser("recipe", help="the pre-registered recipe rule (data/results/lite/mujoco-design.md) on "
+                                           "the recorded variants: OURS - BCOH offline gap, residual MSE against "
+                                           "E[r²], the choice")
+    recipe.add_argument("--preset", default=None, help=RECORDS_HELP)
+    recipe.add_argument("--worlds", nargs="+", default=["HalfCheetah-v5", "Hopper-v5"],
+                        help="the tasks the rule reads (default: HalfCheetah-v5 Hopper-v5)")
+    recipe.add_argument("--seeds", type=_seed, nargs="+", default=[0, 1], help="the design seeds (default: 0 1)")
+    recipe.add_argument("--measure", action="store_true",
+                        help="first record E[r²] of each task's validation set (collects it if the cache lacks it)")
 
     collect = sub.add_parser("collect", help="collect the preset's demonstrations into the cache")
     collect.add_argument("worlds", nargs="*", help=f"{WORLD_HELP} (default: the preset's MuJoCo tasks)")
@@ -278,6 +289,27 @@ def _variants(args, parser) -> int:
     return 0
 
 
+def _recipe(args, parser) -> int:
+    from . import reports
+    from .experiments.worlds import world_class
+
+    for world in args.worlds:
+        world_class(world)
+    if args.measure:
+        if args.preset in ARCHIVES:
+            parser.error(f"--measure collects a preset's demonstrations; {args.preset} is an archived record set")
+        reports.measure_residual_baselines(args.preset, args.worlds)
+    rows = [row for world in args.worlds for row in reports.recipe_gaps(args.preset, world, seeds=args.seeds)]
+    if not rows:
+        print(f"no OURS records of {', '.join(args.worlds)} at seeds {' '.join(map(str, args.seeds))}: run the "
+              f"design's sweeps first (data/results/lite/mujoco-design.md)")
+        return 1
+    print(reports.format_diagnosis(reports.diagnosis_rows(rows, reports.read_residual_baselines(args.preset))))
+    print()
+    print(reports.format_choice(reports.choose_recipe(rows)))
+    return 0
+
+
 def collection_match_line(task: str, name: str, match: dict) -> str:
     """``collect``'s line on :func:`copycat_lite.reports.collection_match`: is this collection the set ``name``'s
     records of ``task`` trained on?"""
@@ -403,7 +435,7 @@ def _reproduce(args, parser) -> int:
     return 0
 
 
-COMMANDS = {"sweep": _sweep, "table": _table, "variants": _variants, "collect": _collect, "analyse": _analyse,
+COMMANDS = {"sweep": _sweep, "table": _table, "variants": _variants, "recipe": _recipe, "collect": _collect, "analyse": _analyse,
             "experts": _experts, "reproduce": _reproduce}
 
 

@@ -16,6 +16,8 @@ BAD = [
     (["sweep", "--worlds", "toy", "--preset", "smoke", "--set", "iterations=60"], "already the smoke preset's value"),
     (["analyse", "--world", "Hopper-v5", "--preset", "smoke"], "python -m copycat_lite sweep --preset smoke"),
     (["variants", "--world", "moon"], "unknown world 'moon'"),
+    (["recipe", "--worlds", "moon"], "unknown world 'moon'"),
+    (["recipe", "--preset", "lite-recipe1", "--measure"], "lite-recipe1 is an archived record set"),
     (["table", "--worlds", "moon"], "unknown world 'moon'"),
     (["table", "--preset", "lite-recipe9"], "Archived record sets (read-only): lite-recipe1"),
     (["sweep", "--worlds", "toy", "--preset", "lite-recipe1"], "Valid presets are"),  # nothing trains into an archive
@@ -54,6 +56,14 @@ def test_an_archived_record_set_is_a_table_and_variants_preset(capsys):
     assert "| BCSO | 194 ± 50 (n=3) |" in capsys.readouterr().out  # the first recipe's Hopper grid
     assert main(["variants", "--preset", "lite-recipe1", "--world", "Hopper-v5"]) == 0
     assert "iterations=12000" in capsys.readouterr().out
+
+
+def test_recipe_prints_the_diagnosis_and_the_choice_from_the_committed_records(capsys):
+    assert main(["recipe", "--preset", "lite", "--worlds", "Hopper-v5"]) == 0
+    out = capsys.readouterr().out
+    assert "| Hopper-v5 | (the preset) | 0,1 |" in out and "residual / E[r²]" in out and "chosen on Hopper-v5:" in out
+    assert main(["recipe", "--preset", "lite-recipe1", "--worlds", "Hopper-v5", "--seeds", "7"]) == 1
+    assert "no OURS records of Hopper-v5 at seeds 7" in capsys.readouterr().out
 
 
 def test_a_stopped_sweep_says_what_it_kept_in_one_message_and_exit_status_130(tmp_cache, monkeypatch, capsys):

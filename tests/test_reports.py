@@ -9,6 +9,9 @@ reward tables, verdicts on two and three seeds, demonstration sets, paired seeds
 ``tests/test_train.py``: early-stop replays; ``tests/test_analysis.py``: Table 4; ``tests/test_ablations.py``).
 """
 
+import json
+
+import numpy as np
 import pytest
 
 from copycat_lite import reports
@@ -239,6 +242,43 @@ def test_the_recipe_is_the_admissible_variant_with_the_smallest_relative_gap(tmp
     assert choice["tasks"] == [task] and choice["chosen"] == "select_on=action_mse"
     assert reports.choose_recipe(rows, tie=0.0)["chosen"] == "a=1,b=2"  # without a tie the smallest gap wins
     assert reports.choose_recipe([r for r in rows if r["variant"] == "(the preset)"])["chosen"] == "(the preset)"
+
+
+def test_the_diagnosis_table_reads_each_residual_against_its_own_rows_e_r2(tmp_path, monkeypatch):
+    """Means over the seeds per (task, variant); E[r²] comes from the recorded file, by the rows' digest."""
+    task = "Hopper-v5"
+    for seed, (ours, residual) in enumerate([(0.12, 0.3), (0.14, 0.5)]):
+        _fit(tmp_path, task, "BCSO", seed, 0.20)
+        _fit(tmp_path, task, "BCOH", seed, 0.10)
+        _fit(tmp_path, task, "OURS", seed, ours, residual=residual)
+        _fit(tmp_path, f"{task}+head_hidden=256", "BCSO", seed, 0.21)
+        _fit(tmp_path, f"{task}+head_hidden=256", "BCOH", seed, 0.09)
+        _fit(tmp_path, f"{task}+head_hidden=256", "OURS", seed, 0.10, residual=0.4, val_digest="w")
+    rows = reports.recipe_gaps("smoke", task, root=tmp_path)
+    path = reports.recipes.baselines_path("smoke", tmp_path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"sets": {"v": {"task": task, "predict_zero_residual_mse": 0.5}}}))
+    table = {r["variant"]: r for r in reports.diagnosis_rows(rows, reports.read_residual_baselines("smoke", tmp_path))}
+    preset = table["(the preset)"]
+    assert preset["seeds"] == [0, 1] and preset["ours"] == pytest.approx(0.13) and preset["gap"] == pytest.approx(0.03)
+    assert preset["relative_gap"] == pytest.approx(0.3) and preset["bcoh_vs_preset"] == pytest.approx(1.0)
+    assert preset["residual_mse"] == pytest.approx(0.4) and preset["residual_vs_zero"] == pytest.approx(0.8)
+    wider = table["head_hidden=256"]  # validated on rows "w", whose E[r²] was never measured, and on other rows
+    assert wider["predict_zero_mse"] is None and wider["residual_vs_zero"] is None and wider["gap"] is None
+    assert wider["bcoh_vs_preset"] == pytest.approx(0.9) and wider["bcso_vs_preset"] == pytest.approx(1.05)
+    text = reports.format_diagnosis(list(table.values()))
+    assert "| Hopper-v5 | (the preset) | 0,1 | 0.1300 |" in text and "| 0.80 |" in text and "n/a" in text
+    assert reports.read_residual_baselines("smoke", tmp_path / "none") == {}
+
+
+def test_predict_zero_residual_mse_is_the_mean_squared_change_over_every_row(synthetic_demos):
+    from copycat_lite.analysis.action_change import predict_zero_residual_mse
+
+    demos = synthetic_demos(episode_lengths=(4, 3), action_dim=2)
+    expected = np.mean((demos.actions - demos.prev_actions) ** 2)  # episode starts in: a_(-1) = 0
+    assert predict_zero_residual_mse(demos) == pytest.approx(expected)
+    starts = np.asarray(demos.episode_starts, bool)
+    assert np.allclose(demos.prev_actions[starts], 0) and predict_zero_residual_mse(demos) > 0
 
 
 def test_a_recipe_study_on_a_base_variant_reads_only_its_named_candidates(tmp_path):

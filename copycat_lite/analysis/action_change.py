@@ -44,6 +44,19 @@ def repeat_baseline(demos: Demonstrations) -> dict[str, float]:
     return {"repeat_mse": repeat_mse, "mean_mse": mean_mse, "ratio": repeat_mse / mean_mse}
 
 
+def predict_zero_residual_mse(demos: Demonstrations) -> float:
+    """E[r²]: the MSE of predicting the residual ``r_t = a_t - a_{t-1}`` as zero, over every row.
+
+    The row set and the target are OURS's memory loss's (``a_{-1} = 0`` at an episode start, which
+    :func:`repeat_baseline` leaves out), so that OURS's ``residual_mse`` reads against it directly:
+    near 1× of it, the memory stream has learnt next to nothing about the action's change.
+    """
+    change = np.asarray(demos.actions, np.float64) - np.asarray(demos.prev_actions, np.float64)
+    if change.size == 0:
+        raise ValueError("no rows to measure the residual on")
+    return float(np.mean(change ** 2))
+
+
 def action_change_table(rows: dict[str, dict[str, float]]) -> str:
     """Table 1's layout as text: one line per named row of :func:`action_change_fractions`, in percent."""
     lines = [f"{'||a_t - a_(t-1)||^2':22s}" + "".join(f"{label:>14s}" for label in ACTION_CHANGE_LABELS)]

@@ -31,7 +31,9 @@ from .knob import (
                    knob_rows,
                    knob_world,
 )
-from .recipes import ADMISSIBLE_WORSENING, PRESET_LABEL, REFERENCE_METHOD, choose_recipe, recipe_gaps
+from .recipes import (ADMISSIBLE_WORSENING, PRESET_LABEL, REFERENCE_METHOD, choose_recipe, diagnosis_rows,
+                      format_choice, format_diagnosis, measure_residual_baselines, read_residual_baselines,
+                      recipe_gaps)
 from .stopping import (
                      convergence_rows,
                      early_stopped_records,
@@ -102,7 +104,8 @@ from .verdicts import (
 __all__ = [
     "CROSSING_COLUMNS", "CROSSING_LABELS", "KNOB_METRICS", "crossing_table", "format_knob_rows", "knob_ordering",
     "knob_rows", "knob_world",
-    "ADMISSIBLE_WORSENING", "PRESET_LABEL", "REFERENCE_METHOD", "choose_recipe", "recipe_gaps",
+    "ADMISSIBLE_WORSENING", "PRESET_LABEL", "REFERENCE_METHOD", "choose_recipe", "diagnosis_rows", "format_choice",
+    "format_diagnosis", "measure_residual_baselines", "read_residual_baselines", "recipe_gaps",
     "ABLATION_CLAIMS", "ABLATION_COST_LIKE", "ABLATION_REFERENCES", "ANALYSIS_COLUMNS", "ANALYSIS_LABELS",
     "ATTENTION_COLUMNS", "CONDITION_LABELS", "COST_PARTS", "DIGEST_KEYS", "MIN_VERDICT_SEEDS", "MUJOCO_METHODS",
     "PAPER_METHODS", "PAPER_TASK_NAMES", "TABLE10_CLAIMS", "TABLE10_METHODS", "TABLE3_CLAIMS", "TOY_COLUMNS",

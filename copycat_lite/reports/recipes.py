@@ -10,10 +10,13 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import json
+
 import numpy as np
 
 from ..experiments.world_spec import variant_world
-from ..records import load_records, record_set
+from ..paths import RESULTS_DIR
+from ..records import git_commit, load_records, machine_description, now_iso, record_set
 from .tables import variant_worlds
 from .training_sets import record_digest
 
@@ -85,6 +88,11 @@ def recipe_gaps(preset: str | None, task: str, seeds=(0, 1), root: Path | None =
                     "bcoh_from": "variant" if own is not None else "preset", "same_rows": same_rows, "gap": gap,
                     "relative_gap": None if gap is None or base_bcoh is None else gap / mse(base_bcoh),
                     "ours_residual_mse": (ours["metrics"].get("val_terms") or {}).get("residual_mse"),
+                    "ours_val_digest": record_digest(ours, "val"),
+                    "ours_ms_per_iteration": ours["metrics"].get("ms_per_iteration"),
+                    # beside, never read by the rule
+                    "ours_return": ours["metrics"].get("mean_return"),
+                    "bcoh_return": None if bcoh is None else bcoh["metrics"].get("mean_return"),
                 })
     return rows
 
@@ -129,3 +137,113 @@ def choose_recipe(rows: list[dict], worsening: float = ADMISSIBLE_WORSENING, tie
         tied = [c for c in ranked if c["mean_relative_gap"] <= best + tie]
         chosen = min(tied, key=lambda c: (c["changes"], c["mean_relative_gap"]))["variant"]
     return {"candidates": sorted(out, key=lambda c: (c["changes"], c["variant"])), "tasks": tasks, "chosen": chosen}
+
+
+# -- the diagnosis's table: what each variant did to the gap, and what the memory learnt -------------
+
+BASELINES_FILE = "residual-baselines.json"  # per validation set (its actions' digest): E[r²], the predict-zero MSE
+
+
+def baselines_path(preset: str | None, root: Path | None = None) -> Path:
+    return Path(root or RESULTS_DIR) / record_set(preset) / BASELINES_FILE
+
+
+def read_residual_baselines(preset: str | None, root: Path | None = None) -> dict[str, dict]:
+    """The recorded E[r²] of each validation set, by its actions' digest ({} before any was measured)."""
+    path = baselines_path(preset, root)
+    return json.loads(path.read_text())["sets"] if path.exists() else {}
+
+
+def measure_residual_baselines(preset: str | None, tasks, root: Path | None = None) -> dict[str, dict]:
+    """Measure E[r²] on each task's validation set (collecting it if the cache lacks it) and record it.
+
+    Keyed by the set's actions' digest, the one every record keeps: a record reads the baseline of
+    the rows it was validated on, and a set made on another CPU is another key. Returns the file's sets.
+    """
+    from ..analysis.action_change import predict_zero_residual_mse
+    from ..experiments.worlds import make_world
+
+    path = baselines_path(preset, root)
+    sets = read_residual_baselines(preset, root)
+    for task in tasks:
+        _, val = make_world(task, preset).demonstrations(progress=True, verbose=False)
+        digest = val.digests()["actions_sha256"]
+        sets[digest] = {"task": task, "rows": len(val), "predict_zero_residual_mse": predict_zero_residual_mse(val),
+                        "measured": now_iso()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps({"what": "E[r^2] = mean((a_t - a_(t-1))^2) over each validation set's rows "
+                                        "(a_(-1) = 0 at episode starts), keyed by the set's actions_sha256",
+                                "command": "python -m copycat_lite recipe --measure --worlds TASK ...",
+                                "commit": git_commit(), "machine": machine_description(),
+                                "sets": dict(sorted(sets.items()))}, indent=1) + "\n")
+    return sets
+
+
+def diagnosis_rows(rows: list[dict], baselines: dict[str, dict] | None = None) -> list[dict]:
+    """:func:`recipe_gaps` rows (any tasks) as one row per (task, variant): means over its seeds.
+
+    ``gap`` and ``relative_gap`` as the rule reads them; ``bcoh_vs_preset`` and ``bcso_vs_preset``
+    the baselines' MSE over the preset's (the admissibility test: at most 1.05); ``residual_mse``
+    OURS's residual validation MSE and ``residual_vs_zero`` that over E[r²] of its validation rows
+    (``baselines``: :func:`read_residual_baselines`; None where unmeasured); OURS's ms per iteration;
+    OURS's and BCOH's mean returns, beside (never read by the rule).
+    """
+    baselines = baselines or {}
+    groups: dict[tuple[str, str], list[dict]] = {}
+    for r in rows:
+        groups.setdefault((r["task"], r["variant"]), []).append(r)
+
+    def mean(values):
+        values = [v for v in values if v is not None]
+        return float(np.mean(values)) if values else None
+
+    def ratio(a, b):
+        return None if a is None or b is None else a / b
+
+    out = []
+    for (task, variant), found in groups.items():
+        zero = mean([(baselines.get(r["ours_val_digest"]) or {}).get("predict_zero_residual_mse") for r in found])
+        residual = mean([r["ours_residual_mse"] for r in found])
+        out.append({
+            "task": task, "variant": variant, "reference": found[0]["reference"], "changes": found[0]["changes"],
+            "seeds": sorted(r["seed"] for r in found), "ours": mean([r["ours"] for r in found]),
+            "bcoh": mean([r["bcoh"] for r in found]), "gap": mean([r["gap"] for r in found]),
+            "relative_gap": mean([r["relative_gap"] for r in found]),
+            "bcoh_vs_preset": ratio(mean([r["bcoh"] for r in found]), mean([r["bcoh_preset"] for r in found])),
+            "bcso_vs_preset": ratio(mean([r["bcso"] for r in found]), mean([r["bcso_preset"] for r in found])),
+            "residual_mse": residual, "predict_zero_mse": zero, "residual_vs_zero": ratio(residual, zero),
+            "ours_ms_per_iteration": mean([r["ours_ms_per_iteration"] for r in found]),
+            "ours_return": mean([r["ours_return"] for r in found]), "bcoh_return": mean([r["bcoh_return"] for r in found]),
+        })
+    return out
+
+
+def format_diagnosis(rows: list[dict]) -> str:
+    """:func:`diagnosis_rows` as a markdown table."""
+    def f(value, spec):
+        return "n/a" if value is None else format(value, spec)
+
+    lines = ["| task | variant | seeds | OURS MSE | BCOH MSE | gap | relative gap | BCOH / preset | BCSO / preset "
+             "| residual MSE | E[r²] | residual / E[r²] | OURS ms/it | OURS return | BCOH return |",
+             "|" + "---|" * 15]
+    for r in rows:
+        lines.append(f"| {r['task']} | {r['variant']} | {','.join(map(str, r['seeds']))} | {f(r['ours'], '.4f')} "
+                     f"| {f(r['bcoh'], '.4f')} | {f(r['gap'], '+.4f')} | {f(r['relative_gap'], '+.3f')} "
+                     f"| {f(r['bcoh_vs_preset'], '.3f')} | {f(r['bcso_vs_preset'], '.3f')} | {f(r['residual_mse'], '.4f')} "
+                     f"| {f(r['predict_zero_mse'], '.4f')} | {f(r['residual_vs_zero'], '.2f')} "
+                     f"| {f(r['ours_ms_per_iteration'], '.1f')} | {f(r['ours_return'], '.0f')} | {f(r['bcoh_return'], '.0f')} |")
+    return "\n".join(lines)
+
+
+
+def format_choice(choice: dict) -> str:
+    """:func:`choose_recipe`'s answer in lines: the choice, then each candidate's gaps."""
+    def gap(value):
+        return "n/a" if value is None else format(value, "+.3f")
+
+    lines = [f"chosen on {', '.join(choice['tasks']) or 'no task every candidate ran on'}: {choice['chosen']}"]
+    for c in choice["candidates"]:
+        lines.append(f"  {c['variant']:28s} {'admissible' if c['admissible'] else 'inadmissible':12s} "
+                     f"mean relative gap {gap(c['mean_relative_gap'])}   "
+                     + "  ".join(f"{t}: {g:+.3f}" for t, g in c["per_task"].items()))
+    return "\n".join(lines)
