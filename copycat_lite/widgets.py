@@ -39,13 +39,19 @@ def _control(spec: tuple):
     raise ValueError(f"a control is (value, min, max, step) or (value, options), got {spec!r}")
 
 
-def explore(draw: Callable[..., Any], **controls: tuple) -> Any:
-    """Draw ``draw`` at the controls' default values; add live controls only in an interactive session."""
+def explore(draw: Callable[..., Any], **controls: tuple) -> None:
+    """Draw ``draw`` at the controls' default values; add live controls only in an interactive session.
+
+    Returns None, so that a cell ending in ``explore(...)`` shows the drawing and the controls only
+    (``interact`` returns the function it wraps, which Jupyter would print under the widget).
+    """
     for name, spec in controls.items():
         if not isinstance(spec, tuple) or len(spec) not in (2, 4):
             raise ValueError(f"control {name!r}: (value, min, max, step) or (value, options), got {spec!r}")
     if not interactive_session():
-        return draw(**{name: spec[0] for name, spec in controls.items()})
+        draw(**{name: spec[0] for name, spec in controls.items()})
+        return None
     from ipywidgets import interact
 
-    return interact(draw, **{name: _control(spec) for name, spec in controls.items()})
+    interact(draw, **{name: _control(spec) for name, spec in controls.items()})
+    return None

@@ -26,6 +26,18 @@ def test_a_live_session_gets_sliders_and_drop_downs(monkeypatch):
         widgets.explore(lambda x: None, x=(1, 2, 3))
 
 
+def test_explore_returns_nothing_for_jupyter_to_print_under_the_widget(monkeypatch):
+    """``interact`` returns the function it wraps: a cell ending in explore(...) printed ``<function ...>``."""
+    import ipywidgets
+
+    called = []
+    monkeypatch.setattr(ipywidgets, "interact", lambda draw, **controls: called.append(sorted(controls)) or draw)
+    monkeypatch.setenv(widgets.NONINTERACTIVE_ENV, "0")
+    assert widgets.explore(lambda t: "figure", t=(3, 0, 10, 1)) is None and called == [["t"]]
+    monkeypatch.setenv(widgets.NONINTERACTIVE_ENV, "1")
+    assert widgets.explore(lambda t: "figure", t=(3, 0, 10, 1)) is None
+
+
 def test_every_lesson_has_one_interactive_control():
     from pathlib import Path
 
