@@ -40,3 +40,24 @@ def test_a_student_copy_runs_the_lessons_code_until_its_first_stub(copy):
         ast.parse(source)  # a stub cell is valid Python: it stops at its raise, not at a syntax error
     assert not {i for i, c in enumerate(student.cells) if c.cell_type == "code"
                 and classroom.STUB_LINE in c.source} - stub_cells, f"{copy.name}: a stub outside the exercise cells"
+
+
+# Notebooks beside the lessons that are not lessons (their names do not match NN_*.ipynb): research records such
+# as 04b_research_record.ipynb, which read the committed records behind a lesson. They get no student copy, so
+# they must hold nothing for a student to fill in; each links to its lesson and back, and trains nothing.
+RECORDS = sorted(p for p in (REPO_ROOT / "notebooks").glob("*.ipynb") if p not in LESSONS)
+
+
+def test_the_research_records_have_no_exercises_and_link_to_their_lesson():
+    assert [p.name for p in RECORDS] == ["04b_research_record.ipynb"], "a new notebook beside the lessons: list it here"
+    for path in RECORDS:
+        record = classroom.read_source(path)
+        assert not classroom.exercise_cells(record), f"{path.name}: an exercise outside a lesson gets no student copy"
+        markdown = "\n".join(c.source for c in record.cells if c.cell_type == "markdown")
+        assert classroom.BEGIN_ANSWER not in markdown, f"{path.name}: a questionnaire outside a lesson"
+        assert not any("train_method(" in c.source for c in record.cells if c.cell_type == "code"), (
+            f"{path.name} reads records; training belongs in the lesson or the sweep")
+        (lesson,) = [p for p in LESSONS if p.name[:2] == path.name[:2]]
+        assert f"]({lesson.name})" in markdown, f"{path.name} does not link to {lesson.name}"
+        lesson_markdown = "\n".join(c.source for c in classroom.read_source(lesson).cells if c.cell_type == "markdown")
+        assert f"]({path.name})" in lesson_markdown, f"{lesson.name} does not link to {path.name}"

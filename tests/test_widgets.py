@@ -43,6 +43,7 @@ def test_every_lesson_has_one_interactive_control():
 
     import nbformat
 
-    for path in sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("0*.ipynb")):
+    # the lessons (NN_name.ipynb); a research record such as 04b_research_record.ipynb only reads records
+    for path in sorted((Path(__file__).resolve().parent.parent / "notebooks").glob("[0-9][0-9]_*.ipynb")):
         nb = nbformat.read(path, as_version=4)
         assert any(c.cell_type == "code" and "explore(" in c.source for c in nb.cells), f"{path.name} has no control"
