@@ -136,7 +136,7 @@ class MujocoSettings:
     dagger_queries: int = 1000  # the paper's expert-query budget on MuJoCo
     dagger_round_iterations: int = 1000  # training iterations after each DAgger round (continuing from the weights)
     # budgets (< iterations, multiples of eval_every) whose runs are evaluated too, from the same run's
-    # snapshots (runner.learning_curve): return against training budget, notebook 04's learning curve
+    # snapshots (runner.learning_curve): return against training budget, notebook 04b's learning curve
     curve_budgets: tuple[int, ...] = ()
 
     def transitions(self, task: str) -> int:
@@ -220,7 +220,7 @@ PRESETS: dict[str, Preset] = {
         # the paper's dataset sizes at a quarter of its pixels: about 4 minutes of collection
         # for the three tasks on a 2-core CPU, 0.5 GB on disk.
         # The training recipe (issue 14), chosen from validation losses on design seeds 0 and 1 only, never
-        # from returns (data/results/lite-recipe1/ holds the probes; the notebook 04 section "The recipe"):
+        # from returns (data/results/lite-recipe1/ holds the probes; notebook 04b, section 2):
         # * iterations 40k, validation every 500, LR x0.1 after 3 stale validations, stop after 6: with the
         #   first recipe (3k, every 250, 2, 4) 33 of 36 Hopper/Walker2d runs had their best validation in the
         #   last 250 iterations; at 20k Hopper stops by itself (best at 2k-6.5k), Walker2d does not (best at

@@ -516,7 +516,7 @@ def test_variant_rows_tell_when_the_validation_rows_differ(tmp_path):
 
 
 def test_daggers_round_0_is_bcohs_run_of_the_same_seed(smoke, monkeypatch):
-    # lesson 04 reads DAgger against BCOH seed by seed as "what its later rounds did": that holds only if
+    # notebook 04b reads DAgger against BCOH seed by seed as "what its later rounds did": that holds only if
     # round 0 trains exactly as BCOH does (the same initial weights, batches and validations)
     from types import SimpleNamespace
 
