@@ -4,7 +4,8 @@
 panel per world (a task's returns, or a toy world's success rate, have their own scale), one row
 per claim, each difference of means with its interval of two standard errors, the side of zero the
 paper's claim lies on shaded, and each verdict in its colour. It reads
-:func:`copycat_lite.reports.claim_verdicts` and :func:`~copycat_lite.reports.ablation_verdicts` rows.
+:func:`copycat_lite.reports.claim_verdicts`, :func:`~copycat_lite.reports.ablation_verdicts` and
+:func:`~copycat_lite.reports.ordering_chart_rows` rows.
 """
 
 from __future__ import annotations
@@ -18,7 +19,7 @@ VERDICT_LABELS = {"yes": "holds (beyond 2 SE, the paper's side)", "no": "reverse
 
 def verdict_chart(rows: Sequence[dict], title: str = "The paper's claims, checked", world: str | None = None,
                   standard_errors: float = 2.0, scale: dict[str, float] | None = None, unit: str = "",
-                  panel_width: float = 3.6):
+                  panel_width: float = 3.6, columns: int | None = None):
     """A forest plot of claim rows; returns the matplotlib figure.
 
     ``rows``: dicts with ``claim``, ``diff``, ``se``, ``verdict`` and ``paper_diff`` (the paper's
@@ -26,15 +27,19 @@ def verdict_chart(rows: Sequence[dict], title: str = "The paper's claims, checke
     for the panel (``world`` names the panel of rows without one, e.g. the ablations' world).
     ``scale``: a factor per panel (100 for success rates in %); ``unit``: the x-axis's unit.
     A claim without a difference (no records, or one seed) is listed at the panel's centre, hollow.
+    ``columns``: panels per row of the figure (default: all in one row); the rows share the claims.
     """
     import matplotlib.pyplot as plt
 
     panels = list(dict.fromkeys(r.get("task") or world or "" for r in rows))
     claims = list(dict.fromkeys(r["claim"] for r in rows))
-    fig, axes = plt.subplots(1, max(len(panels), 1), figsize=(panel_width * max(len(panels), 1) + 3.2,
-                                                               0.42 * len(claims) + 1.6),
+    ncols = min(columns or len(panels), len(panels)) or 1
+    nrows = -(-max(len(panels), 1) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(panel_width * ncols + 3.2, nrows * (0.42 * len(claims) + 1.6)),
                              squeeze=False, sharey=True)
-    for ax, panel in zip(axes[0], panels):
+    for ax in axes.ravel()[len(panels):]:
+        ax.set_visible(False)
+    for ax, panel in zip(axes.ravel(), panels):
         factor = (scale or {}).get(panel, 1.0)
         found = {r["claim"]: r for r in rows if (r.get("task") or world or "") == panel}
         reach = max([abs(r["diff"]) + standard_errors * r["se"] for r in found.values() if r["diff"] is not None]
@@ -56,14 +61,16 @@ def verdict_chart(rows: Sequence[dict], title: str = "The paper's claims, checke
         ax.set_xlim(-reach, reach)
         ax.set_title(panel or "")
         ax.set_xlabel(f"a − b{f' ({unit})' if unit else ''}, ± {standard_errors:g} SE")
-    axes[0][0].set_yticks(range(len(claims)), claims, fontsize=8)
+    axes[0][0].set_yticks(range(len(claims)), claims)
+    for row in axes:
+        row[0].tick_params(axis="y", labelsize=8)
     axes[0][0].set_ylim(len(claims) - 0.5, -0.5)
     handles = [plt.Line2D([], [], marker="o", ls="", color=c, label=VERDICT_LABELS[v])
                for v, c in VERDICT_COLOURS.items() if any(r["verdict"] == v for r in rows)]
     handles.append(plt.Rectangle((0, 0), 1, 1, color="tab:green", alpha=0.15, label="the paper's side"))
     fig.legend(handles=handles, loc="lower center", ncol=len(handles), fontsize=8, frameon=False)
     fig.suptitle(title)
-    fig.tight_layout(rect=(0, 0.08, 1, 1))
+    fig.tight_layout(rect=(0, 0.08 / nrows, 1, 1))
     return fig
 
 

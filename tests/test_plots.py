@@ -35,6 +35,21 @@ def test_rows_without_a_task_go_to_the_named_world_and_scale_applies():
     assert ax.get_xlim()[1] >= 50  # (0.3 + 2 x 0.1) x 100
 
 
+def test_the_verdict_chart_wraps_its_panels_into_rows_of_columns():
+    # lesson 5: one panel per world and measure, the measures one row each
+    rows = [_row(c, f"{w}\n{m}", 1.0, 0.2, "yes", paper_diff=-1.0 if m == "change" else 1.0)
+            for m in ("change", "probe") for w in ("toy", "Hopper-v5", "Walker2d-v5") for c in ("a > b", "c > d")]
+    fig = verdict_chart(rows, "test", columns=2)
+    axes = fig.axes
+    assert len(axes) == 6 and [ax.get_visible() for ax in axes] == [True] * 6
+    assert [ax.get_title() for ax in axes][:3] == ["toy\nchange", "Hopper-v5\nchange", "Walker2d-v5\nchange"]
+    assert fig.get_size_inches()[1] > verdict_chart(rows[:2], "one row").get_size_inches()[1] * 2.5
+    three = verdict_chart(rows[:6], "three panels in two columns", columns=2)
+    assert [ax.get_visible() for ax in three.axes] == [True, True, True, False]
+    left = three.axes[0].patches[0]  # change: the paper's side is left of zero
+    assert left.get_x() + left.get_width() <= 0.5 + 1e-9
+
+
 def test_the_knob_chart_has_a_line_per_method_on_a_log_axis():
     rows = [{"value": v, "method": m, "success": s, "success_std": 0.1, "missed": 1 - s, "missed_std": None}
             for v, s in ((0.075, 0.1), (0.15, 0.4), (0.3, 0.9)) for m in ("BCOH", "OURS")]

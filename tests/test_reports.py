@@ -158,6 +158,54 @@ def test_equal_means_without_spread_are_too_close_to_call_not_reversed():
     assert {r["verdict"] for r in rows} == {"too close"}
 
 
+def test_ordering_chart_rows_put_the_papers_side_of_each_measure_where_the_paper_has_it(tmp_path):
+    # lesson 5's chart of Table 4: the paper's change rate falls BCOH > Keyframe > OURS (lower is better) and its
+    # probe MSE of a_(t-1) rises along the same order (higher is better); "a better than b" has a - b < 0 on the first
+    def analysis(method, seed, change, probe):
+        _write(tmp_path, analysis_world("Hopper-v5"), method, seed,
+               {"intervention_change_rate": change, "probe_prev_action_mse": probe})
+
+    for seed in range(3):
+        analysis("BCOH", seed, 0.50 + 0.01 * seed, 0.050 + 0.001 * seed)
+        analysis("Keyframe", seed, 0.30 + 0.01 * seed, 0.051 - 0.001 * seed)  # the probe: as BCOH's
+        analysis("OURS", seed, 0.10 + 0.01 * seed, 0.020 + 0.001 * seed)  # changes least, but easiest to probe
+    analysis("BCSO", 0, 0.0, 0.2)  # not one of Table 4's methods: no row
+    rows = reports.ordering_chart_rows(load_records("smoke", analysis_world("Hopper-v5"), root=tmp_path), task="Hopper")
+    assert [(r["measure"], r["claim"]) for r in rows] == [
+        (m, c) for m in ("intervention_change_rate", "probe_prev_action_mse")
+        for c in ("Keyframe better than BCOH", "OURS better than BCOH", "OURS better than Keyframe")]
+    change, probe_rows = rows[:3], rows[3:]
+    paper = reports.paper_table4()
+    paper_gap = (paper["OURS"]["change_percent"] - paper["BCOH"]["change_percent"]) / 100
+    assert change[1]["paper_diff"] == pytest.approx(paper_gap)
+    assert all(r["paper_diff"] < 0 for r in change) and all(r["paper_diff"] > 0 for r in probe_rows)
+    assert [r["verdict"] for r in change] == ["yes", "yes", "yes"]  # every pair lower, by far more than 2 SE
+    assert change[1]["diff"] == pytest.approx(0.11 - 0.51)
+    assert change[1]["se"] == pytest.approx(np.sqrt(2 * 0.01 ** 2 / 3))
+    assert (change[1]["a"], change[1]["b"], change[1]["n_a"], change[1]["n_b"]) == ("OURS", "BCOH", 3, 3)
+    assert change[1]["mean_a"] == pytest.approx(0.11) and all(r["task"] == "Hopper" for r in rows)
+    # the probe: OURS below both is the paper's order reversed; Keyframe and BCOH are within 2 SE of each other
+    assert [r["verdict"] for r in probe_rows] == ["unclear", "no", "no"]
+    assert probe_rows[1]["diff"] == pytest.approx(0.021 - 0.051)
+
+    # a method whose probe was not measured gives no probe rows; under three seeds a difference, but no verdict
+    other = tmp_path / "other"
+    for seed in range(3):
+        _write(other, "toy-analysis", "BCOH", seed, {"intervention_change_rate": 0.5 + 0.01 * seed,
+                                                     "probe_prev_action_mse": 0.05 + 0.001 * seed})
+        _write(other, "toy-analysis", "Keyframe", seed, {"intervention_change_rate": 0.3 + 0.01 * seed,
+                                                         "probe_prev_action_mse": None})
+    for seed in range(2):
+        _write(other, "toy-analysis", "OURS", seed, {"intervention_change_rate": 0.1 + 0.01 * seed,
+                                                     "probe_prev_action_mse": 0.08 + 0.001 * seed})
+    rows = reports.ordering_chart_rows(load_records("smoke", "toy-analysis", root=other))
+    assert [(r["claim"], r["verdict"]) for r in rows] == [
+        ("Keyframe better than BCOH", "yes"), ("OURS better than BCOH", "n/a"), ("OURS better than Keyframe", "n/a"),
+        ("OURS better than BCOH", "n/a")]
+    assert rows[-1]["measure"] == "probe_prev_action_mse" and rows[-1]["diff"] == pytest.approx(0.0805 - 0.051)
+    assert all(r["task"] is None for r in rows)
+
+
 def test_analysis_tables_read_the_records_in_the_papers_units(tmp_path, monkeypatch):
     monkeypatch.setattr("copycat_lite.records.RESULTS_DIR", tmp_path)  # analysis_table reads the records folder
     for seed, change in enumerate((0.1, 0.3)):

@@ -94,6 +94,7 @@ from .verdicts import (
                      
                      format_verdicts,
                      history_blind_runs,
+                     ordering_chart_rows,
                      ordering_verdicts,
                      paper_claims,
                      record_verdicts,
@@ -113,7 +114,8 @@ __all__ = [
     "analysis_table", "analysis_world", "claim_pair", "claim_verdicts", "collection_match", "condition_key",
     "convergence_rows", "cost_rows", "demonstration_sets", "early_stopped_records", 
     "format_demonstration_sets", "format_reward_table", "format_variant_rows",
-    "format_verdicts", "grid_cost", "history_blind_runs", "learning_curve_rows", "ordering_verdicts", "paired_seeds",
+    "format_verdicts", "grid_cost", "history_blind_runs", "learning_curve_rows", "ordering_chart_rows",
+    "ordering_verdicts", "paired_seeds",
     "paper_claims", "paper_rewards", "paper_table4", "record_digest", "record_tasks", "replay_early_stop",
     "rerun_pairs", "return_digits", "reward_table", "reward_table_of", "table4_markdown", "task_digits",
     "tolerance_rows", "toy_conditions_rows", "toy_conditions_table", "toy_table", "training_set",

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 from functools import lru_cache
+from itertools import combinations
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +24,7 @@ from ..records import (
     record_set_preset,
     record_tasks,
 )
-from .tables import paper_rewards
+from .tables import paper_rewards, paper_table4
 
 PAPER_CLAIMS = DATA_DIR / "paper" / "claims.json"
 
@@ -239,6 +240,51 @@ def ordering_verdicts(records: list[dict], methods=PAPER_METHODS) -> list[dict]:
             out.append({**row, "verdict": verdict, "worse_mean": float(a.mean()), "better_mean": float(b.mean()),
                         "n_worse": len(a), "n_better": len(b)})
     return out
+
+
+ORDERING_PAPER_KEYS = {"intervention_change_rate": "change_percent", "probe_prev_action_mse": "probe_mse_x1e-2"}
+
+
+def ordering_chart_rows(records: list[dict], task: str | None = None, methods=PAPER_METHODS,
+                        measures=ORDERING_MEASURES, standard_errors: float = 2.0) -> list[dict]:
+    """Table 4's orderings as :func:`plots.verdict_chart` rows: every pair of ``methods``, on each measure.
+
+    ``methods`` are in the paper's order, worst first (BCOH, Keyframe, OURS: along it the paper's
+    change rates fall and its probe MSEs of ``a_{t-1}`` rise). For each pair ``a`` is the paper's better
+    method, ``b`` the worse (claim "a better than b"), on every measure alike, so that one claim has
+    one row label on both measures. ``diff`` is ``a - b``, the difference of the seed means in the
+    records' unit, ``se`` its standard error ``sqrt(s_a^2/n_a + s_b^2/n_b)``, ``verdict``
+    :func:`two_sample_verdict`'s at ``standard_errors`` on the paper's sign (``yes`` / ``no`` / ``unclear``,
+    ``n/a`` under :data:`MIN_VERDICT_SEEDS` seeds of either). ``paper_diff``: the paper's Table 4 ``a - b``
+    (CARLA) in the records' unit (its % and x 1e-2 divided by 100), negative on a lower-is-better
+    measure (the change rate), positive on a higher-is-better one (the probe MSE); where the paper has
+    no number for a method it is ``-1e-9`` or ``+1e-9``, the measure's direction. Also ``measure``,
+    ``better_is``, ``a``, ``b``, ``n_a``, ``n_b``, ``mean_a``, ``mean_b`` and ``task`` (the chart's panel).
+    A pair with no value of a method on a measure gives no row.
+    """
+    paper = paper_table4()
+    rows = []
+    for key, _, better_is in measures:
+        values = {}
+        for method in methods:
+            found = [float(r["metrics"][key]) for r in records
+                     if r["method"] == method and r["metrics"].get(key) is not None]
+            if found:
+                values[method] = np.asarray(found)
+        sign = 1.0 if better_is == "higher" else -1.0  # the sign of a - b on the paper's side
+        for b, a in combinations(methods, 2):  # the paper's order is worst first: the later method is a
+            if a not in values or b not in values:
+                continue
+            paper_key = ORDERING_PAPER_KEYS.get(key)
+            paper_diff = sign * 1e-9
+            if paper_key and a in paper and b in paper:
+                paper_diff = (paper[a][paper_key] - paper[b][paper_key]) / 100
+            rows.append({"claim": f"{a} better than {b}", "task": task, "measure": key, "better_is": better_is,
+                         "a": a, "b": b, "n_a": len(values[a]), "n_b": len(values[b]),
+                         "mean_a": float(values[a].mean()), "mean_b": float(values[b].mean()),
+                         "paper_diff": paper_diff,
+                         **two_sample_verdict(values[a], values[b], paper_diff, standard_errors)})
+    return rows
 
 
 def history_blind_runs(preset: str | None = None, tasks=None, root: Path | None = None) -> list[dict]:
