@@ -386,7 +386,7 @@ def test_the_crossing_table_lists_the_methods_in_order_with_the_copycat_columns(
                                                              "restart_missed_light": None})
     table = reports.crossing_table("smoke", "toy+crossing=True", root=tmp_path)
     lines = table.splitlines()
-    assert "crossing restarts missed %" in lines[0]
+    assert "crossing restarts missed %" in lines[0] and "ran a red light %" in lines[0]  # both copycat failures
     assert lines[2].startswith("| BCOH |") and lines[3].startswith("| OURS |") and "n/a" in lines[2]
     assert reports.crossing_table("smoke", "toy+crossing=True", seeds=[5], root=tmp_path) == "_no records_"
 

@@ -29,11 +29,12 @@ KNOB_METRICS = {  # record metric -> what a row calls it
 
 
 # the crossing world's table: how each method ends, and the copycat's measures at each kind of restart
-CROSSING_COLUMNS = ("success_rate", "collision_rate", "pedestrian_collision_rate", "timeout_rate",
+CROSSING_COLUMNS = ("success_rate", "collision_rate", "pedestrian_collision_rate", "red_light_rate", "timeout_rate",
                     "timeout_crossing_rate", "restart_missed_crossing", "restart_missed_lead", "restart_missed_light",
                     "intervention_change_rate")
 CROSSING_LABELS = {"success_rate": "success %", "collision_rate": "collision %",
-                   "pedestrian_collision_rate": "hit a pedestrian %", "timeout_rate": "timeout %",
+                   "pedestrian_collision_rate": "hit a pedestrian %", "red_light_rate": "ran a red light %",
+                   "timeout_rate": "timeout %",
                    "timeout_crossing_rate": "stalled at the crossing %",
                    "restart_missed_crossing": "crossing restarts missed %",
                    "restart_missed_lead": "lead-car restarts missed %", "restart_missed_light": "green restarts missed %",
