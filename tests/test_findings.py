@@ -156,7 +156,7 @@ def test_the_readme_block_is_the_table_of_the_committed_records():
 
 
 def test_the_crossing_worlds_get_a_column_each_with_only_the_claims_they_have_records_for(fabricated):
-    chosen, preset = list(findings.CROSSING_WORLDS)
+    chosen, preset, share = list(findings.CROSSING_WORLDS)
     _seeds(fabricated, preset, "BCSO", [0.1, 0.12, 0.14, 0.16, 0.18], "success_rate")
     _seeds(fabricated, preset, "BCOH", [0.1, 0.15, 0.12, 0.2, 0.11], "success_rate")
     _seeds(fabricated, preset, "OURS", [0.8, 0.82, 0.84, 0.86, 0.88], "success_rate",
@@ -165,7 +165,8 @@ def test_the_crossing_worlds_get_a_column_each_with_only_the_claims_they_have_re
     crossing = {(r["a"], r["b"]): r for r in rows if r["world"] == preset}
     assert set(crossing) == {("BCOH", "BCSO"), ("OURS", "BCSO"), ("OURS", "BCOH"), ("OURS", "OURS with m_t = 0")}
     assert crossing["OURS", "BCOH"]["finding"] == "reproduced" and crossing["BCOH", "BCSO"]["finding"] == "not shown"
-    assert not [r for r in rows if r["world"] == chosen]  # no records there: no column
+    assert not [r for r in rows if r["world"] in (chosen, share)]  # no records there: no column
     head = reports.format_findings_table(rows).split("\n")[0]
     assert "toy crossing, the preset's recipe" in head and "the rule's recipe" not in head
+    assert "half the routes" not in head and findings.world_label(share) == "toy, half the routes crossed"
     assert findings.world_label(chosen) == "toy crossing, the rule's recipe"
