@@ -304,7 +304,7 @@ def _recipe(args, parser) -> int:
         print(f"no OURS records of {', '.join(args.worlds)} at seeds {' '.join(map(str, args.seeds))}: run the "
               f"design's sweeps first (data/results/lite/mujoco-design.md)")
         return 1
-    print(reports.format_diagnosis(reports.diagnosis_rows(rows, reports.read_residual_baselines(args.preset))))
+    print(reports.format_diagnosis(reports.diagnosis_rows(rows, reports.read_residual_baselines())))
     print()
     print(reports.format_choice(reports.choose_recipe(rows)))
     return 0

@@ -303,10 +303,9 @@ def test_the_diagnosis_table_reads_each_residual_against_its_own_rows_e_r2(tmp_p
         _fit(tmp_path, f"{task}+head_hidden=256", "BCOH", seed, 0.09)
         _fit(tmp_path, f"{task}+head_hidden=256", "OURS", seed, 0.10, residual=0.4, val_digest="w")
     rows = reports.recipe_gaps("smoke", task, root=tmp_path)
-    path = reports.recipes.baselines_path("smoke", tmp_path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps({"sets": {"v": {"task": task, "predict_zero_residual_mse": 0.5}}}))
-    table = {r["variant"]: r for r in reports.diagnosis_rows(rows, reports.read_residual_baselines("smoke", tmp_path))}
+    reports.recipes.baselines_path(tmp_path).write_text(
+        json.dumps({"sets": {"v": {"task": task, "predict_zero_residual_mse": 0.5}}}))
+    table = {r["variant"]: r for r in reports.diagnosis_rows(rows, reports.read_residual_baselines(tmp_path))}
     preset = table["(the preset)"]
     assert preset["seeds"] == [0, 1] and preset["ours"] == pytest.approx(0.13) and preset["gap"] == pytest.approx(0.03)
     assert preset["relative_gap"] == pytest.approx(0.3) and preset["bcoh_vs_preset"] == pytest.approx(1.0)
@@ -316,7 +315,7 @@ def test_the_diagnosis_table_reads_each_residual_against_its_own_rows_e_r2(tmp_p
     assert wider["bcoh_vs_preset"] == pytest.approx(0.9) and wider["bcso_vs_preset"] == pytest.approx(1.05)
     text = reports.format_diagnosis(list(table.values()))
     assert "| Hopper-v5 | (the preset) | 0,1 | 0.1300 |" in text and "| 0.80 |" in text and "n/a" in text
-    assert reports.read_residual_baselines("smoke", tmp_path / "none") == {}
+    assert reports.read_residual_baselines(tmp_path / "none") == {}
 
 
 def test_predict_zero_residual_mse_is_the_mean_squared_change_over_every_row(synthetic_demos):

@@ -15,7 +15,7 @@ import json
 import numpy as np
 
 from ..experiments.world_spec import variant_world
-from ..paths import RESULTS_DIR
+from ..paths import DATA_DIR
 from ..records import git_commit, load_records, machine_description, now_iso, record_set
 from .tables import variant_worlds
 from .training_sets import record_digest
@@ -141,16 +141,19 @@ def choose_recipe(rows: list[dict], worsening: float = ADMISSIBLE_WORSENING, tie
 
 # -- the diagnosis's table: what each variant did to the gap, and what the memory learnt -------------
 
-BASELINES_FILE = "residual-baselines.json"  # per validation set (its actions' digest): E[r²], the predict-zero MSE
+# E[r²] of each validation set, by its actions' digest: a property of the set (the same on every CPU since the
+# exact expert forward pass), not of a record set, so it sits beside the collections' digests
+BASELINES = DATA_DIR / "reference" / "residual_baselines.json"
 
 
-def baselines_path(preset: str | None, root: Path | None = None) -> Path:
-    return Path(root or RESULTS_DIR) / record_set(preset) / BASELINES_FILE
+def baselines_path(root: Path | None = None) -> Path:
+    """Where E[r²] is recorded (``root``: another folder holding ``residual_baselines.json``, for tests)."""
+    return BASELINES if root is None else Path(root) / BASELINES.name
 
 
-def read_residual_baselines(preset: str | None, root: Path | None = None) -> dict[str, dict]:
+def read_residual_baselines(root: Path | None = None) -> dict[str, dict]:
     """The recorded E[r²] of each validation set, by its actions' digest ({} before any was measured)."""
-    path = baselines_path(preset, root)
+    path = baselines_path(root)
     return json.loads(path.read_text())["sets"] if path.exists() else {}
 
 
@@ -163,13 +166,13 @@ def measure_residual_baselines(preset: str | None, tasks, root: Path | None = No
     from ..analysis.action_change import predict_zero_residual_mse
     from ..experiments.worlds import make_world
 
-    path = baselines_path(preset, root)
-    sets = read_residual_baselines(preset, root)
+    path = baselines_path(root)
+    sets = read_residual_baselines(root)
     for task in tasks:
         _, val = make_world(task, preset).demonstrations(progress=True, verbose=False)
         digest = val.digests()["actions_sha256"]
-        sets[digest] = {"task": task, "rows": len(val), "predict_zero_residual_mse": predict_zero_residual_mse(val),
-                        "measured": now_iso()}
+        sets[digest] = {"task": task, "preset": record_set(preset), "rows": len(val),
+                        "predict_zero_residual_mse": predict_zero_residual_mse(val), "measured": now_iso()}
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps({"what": "E[r^2] = mean((a_t - a_(t-1))^2) over each validation set's rows "
                                         "(a_(-1) = 0 at episode starts), keyed by the set's actions_sha256",
