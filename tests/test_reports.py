@@ -128,10 +128,15 @@ def test_history_blind_runs_name_only_a_history_reader_whose_action_never_moves(
     assert reports.history_blind_runs("smoke", tasks=["Reacher-v5"], root=tmp_path) == []
 
 
+def _hopper_analysis(root, method, seed, change, probe):
+    """A Hopper analysis record with Table 4's two measures (None: not measured)."""
+    _write(root, analysis_world("Hopper-v5"), method, seed,
+           {"intervention_change_rate": change, "probe_prev_action_mse": probe})
+
+
 def test_ordering_verdicts_say_when_a_method_or_a_measure_is_missing(tmp_path):
     def analysis(method, seed, change, probe):
-        _write(tmp_path, analysis_world("Hopper-v5"), method, seed,
-               {"intervention_change_rate": change, "probe_prev_action_mse": probe})
+        _hopper_analysis(tmp_path, method, seed, change, probe)
 
     for seed in range(3):
         analysis("BCOH", seed, 0.5 + 0.01 * seed, 0.05 + 0.001 * seed)
@@ -162,8 +167,7 @@ def test_ordering_chart_rows_put_the_papers_side_of_each_measure_where_the_paper
     # lesson 5's chart of Table 4: the paper's change rate falls BCOH > Keyframe > OURS (lower is better) and its
     # probe MSE of a_(t-1) rises along the same order (higher is better); "a better than b" has a - b < 0 on the first
     def analysis(method, seed, change, probe):
-        _write(tmp_path, analysis_world("Hopper-v5"), method, seed,
-               {"intervention_change_rate": change, "probe_prev_action_mse": probe})
+        _hopper_analysis(tmp_path, method, seed, change, probe)
 
     for seed in range(3):
         analysis("BCOH", seed, 0.50 + 0.01 * seed, 0.050 + 0.001 * seed)
