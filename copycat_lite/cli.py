@@ -298,13 +298,15 @@ def _recipe(args, parser) -> int:
     if args.measure:
         if args.preset in ARCHIVES:
             parser.error(f"--measure collects a preset's demonstrations; {args.preset} is an archived record set")
-        reports.measure_residual_baselines(args.preset, args.worlds)
+        baselines = reports.measure_residual_baselines(args.preset, args.worlds)
+    else:
+        baselines = reports.read_residual_baselines()
     rows = [row for world in args.worlds for row in reports.recipe_gaps(args.preset, world, seeds=args.seeds)]
     if not rows:
         print(f"no OURS records of {', '.join(args.worlds)} at seeds {' '.join(map(str, args.seeds))}: run the "
               f"design's sweeps first (data/results/lite/mujoco-design.md)")
         return 1
-    print(reports.format_diagnosis(reports.diagnosis_rows(rows, reports.read_residual_baselines())))
+    print(reports.format_diagnosis(reports.diagnosis_rows(rows, baselines)))
     print()
     print(reports.format_choice(reports.choose_recipe(rows)))
     return 0
@@ -435,8 +437,8 @@ def _reproduce(args, parser) -> int:
     return 0
 
 
-COMMANDS = {"sweep": _sweep, "table": _table, "variants": _variants, "recipe": _recipe, "collect": _collect, "analyse": _analyse,
-            "experts": _experts, "reproduce": _reproduce}
+COMMANDS = {"sweep": _sweep, "table": _table, "variants": _variants, "recipe": _recipe, "collect": _collect,
+            "analyse": _analyse, "experts": _experts, "reproduce": _reproduce}
 
 
 if __name__ == "__main__":
