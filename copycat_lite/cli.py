@@ -9,6 +9,7 @@
     python -m copycat_lite table --preset lite                               # the toy table and Table 3
     python -m copycat_lite variants --world Hopper-v5                        # what tuning measured
     python -m copycat_lite recipe --worlds HalfCheetah-v5 Hopper-v5          # the recipe rule on the variants
+    python -m copycat_lite refile RECORD ... --into lite --why "..."         # a chosen variant's runs, as the preset's
     python -m copycat_lite collect Hopper-v5                                 # demonstrations into the cache
     python -m copycat_lite analyse --world toy [--table]                     # intervention, probes, attention
     python -m copycat_lite experts show | train TASK | finalize TASK         # the TRPO experts
@@ -32,7 +33,8 @@ from .records import ARCHIVES, record_set, record_set_preset
 WORLD_HELP = f"toy or a MuJoCo-Image task ({', '.join(ALL_TASKS)})"
 PRESET_HELP = "smoke, lite or paper (default: $COPYCAT_PRESET, else lite)"
 RECORDS_HELP = PRESET_HELP[:-1] + f"; or an archived record set: {', '.join(ARCHIVES)})"
-READS_RECORDS = ("table", "variants", "recipe")  # commands that only read records: an archived set is a valid --preset
+DESIGN_RECORDS = "lite-design1"  # the records `recipe` reads unless told: the MuJoCo-Image diagnosis
+READS_RECORDS = ("table", "variants", "recipe", "refile")  # commands that only read records: an archived set is a valid --preset
 
 
 def _seed(text: str) -> int:
@@ -100,12 +102,22 @@ def build_parser() -> argparse.ArgumentParser:
     recipe = sub.add_parser("recipe", help="the pre-registered recipe rule (data/results/lite/mujoco-design.md) on "
                                            "the recorded variants: OURS - BCOH offline gap, residual MSE against "
                                            "E[r²], the choice")
-    recipe.add_argument("--preset", default=None, help=RECORDS_HELP)
+    recipe.add_argument("--preset", default=DESIGN_RECORDS,
+                        help=RECORDS_HELP[:RECORDS_HELP.index("(")] + f"(default: {DESIGN_RECORDS}, the diagnosis of "
+                             "issue 41; lite for the toy world's variants)")
     recipe.add_argument("--worlds", nargs="+", default=["HalfCheetah-v5", "Hopper-v5"],
                         help="the tasks the rule reads (default: HalfCheetah-v5 Hopper-v5)")
     recipe.add_argument("--seeds", type=_seed, nargs="+", default=[0, 1], help="the design seeds (default: 0 1)")
     recipe.add_argument("--measure", action="store_true",
                         help="first record E[r²] of each task's validation set (collects it if the cache lacks it)")
+
+    refile = sub.add_parser("refile", help="file a variant's recorded runs as a preset's own, after the preset took "
+                                           "the variant's settings (each copy says so; the source stays)")
+    refile.add_argument("records", nargs="+", help="run or analysis records of the variant (training records and "
+                                                   "their analyses together)")
+    refile.add_argument("--into", required=True, help="the preset whose grid the runs join (its settings must be the "
+                                                      "runs' today)")
+    refile.add_argument("--why", required=True, help="why the runs are the preset's (kept in each copy's provenance)")
 
     collect = sub.add_parser("collect", help="collect the preset's demonstrations into the cache")
     collect.add_argument("worlds", nargs="*", help=f"{WORLD_HELP} (default: the preset's MuJoCo tasks)")
@@ -297,7 +309,8 @@ def _recipe(args, parser) -> int:
         world_class(world)
     if args.measure:
         if args.preset in ARCHIVES:
-            parser.error(f"--measure collects a preset's demonstrations; {args.preset} is an archived record set")
+            parser.error(f"--measure collects a preset's demonstrations; {args.preset} is an archived record set "
+                         f"(measure with --preset {record_set_preset(args.preset)}: the same collections)")
         baselines = reports.measure_residual_baselines(args.preset, args.worlds)
     else:
         baselines = reports.read_residual_baselines()
@@ -422,6 +435,21 @@ def _experts(args, parser) -> int:
     return 0
 
 
+def _refile(args, parser) -> int:
+    from .paths import repo_relative
+    from .records import RecordError
+    from .refile import refile_all
+
+    try:
+        written = refile_all(args.records, args.into, args.why)
+    except (RecordError, FileExistsError) as err:
+        parser.error(str(err))
+    for path in written:
+        print(repo_relative(path))
+    print(f"{len(written)} records filed in the {args.into} grid")
+    return 0
+
+
 def _reproduce(args, parser) -> int:
     import torch
 
@@ -438,7 +466,7 @@ def _reproduce(args, parser) -> int:
 
 
 COMMANDS = {"sweep": _sweep, "table": _table, "variants": _variants, "recipe": _recipe, "collect": _collect,
-            "analyse": _analyse, "experts": _experts, "reproduce": _reproduce}
+            "analyse": _analyse, "experts": _experts, "reproduce": _reproduce, "refile": _refile}
 
 
 if __name__ == "__main__":

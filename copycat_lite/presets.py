@@ -243,8 +243,14 @@ PRESETS: dict[str, Preset] = {
         #   best on every task). Ant and HalfCheetah validate
         #   every 25 iterations, Reacher every 125, the rest every 500 as before. The earlier runs of those
         #   three tasks are the variant `eval_every=500` (data/results/lite/<task>+eval_every=500/).
+        # * heads with one hidden layer of 256 and the velocity head at weight 0.05 on every method (recipe R6 of
+        #   issue 41's diagnosis, data/results/lite/mujoco-design.md): of the six candidates run on HalfCheetah
+        #   and Hopper (design seeds 0-1), the rule -- smallest mean relative OURS - BCOH gap in validation action
+        #   MSE, BCSO's and BCOH's fit at most 5% worse -- chose it (+0.040 against +0.087 with linear heads and
+        #   no velocity head). The runs of the earlier recipe and the diagnosis are the archive lite-design1.
+        #   The paper's appendix has linear ("one-layer MLP") heads and no velocity term: `paper` keeps them.
         mujoco=MujocoSettings(name="lite", image_size=64, expert_eval_episodes=5, iterations=40_000, eval_every=500,
-                              eval_epochs=2.0,
+                              eval_epochs=2.0, head_hidden=256, velocity_weight=0.05,
                               lr_patience=3, early_stop_patience=6, eval_episodes=20, seeds=(0, 1, 2, 3, 4),
                               curve_budgets=(1000, 3000, 5000, 10_000, 20_000, 30_000)),
     ),

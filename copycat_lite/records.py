@@ -63,6 +63,13 @@ ARCHIVES: dict[str, tuple[str, str]] = {
                            "Walker2d's two runs and Reacher's eval_every=500 BCSO seed 0 were made on an AMD EPYC, on its own "
                            "collections (Walker2d's iterations=1000 run in bf16) and HalfCheetah's four eval_every=500 runs kept neither "
                            "their CPU nor their digest; the preset's grid is re-made on exact-pass collections (issue 41)"),
+    "lite-design1": ("lite", "MuJoCo-Image's diagnosis of issue 41 (data/results/lite/mujoco-design.md), made while lite's "
+                             "heads were linear and had no velocity term (recipe R0): HalfCheetah-v5 and Hopper-v5, "
+                             "BCSO, BCOH and OURS at R0 and at the candidate recipes R1-R4 and R6 (<task>+KEY=VALUE), "
+                             "OURS without the stop-gradient at R0, design seeds 0-1, and HalfCheetah's seven methods "
+                             "at R6, seeds 0-4, on exact-pass collections in fp32 on an AVX2 AMD EPYC. The rule chose "
+                             "R6; its runs are also filed, as the preset's, in the lite grid (`python -m copycat_lite "
+                             "refile`, each record saying so)"),
 }
 
 
@@ -93,6 +100,14 @@ def _safe_name(value: str, what: str) -> str:
     if not isinstance(value, str) or not value or any(c in value for c in "/\\") or value.startswith("."):
         raise RecordError(f"{what} must be a plain non-empty name without slashes, got {value!r}")
     return value
+
+
+def record_set_of(path: Path) -> str:
+    """The record set a record file belongs to: ``data/results/<set>/<world>/<method>/seed<k>.json``."""
+    parts = Path(path).resolve().parts
+    if len(parts) < 4:
+        raise RecordError(f"{path} is not at <set>/<world>/<method>/seed<k>.json")
+    return parts[-4]
 
 
 def record_path(preset: str, world: str, method: str, seed: int, root: Path | None = None) -> Path:

@@ -32,7 +32,7 @@ from .devices import cpu_model, cpu_vector_flags
 from .experiments.runner import TIMING_KEYS, run_one
 from .experiments.world_spec import World
 from .experiments.worlds import world_class
-from .records import RecordError, load_records, read_record
+from .records import RecordError, load_records, read_record, record_set_of
 from .reports import DIGEST_KEYS, record_digest
 
 SPREAD = 2.0  # a difference within this many of the column's standard deviations is "within the spread"
@@ -63,14 +63,6 @@ class MetricRow:
 
 def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(float(value))
-
-
-def record_set_of(path: Path) -> str:
-    """The record set a record file belongs to: ``data/results/<set>/<world>/<method>/seed<k>.json``."""
-    parts = Path(path).resolve().parts
-    if len(parts) < 4:
-        raise ReproduceError(f"{path} is not at <set>/<world>/<method>/seed<k>.json")
-    return parts[-4]
 
 
 def world_of_record(record: dict) -> World:

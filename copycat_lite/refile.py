@@ -1,0 +1,119 @@
+"""File a variant's recorded runs as the preset's own, once the preset has taken the variant's settings.
+
+When a pre-registered rule chooses a variant as the preset's recipe (issue 41 chose
+``head_hidden=256 velocity_weight=0.05`` for lite's MuJoCo-Image), the runs already made as that
+variant are runs of the new preset: the same settings, the same code path, the same seeds.
+``python -m copycat_lite refile RECORD ... --into lite --why "..."`` copies each one into the
+preset's grid instead of training it again:
+
+* it checks first that every setting that shapes the model (:meth:`World.fingerprint`) is the
+  preset's value today, so a run of another recipe is never filed as the preset's;
+* the copy names the preset's world (``Hopper-v5``, or ``Hopper-v5-analysis`` for an analysis)
+  and no overrides, and its provenance keeps the original ``command`` and ``git_commit`` and says
+  where it came from (``provenance.refiled``: the source path, when, by which commit, and why);
+* an analysis record's pointer to its training record follows the training record;
+* the source stays where it is (an archive keeps the design as it ran), and an existing record
+  at the destination is never replaced.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+import os
+from dataclasses import MISSING, fields
+from pathlib import Path
+
+from .experiments.worlds import make_world
+from .paths import repo_relative
+from .presets import PRESETS
+from .records import RecordError, analysis_world, git_commit, now_iso, read_record, record_path, record_set_of
+
+ANALYSIS = "-analysis"
+
+
+def _task_of(world: str) -> tuple[str, str, bool]:
+    """(task, variant, is_analysis) of a record world such as ``Hopper-v5+head_hidden=256-analysis``."""
+    analysis = world.endswith(ANALYSIS)
+    base = world[: -len(ANALYSIS)] if analysis else world
+    task, _, variant = base.partition("+")
+    return task, variant, analysis
+
+
+def setting_differences(record: dict, preset: str) -> list[str]:
+    """The model-shaping settings in which ``record``'s run differs from ``preset``'s world of its task today."""
+    task, _, _ = _task_of(record["world"])
+    world = make_world(task, preset)
+    kept = record["config"].get(world.settings_key)
+    if not isinstance(kept, dict):
+        raise RecordError(f"the record keeps no {world.settings_key!r} settings to compare with the preset's")
+    ours = world.fingerprint()["settings"]
+    # a setting added since the run kept the behaviour of its default then: the dataclass's default
+    defaults = {f.name: f.default for f in fields(world.settings) if f.default is not MISSING}
+    differ = []
+    for key, value in sorted(ours.items()):
+        theirs = kept.get(key, defaults.get(key, "(not kept)"))
+        theirs = tuple(theirs) if isinstance(theirs, list) and isinstance(value, tuple) else theirs
+        if theirs != value:
+            differ.append(f"{key} ({theirs!r} in the record, {value!r} in {preset})")
+    return differ
+
+
+def _checked(path: Path, into: str, why: str) -> dict:
+    """The record at ``path``, if it may be filed as a run of preset ``into``; else one clear error."""
+    record = read_record(path)
+    if into not in PRESETS:
+        raise RecordError(f"{into!r} is not a preset ({', '.join(PRESETS)}); records are filed as a preset's only")
+    if not why.strip():
+        raise RecordError("say why the runs are the preset's (--why): the copy keeps it in its provenance")
+    if record["preset"] != into:
+        raise RecordError(f"{path} is a run of the {record['preset']} preset, not of {into}")
+    _, variant, _ = _task_of(record["world"])
+    if not variant and record_set_of(path) == into:
+        raise RecordError(f"{path} is already a run of the {into} preset's grid")
+    differ = setting_differences(record, into)
+    if differ:
+        raise RecordError(f"{path} is not a run of the {into} preset as it is now: it differs in "
+                          f"{'; '.join(differ)}. Only a run with the preset's settings can be filed as its")
+    return record
+
+
+def refile(path: Path, into: str, why: str, root: Path | None = None) -> Path:
+    """Copy the record at ``path`` into preset ``into``'s grid as a run of the preset; returns the new path."""
+    path = Path(path)
+    record = _checked(path, into, why)
+    task, _, analysis = _task_of(record["world"])
+    world = analysis_world(task) if analysis else task
+    target = record_path(into, world, record["method"], record["seed"], root)
+    if target.exists():
+        raise FileExistsError(f"{target} exists; it is never replaced (delete it first if it is the wrong run)")
+    new = copy.deepcopy(record)
+    new["world"] = world
+    if "overrides" in new["config"]:
+        new["config"]["overrides"] = {}
+    if analysis:
+        model = new["config"].get("model") or {}
+        if model.get("training_record"):
+            trained = record_path(into, task, record["method"], record["seed"], root)
+            model["training_record"] = repo_relative(trained)
+    new["provenance"]["refiled"] = {"from": repo_relative(path), "on": now_iso(), "git_commit": git_commit(),
+                                    "why": why}
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = target.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(new, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, target)
+    return target
+
+
+def refile_all(paths, into: str, why: str, root: Path | None = None) -> list[Path]:
+    """:func:`refile` every record of ``paths`` (training records first, so analyses point at a filed run);
+    every record is checked before any is written."""
+    paths = [Path(p) for p in paths]
+    if not paths:
+        raise RecordError("no records to refile")
+    records = {p: _checked(p, into, why) for p in paths}  # all or nothing: one wrong record stops the lot
+    paths.sort(key=lambda p: (_task_of(records[p]["world"])[2], str(p)))
+    return [refile(p, into, why, root) for p in paths]
+
+
+__all__ = ["refile", "refile_all", "setting_differences"]
