@@ -170,3 +170,28 @@ def test_the_crossing_worlds_get_a_column_each_with_only_the_claims_they_have_re
     assert "toy crossing, the preset's recipe" in head and "the rule's recipe" not in head
     assert "half the routes" not in head and findings.world_label(share) == "toy, half the routes crossed"
     assert findings.world_label(chosen) == "toy crossing, the rule's recipe"
+
+
+def test_the_presets_re_made_grid_gets_a_column_per_complete_task_beside_the_archive(fabricated):
+    # lite's own grid: Walker2d complete for Table 3's first claims (5 seeds of BCSO, BCOH, OURS), Hopper short
+    _seeds(fabricated, "Walker2d-v5", "BCSO", [100, 110, 120, 130, 140], "mean_return")
+    _seeds(fabricated, "Walker2d-v5", "BCOH", [300, 310, 320, 330, 340], "mean_return")
+    _seeds(fabricated, "Walker2d-v5", "OURS", [600, 610, 620, 630, 640], "mean_return")
+    for method in ("BCSO", "BCOH", "OURS"):
+        _seeds(fabricated, "Hopper-v5", method, [100, 200], "mean_return")
+    rows = reports.findings_rows("lite", "lite-grid1", root=fabricated, tasks=("Walker2d-v5", "Hopper-v5"))
+    # Walker2d's other methods are missing, Hopper has two seeds: no column is complete yet
+    assert not [r for r in rows if r["column"].endswith("@lite")]
+    # complete it: every Table 3 method at 5 seeds
+    for method, base in (("HD", 200), ("FCA", 0), ("Keyframe", 400), ("DAgger", 900)):
+        _seeds(fabricated, "Walker2d-v5", method, [base + 10 * k for k in range(5)], "mean_return")
+    rows = reports.findings_rows("lite", "lite-grid1", root=fabricated, tasks=("Walker2d-v5", "Hopper-v5"))
+    grid = {(r["a"], r["b"]): r for r in rows if r["column"] == "Walker2d-v5@lite"}
+    assert grid[("OURS", "BCOH")]["finding"] == "reproduced" and grid[("BCOH", "BCSO")]["finding"] == "reproduced"
+    assert not [r for r in rows if r["column"] == "Hopper-v5@lite"]  # two seeds each: not a complete column
+    archived = {(r["a"], r["b"]): r for r in rows if r["column"] == "Walker2d-v5"}
+    assert archived[("OURS", "BCOH")]["finding"] == "reversed"  # the archive's own column is kept, apart
+    head = reports.format_findings_table(rows).split("\n")[0]
+    assert head.rstrip(" |").endswith("Walker2d, re-made grid") and "| Walker2d |" in head
+    without = reports.findings_rows("lite", "lite-grid1", root=fabricated, grid_records=None, tasks=("Walker2d-v5", "Hopper-v5"))
+    assert [r for r in rows if not r["column"].endswith("@lite")] == without

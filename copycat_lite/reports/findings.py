@@ -25,8 +25,8 @@ import numpy as np
 
 from ..experiments.worlds import TOY
 from ..methods import ABLATIONS, METHODS
-from ..presets import EXTRA_TASKS, MAIN_TASKS, UnknownPresetError
-from ..records import load_records
+from ..presets import EXTRA_TASKS, MAIN_TASKS, UnknownPresetError, get_preset
+from ..records import load_records, record_set_preset
 from .tables import ablation_rows
 from .verdicts import (
     ABLATION_CLAIMS,
@@ -42,6 +42,10 @@ from .verdicts import (
 # while the preset's grid is re-made on exact-pass collections (issue 41)
 TOY_RECORDS = "lite"
 MUJOCO_RECORDS = "lite-grid1"
+# the preset's grid as it is re-made with the recipe issue 41's rule chose: a column of its own for each task
+# whose column is complete (every method of Table 3 or 10 at the preset's seeds), beside the archived one
+GRID_RECORDS = "lite"
+GRID_LABEL = "re-made grid"
 
 # a verdict of :func:`two_sample_verdict` in the words of the findings table
 FINDINGS = {"yes": "reproduced", "no": "reversed", "unclear": "not shown", "n/a": "not shown"}
@@ -64,9 +68,13 @@ BEGIN, END = "<!-- findings:begin -->", "<!-- findings:end -->"
 
 
 def world_label(world: str) -> str:
-    """A world's column head: ``toy world``, a crossing's (:data:`CROSSING_WORLDS`), or the MuJoCo task
-    without its version (``Walker2d``)."""
-    return "toy world" if world == TOY else CROSSING_WORLDS.get(world) or world.split("-v")[0]
+    """A column's head: ``toy world``, a crossing's (:data:`CROSSING_WORLDS`), or the MuJoCo task
+    without its version (``Walker2d``; ``HalfCheetah, re-made grid`` for a column of :data:`GRID_RECORDS`,
+    whose column key is ``<task>@<record set>``)."""
+    if world == TOY:
+        return "toy world"
+    task, _, grid = world.partition("@")
+    return CROSSING_WORLDS.get(world) or task.split("-v")[0] + (f", {GRID_LABEL}" if grid else "")
 
 
 def _reason(verdict: str, a: str, b: str, n_a: int, n_b: int, standard_errors: float) -> str:
@@ -82,8 +90,8 @@ def _reason(verdict: str, a: str, b: str, n_a: int, n_b: int, standard_errors: f
 
 
 def _row(source, world, record_set, metric, a, b, claim, verdict: dict, n_a, n_b, paper_diff,
-         standard_errors) -> dict:
-    return {"source": source, "world": world, "record_set": record_set, "metric": metric, "claim": claim,
+         standard_errors, column: str | None = None) -> dict:
+    return {"source": source, "world": world, "column": column or world, "record_set": record_set, "metric": metric, "claim": claim,
             "key": (a, b), "a": a, "b": b, "n_a": n_a, "n_b": n_b, "diff": verdict["diff"], "se": verdict["se"],
             "paper_diff": paper_diff, "verdict": verdict["verdict"], "finding": FINDINGS[verdict["verdict"]],
             "standard_errors": standard_errors, "reason": _reason(verdict["verdict"], a, b, n_a, n_b, standard_errors)}
@@ -117,13 +125,21 @@ def _toy_rows(record_set: str, root, standard_errors: float, world: str = TOY,
     return rows
 
 
-def _mujoco_rows(record_set: str, tasks, root, standard_errors: float) -> list[dict]:
+def _mujoco_rows(record_set: str, tasks, root, standard_errors: float, complete_only: bool = False) -> list[dict]:
+    """Table 3's and 10's claims on each task with records; ``complete_only``: only the tasks whose every
+    claim has the preset's seeds of both methods, each in a column ``<task>@<record set>`` of its own."""
     rows = []
     recorded = [task for task in tasks if load_records(record_set, task, root=root)]
-    for r in claim_verdicts(record_set, tasks=recorded, standard_errors=standard_errors, root=root):
+    verdicts = claim_verdicts(record_set, tasks=recorded, standard_errors=standard_errors, root=root)
+    if complete_only:
+        seeds = len(get_preset(record_set_preset(record_set)).mujoco.seeds)
+        short = {r["task"] for r in verdicts if min(r["n_a"], r["n_b"]) < seeds}
+        verdicts = [r for r in verdicts if r["task"] not in short]
+    for r in verdicts:
         source = "table10" if r["task"] in EXTRA_TASKS else "table3"
         rows.append(_row(source, r["task"], record_set, "mean_return", r["a"], r["b"], r["claim"], r, r["n_a"],
-                         r["n_b"], r["paper_diff"], standard_errors))
+                         r["n_b"], r["paper_diff"], standard_errors,
+                         column=f"{r['task']}@{record_set}" if complete_only else None))
     return rows
 
 
@@ -138,7 +154,8 @@ def _ablation_rows(record_set: str, world: str, metric: str, root, standard_erro
 
 
 def findings_rows(toy_records: str = TOY_RECORDS, mujoco_records: str = MUJOCO_RECORDS, tasks=None,
-                  standard_errors: float = 2.0, root: Path | None = None) -> list[dict]:
+                  standard_errors: float = 2.0, root: Path | None = None,
+                  grid_records: str | None = GRID_RECORDS) -> list[dict]:
     """One row per (claim, world) this project checks, from the records.
 
     * the toy world (``toy_records``, every recorded seed of the seven methods, success rate): the
@@ -149,12 +166,14 @@ def findings_rows(toy_records: str = TOY_RECORDS, mujoco_records: str = MUJOCO_R
     * each MuJoCo-Image task with records in ``mujoco_records`` (``tasks``, default Table 3's and Table
       10's): that table's claims on the return, :func:`claim_verdicts` (on Hopper the paper's own
       ordering Keyframe > OURS);
+    * the same for each task whose column in ``grid_records`` (the preset's grid re-made with today's
+      recipe; None: none) is complete, in a column of its own (``column`` ``<task>@<record set>``);
     * the paper's ablation claims on the toy world (the preset's seeds, success rate) and on the task
       :func:`ablation_task` picks in ``mujoco_records`` (the return), as lesson 07 reads them; none on
       a world where no ablation variant has a record.
 
-    Each row: ``source`` (``table3``, ``table10``, ``lesson01``, ``ablations``), ``world``,
-    ``record_set``, ``metric``, ``claim`` (its words), ``key`` (``(a, b)``, the same claim on every
+    Each row: ``source`` (``table3``, ``table10``, ``lesson01``, ``ablations``), ``world``, ``column``
+    (the table's column: the world, or ``<task>@<record set>``), ``record_set``, ``metric``, ``claim`` (its words), ``key`` (``(a, b)``, the same claim on every
     world), ``a``, ``b``, ``n_a``, ``n_b`` (seeds of each), ``diff`` (mean a - mean b) and ``se`` (its
     standard error; both None below 2 seeds of either), ``paper_diff``, ``verdict`` (``yes``, ``no``,
     ``unclear``, ``n/a``), ``finding`` (:data:`FINDINGS`: ``reproduced``, ``reversed``, ``not shown``)
@@ -165,6 +184,8 @@ def findings_rows(toy_records: str = TOY_RECORDS, mujoco_records: str = MUJOCO_R
     for world in CROSSING_WORLDS:
         rows += _toy_rows(toy_records, root, standard_errors, world, only_recorded=True)
     rows += _mujoco_rows(mujoco_records, tasks, root, standard_errors)
+    if grid_records is not None and grid_records != mujoco_records:
+        rows += _mujoco_rows(grid_records, tasks, root, standard_errors, complete_only=True)
     rows += _ablation_rows(toy_records, TOY, "success_rate", root, standard_errors)
     recorded = [task for task in tasks if load_records(mujoco_records, task, root=root)]
     chosen = ablation_task(mujoco_records, tasks=recorded, root=root) if recorded else None
@@ -199,11 +220,11 @@ def format_findings_table(rows: list[dict], legend: bool = True) -> str:
     what each world's cells are read from (record set, metric, seeds per method) and how many say each word."""
     if not rows:
         return "_no records_"
-    worlds = list(dict.fromkeys(r["world"] for r in rows))
+    worlds = list(dict.fromkeys(r["column"] for r in rows))  # the columns: a world, or a task of a grid
     claims: dict[tuple, str] = {}
     for r in sorted(rows, key=lambda r: SOURCES.index(r["source"])):  # stable: first appearance within a source
         claims.setdefault(r["key"], r["claim"])
-    cell = {(r["key"], r["world"]): r["finding"] for r in rows}
+    cell = {(r["key"], r["column"]): r["finding"] for r in rows}
     lines = ["| claim | " + " | ".join(world_label(w) for w in worlds) + " |",
              "|---|" + "---|" * len(worlds)]
     for key, claim in claims.items():
@@ -214,10 +235,10 @@ def format_findings_table(rows: list[dict], legend: bool = True) -> str:
     without = sum(r["verdict"] == "n/a" for r in rows)
     described: dict[str, list[str]] = {}  # worlds read alike share one description
     for w in worlds:
-        described.setdefault(_read_from([r for r in rows if r["world"] == w]), []).append(world_label(w))
+        described.setdefault(_read_from([r for r in rows if r["column"] == w]), []).append(world_label(w))
     read_from = "; ".join(f"{', '.join(labels)} {text}" for text, labels in described.items())
     ablated = [world_label(w) for w in worlds
-               if w != TOY and w not in CROSSING_WORLDS and any(r["source"] == "ablations" and r["world"] == w for r in rows)]
+               if w != TOY and w not in CROSSING_WORLDS and any(r["source"] == "ablations" and r["column"] == w for r in rows)]
     where_ablated = (f"; the MuJoCo-Image ablations on {', '.join(ablated)}, the task where OURS comes closest to "
                      "a gain over BCOH (lesson 07)") if ablated else ""
     lines += ["", f"*Reproduced* or *reversed*: the difference of the two means lies beyond "
