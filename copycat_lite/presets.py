@@ -202,6 +202,9 @@ PRESETS: dict[str, Preset] = {
             expert_eval_episodes=2,
             rollout_steps=24,
             feature_dim=32,
+            # lite's heads (a hidden layer, the velocity head), smaller: CI runs the code path lite runs
+            head_hidden=16,
+            velocity_weight=0.05,
             iterations=20,
             batch_size=16,
             eval_every=10,

@@ -153,6 +153,35 @@ def test_the_readme_block_is_the_table_of_the_committed_records():
     assert findings.readme_block(text) == expected, (
         "README.md's findings table is not what the committed records give: run "
         "`python -m copycat_lite.reports.findings --write README.md`")
+    cost = reports.format_reproduce_cost(reports.reproduce_cost())
+    assert findings.readme_block(text, findings.COST_BEGIN, findings.COST_END) == cost, (
+        "README.md's reproduce-cost table is not what the committed records give: run "
+        "`python -m copycat_lite.reports.findings --write README.md`")
+
+
+def test_reproduce_cost_reads_each_task_from_the_first_record_set_that_has_it(tmp_path):
+    def run(name, task, method, seed, wall, cpu):
+        write_record(world=task, method=method, preset="lite", seed=seed, root=tmp_path, command="test",
+                     started="2026-12-22T00:00:00+00:00", wall_s=wall, commit="test", machine={"cpu_model": cpu},
+                     metrics={"train_s": wall - 10, "eval_s": 5.0, "ms_per_iteration": 1.0, "iterations_run": 10},
+                     config={"mujoco": {"workers": 2}})
+        if name != "lite":
+            (tmp_path / name / task / method).mkdir(parents=True, exist_ok=True)
+            (tmp_path / "lite" / task / method / f"seed{seed}.json").rename(
+                tmp_path / name / task / method / f"seed{seed}.json")
+
+    for seed, wall in enumerate((60.0, 120.0, 600.0)):
+        run("lite", "Hopper-v5", "BCSO", seed, wall, "CPU A")
+    run("lite-grid1", "Hopper-v5", "BCSO", 3, 9999.0, "CPU B")  # the preset's grid has Hopper: never read
+    run("lite-grid1", "Ant-v5", "OURS", 0, 300.0, "CPU B")
+    rows = {r["task"]: r for r in reports.reproduce_cost(root=tmp_path)}
+    assert set(rows) == {"Hopper-v5", "Ant-v5"}  # tasks without records are left out
+    assert rows["Hopper-v5"]["record_set"] == "lite" and rows["Hopper-v5"]["runs"] == 3
+    assert rows["Hopper-v5"]["median_s"] == 120.0 and rows["Hopper-v5"]["max_s"] == 600.0
+    assert rows["Ant-v5"]["record_set"] == "lite-grid1" and rows["Ant-v5"]["cpu_model"] == "CPU B"
+    table = reports.format_reproduce_cost(list(rows.values()))
+    assert "| Hopper-v5 | `lite` | 3 | 2.0 | 1.0-10.0 | CPU A | 2 |" in table
+    assert reports.format_reproduce_cost([]) == "_no records_"
 
 
 def test_the_crossing_worlds_get_a_column_each_with_only_the_claims_they_have_records_for(fabricated):

@@ -521,6 +521,7 @@ def test_daggers_round_0_is_bcohs_run_of_the_same_seed(smoke, monkeypatch):
     from types import SimpleNamespace
 
     def round_0_only(world, method, demos, fit, *args, **kwargs):  # World.train_oracle, stopped after round 0
+        method.prepare(demos, np.flatnonzero(demos.timesteps >= 0))  # as train_dagger prepares round 0's set
         result = fit(method, demos)
         return SimpleNamespace(method=method, train_results=[result], expert_queries=0, rounds=[])
 

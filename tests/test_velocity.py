@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 import torch
 
+from copycat_lite import get_preset
 from copycat_lite.data import HistoryBatches
 from copycat_lite.experiments.runner import train_method
 from copycat_lite.experiments.world_spec import method_options_taken
@@ -215,7 +216,8 @@ def test_a_world_builds_its_methods_with_the_settings_and_its_velocity_state():
 
 
 def test_halfcheetah_smoke_trains_ours_with_the_velocity_regularisation(tmp_cache):
-    world = make_world("HalfCheetah-v5", "smoke", {"velocity_weight": 0.05, "iterations": 4, "eval_every": 2})
+    assert get_preset("smoke").mujoco.velocity_weight > 0
+    world = make_world("HalfCheetah-v5", "smoke", {"iterations": 4, "eval_every": 2})  # smoke, as lite, regularises it
     model, result, _ = train_method(world, "OURS", 0, progress=False)
     assert model.velocity_keys == ("qvel",) and model.velocity_dim == 9  # HalfCheetah's nv
     assert np.isfinite(result.best_val_loss)

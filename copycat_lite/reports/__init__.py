@@ -20,7 +20,7 @@ the executors) imports this package (``tests/test_layout.py``).
 
 from ..paper import PAPER_METHODS
 from ..records import analysis_world
-from .costs import ABLATION_COST_LIKE, COST_PARTS, ablation_cost, cost_rows, grid_cost
+from .costs import ABLATION_COST_LIKE, COST_PARTS, ablation_cost, cost_rows, format_reproduce_cost, grid_cost, reproduce_cost
 from .knob import (
                    CROSSING_COLUMNS,
                    CROSSING_LABELS,
@@ -114,7 +114,7 @@ __all__ = [
     "analysis_table", "analysis_world", "claim_pair", "claim_verdicts", "collection_match", "condition_key",
     "convergence_rows", "cost_rows", "demonstration_sets", "early_stopped_records", 
     "format_demonstration_sets", "format_reward_table", "format_variant_rows",
-    "format_verdicts", "grid_cost", "history_blind_runs", "learning_curve_rows", "ordering_chart_rows",
+    "format_verdicts", "grid_cost", "reproduce_cost", "format_reproduce_cost", "history_blind_runs", "learning_curve_rows", "ordering_chart_rows",
     "ordering_verdicts", "paired_seeds",
     "paper_claims", "paper_rewards", "paper_table4", "record_digest", "record_tasks", "replay_early_stop",
     "rerun_pairs", "return_digits", "reward_table", "reward_table_of", "table4_markdown", "task_digits",

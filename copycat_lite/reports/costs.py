@@ -122,3 +122,46 @@ def grid_cost(preset: str | None = None, tasks=None, methods=MUJOCO_METHODS, see
     return {"tasks": per_task, "workers": workers, "recorded_core_h": total_recorded,
             "estimated_missing_core_h": total_missing, "estimated_total_wall_h": (total_recorded + total_missing) / workers,
             "unknown": sum(t["unknown"] for t in per_task)}
+
+
+def reproduce_cost(record_sets=("lite", "lite-grid1"), tasks=None, methods=MUJOCO_METHODS,
+                   root: Path | None = None) -> list[dict]:
+    """What ``python -m copycat_lite reproduce RECORD`` costs per MuJoCo-Image task: one run's wall time.
+
+    Read, for each task, from the first of ``record_sets`` with runs of it (the preset's grid as it is
+    re-made, else the archived one): ``runs``, the median and range of their wall time (training,
+    validations and evaluation; a resumed run's parts summed, :func:`cost_rows`), the CPU model of
+    most of them and how many the sweep ran at once (``workers``; runs that shared a 2-core CPU
+    with another took longer than one alone). The first reproduction on a machine also collects
+    the task's demonstrations, which no run record times.
+    """
+    from ..presets import ALL_TASKS
+
+    rows = []
+    for task in (ALL_TASKS if tasks is None else tasks):
+        for name in record_sets:
+            runs = cost_rows(name, [task], methods, root)
+            if runs:
+                break
+        else:
+            continue
+        walls = np.array([r["wall_s"] for r in runs])
+        cpus = [r["cpu_model"] for r in runs if r["cpu_model"]]
+        rows.append({"task": task, "record_set": name, "runs": len(runs), "median_s": float(np.median(walls)),
+                     "min_s": float(walls.min()), "max_s": float(walls.max()),
+                     "cpu_model": max(set(cpus), key=cpus.count) if cpus else None,
+                     "workers": sorted({r["workers"] for r in runs})})
+    return rows
+
+
+def format_reproduce_cost(rows: list[dict]) -> str:
+    """Markdown: one row per task of :func:`reproduce_cost`, minutes per re-made run."""
+    if not rows:
+        return "_no records_"
+    lines = ["| task | read from | runs | minutes per run, median | range | CPU (most runs) | runs at once |",
+             "|---|---|---|---|---|---|---|"]
+    for r in rows:
+        lines.append(f"| {r['task']} | `{r['record_set']}` | {r['runs']} | {r['median_s'] / 60:.1f} "
+                     f"| {r['min_s'] / 60:.1f}-{r['max_s'] / 60:.1f} | {r['cpu_model'] or 'not recorded'} "
+                     f"| {', '.join(map(str, r['workers']))} |")
+    return "\n".join(lines)

@@ -250,20 +250,30 @@ def format_findings_table(rows: list[dict], legend: bool = True) -> str:
     return "\n".join(lines)
 
 
-def replace_block(text: str, block: str) -> str:
-    """``text`` with what lies between :data:`BEGIN` and :data:`END` replaced by ``block``."""
-    start, end = text.find(BEGIN), text.find(END)
-    if start < 0 or end < start:
-        raise ValueError(f"no {BEGIN} ... {END} block to fill")
-    return text[:start + len(BEGIN)] + "\n" + block + "\n" + text[end:]
+# the README's other generated block: what `reproduce` costs per task, from the run records
+COST_BEGIN, COST_END = "<!-- reproduce-cost:begin -->", "<!-- reproduce-cost:end -->"
 
 
-def readme_block(text: str) -> str:
+def replace_block(text: str, block: str, begin: str = BEGIN, end: str = END) -> str:
+    """``text`` with what lies between ``begin`` and ``end`` (the findings markers) replaced by ``block``."""
+    start, stop = text.find(begin), text.find(end)
+    if start < 0 or stop < start:
+        raise ValueError(f"no {begin} ... {end} block to fill")
+    return text[:start + len(begin)] + "\n" + block + "\n" + text[stop:]
+
+
+def readme_block(text: str, begin: str = BEGIN, end: str = END) -> str:
     """What lies between the markers, without the newlines next to them."""
-    start, end = text.find(BEGIN), text.find(END)
-    if start < 0 or end < start:
-        raise ValueError(f"no {BEGIN} ... {END} block")
-    return text[start + len(BEGIN):end].strip("\n")
+    start, stop = text.find(begin), text.find(end)
+    if start < 0 or stop < start:
+        raise ValueError(f"no {begin} ... {end} block")
+    return text[start + len(begin):stop].strip("\n")
+
+
+def _cost_block() -> str:
+    from .costs import format_reproduce_cost, reproduce_cost
+
+    return format_reproduce_cost(reproduce_cost())
 
 
 def main(argv=None) -> int:
@@ -291,14 +301,20 @@ def main(argv=None) -> int:
     except (OSError, ValueError) as err:
         print(f"{path}: {err}", file=sys.stderr)
         return 2
+    # the reproduce-cost block, where the file has one (the README does)
+    cost = _cost_block() if COST_BEGIN in text else None
     if args.check:
-        if current == table:
+        if current == table and (cost is None or readme_block(text, COST_BEGIN, COST_END) == cost):
             return 0
-        print(f"{path}'s findings block is not what the records give: python -m copycat_lite.reports.findings "
-              f"--write {path}", file=sys.stderr)
+        print(f"{path}'s findings or reproduce-cost block is not what the records give: python -m "
+              f"copycat_lite.reports.findings --write {path}", file=sys.stderr)
         return 1
-    path.write_text(replace_block(text, table))
-    print(f"wrote the findings table ({table.count(chr(10)) + 1} lines) into {path}")
+    text = replace_block(text, table)
+    if cost is not None:
+        text = replace_block(text, cost, COST_BEGIN, COST_END)
+    path.write_text(text)
+    print(f"wrote the findings table ({table.count(chr(10)) + 1} lines)"
+          + (" and the reproduce-cost table" if cost is not None else "") + f" into {path}")
     return 0
 
 
