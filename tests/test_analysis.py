@@ -394,3 +394,30 @@ def test_one_seed_is_shown_without_a_spread():
     assert "| OURS | 1090 (n=1) | 372 ± 20 |" in reports.format_reward_table([row])
     table = markdown_table({"OURS": {"ret": Summary(5.0, 0.0, 1), "mse": Summary(2.0, 0.5, 2)}})
     assert "| OURS | 5.0 (n=1) | 2.0 ± 0.5 | 2 |" in table
+
+
+def test_live_mujoco_models_are_the_presets_runs_trained_once_and_kept(tmp_cache, monkeypatch):
+    from copycat_lite.experiments import analyses
+    from copycat_lite.paths import model_path
+
+    torch.set_num_threads(1)
+    task, methods = "HalfCheetah-v5", ("BCSO", "BCOH")
+    standin = analyses.mujoco_live_models(task, methods, 0, "smoke", progress=False)
+    assert standin.source.startswith("smoke models trained now") and not model_path("smoke", task, "BCOH", 0).exists()
+    recorded = {}
+
+    def record_of(world, method, seed):  # BCOH has a committed record that says another MSE; BCSO none
+        return recorded.get(method)
+
+    monkeypatch.setattr(analyses, "training_record", record_of)
+    recorded["BCOH"] = {"metrics": {"val_action_mse": -1.0}}
+    live = analyses.mujoco_live_models(task, methods, 0, "smoke", progress=False, train_missing=True)
+    assert "BCSO, BCOH trained now, as the sweep trains them" in live.source
+    assert "BCOH (" in live.source and "val_action_mse" in live.source  # the re-made run that differs, by metric
+    assert "no committed record of BCSO" in live.source
+    assert all(model_path("smoke", task, m, 0).exists() for m in methods)  # kept for the next run
+    again = analyses.mujoco_live_models(task, methods, 0, "smoke", progress=False)
+    assert again.source.endswith("from the cache")
+    for m in methods:
+        for a, b in zip(live.models[m].state_dict().values(), again.models[m].state_dict().values(), strict=True):
+            assert torch.equal(a, b)

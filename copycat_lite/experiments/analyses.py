@@ -160,10 +160,14 @@ class LiveModels:
 
 
 def mujoco_live_models(task: str, methods=PAPER_METHODS, seed: int = 0, preset: str | None = None,
-                       progress: bool = True) -> LiveModels:
+                       progress: bool = True, train_missing: bool = False) -> LiveModels:
     """Models for a notebook's live MuJoCo-Image part, the cheapest honest way.
 
     * the preset's sweep weights if all of them are in the cache (``lite`` after the sweep);
+    * with ``train_missing``, the preset's runs whose weights the cache lacks trained now, exactly as the
+      sweep trains them, and kept (the first time only: minutes on HalfCheetah-v5, whose lite runs stop
+      within about a thousand iterations); ``source`` says how many were trained, how long it took and
+      whether each re-made run gave its committed record's metrics (on a CPU of the record's kind it does);
     * else ``smoke``-sized models trained now: in ``smoke`` those *are* the preset's
       models; in another preset they only show the mechanics (tiny data, tiny budgets),
       and ``source`` says so.
@@ -171,10 +175,32 @@ def mujoco_live_models(task: str, methods=PAPER_METHODS, seed: int = 0, preset: 
     from .runner import train_method
 
     world = make_world(task, preset)
-    if all(model_path(world.preset, task, m, seed).exists() for m in methods):
-        models = {m: trained_model(world, m, seed).model for m in methods}
-        source = f"the {world.preset} sweep's trained weights (seed {seed}), from the cache"
-        return LiveModels(models, world, world.demonstrations(progress=False, verbose=False), source)
+    kept = all(model_path(world.preset, task, m, seed).exists() for m in methods)
+    if kept or train_missing:
+        data = world.demonstrations(progress=False, verbose=False)
+        models, trained_now, differing, unrecorded, t0 = {}, [], [], [], time.perf_counter()
+        for m in tqdm(methods, desc=f"{task} models, seed {seed} ({world.preset})", disable=not progress or kept):
+            trained = trained_model(world, m, seed, train_if_missing=train_missing, data=data, progress=False)
+            models[m] = trained.model
+            if not trained.cached:
+                trained_now.append(m)
+                record = training_record(world, m, seed)
+                if record is None:
+                    unrecorded.append(m)
+                elif differs := compare_with_record(trained.metrics, record):
+                    differing.append(f"{m} ({', '.join(differs)})")
+        source = f"the {world.preset} sweep's trained weights (seed {seed})"
+        if not trained_now:
+            source += ", from the cache"
+        else:
+            minutes = (time.perf_counter() - t0) / 60
+            source += (f": {', '.join(trained_now)} trained now, as the sweep trains them, in {minutes:.1f} minutes "
+                       f"(kept in the cache for the next run); "
+                       + (f"re-made runs that differ from their records: {'; '.join(differing)} (another CPU "
+                          "kind rounds differently: `python -m copycat_lite reproduce` says by how much)" if differing
+                          else "each recorded one gave its committed record's metrics exactly")
+                       + (f"; no committed record of {', '.join(unrecorded)} to compare with" if unrecorded else ""))
+        return LiveModels(models, world, data, source)
     smoke = make_world(task, "smoke")
     data = smoke.demonstrations(progress=False, verbose=False)
     models = {}
