@@ -13,7 +13,9 @@ preset's grid instead of training it again:
   where it came from (``provenance.refiled``: the source path, when, by which commit, and why);
 * an analysis record's pointer to its training record follows the training record;
 * the source stays where it is (an archive keeps the design as it ran), and an existing record
-  at the destination is never replaced.
+  at the destination is never replaced;
+* this machine's kept weights of a run (``.cache/models/``) are copied to the preset world's place,
+  so that the notebooks find them there.
 """
 
 from __future__ import annotations
@@ -21,11 +23,12 @@ from __future__ import annotations
 import copy
 import json
 import os
+import shutil
 from dataclasses import MISSING, fields
 from pathlib import Path
 
 from .experiments.worlds import make_world
-from .paths import repo_relative
+from .paths import model_path, repo_relative
 from .presets import PRESETS
 from .records import RecordError, analysis_world, git_commit, now_iso, read_record, record_path, record_set_of
 
@@ -102,6 +105,12 @@ def refile(path: Path, into: str, why: str, root: Path | None = None) -> Path:
     tmp = target.with_suffix(".json.tmp")
     tmp.write_text(json.dumps(new, indent=2, sort_keys=True) + "\n")
     os.replace(tmp, target)
+    if not analysis:  # this machine's kept weights of the run follow it (the cache is per machine, never committed)
+        weights = model_path(into, record["world"], record["method"], record["seed"])
+        kept = model_path(into, world, record["method"], record["seed"])
+        if weights.exists() and not kept.exists():
+            kept.parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(weights, kept)
     return target
 
 

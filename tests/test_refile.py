@@ -5,6 +5,7 @@ import pytest
 import copycat_lite.refile as refile_module
 from copycat_lite.cli import main
 from copycat_lite.experiments.worlds import make_world
+from copycat_lite.paths import model_path
 from copycat_lite.records import RecordError, read_record, record_path, write_record
 from copycat_lite.refile import refile, refile_all, setting_differences
 
@@ -39,9 +40,12 @@ def test_a_run_of_another_recipe_is_never_filed_as_the_presets(variant_runs):
     assert not (root / "smoke" / "Hopper-v5").exists()
 
 
-def test_a_variants_runs_become_the_presets_and_say_where_they_came_from(variant_runs, monkeypatch):
+def test_a_variants_runs_become_the_presets_and_say_where_they_came_from(variant_runs, monkeypatch, tmp_cache):
     root, trained, analysis = variant_runs
     _the_preset_took_the_variant(monkeypatch)
+    weights = model_path("smoke", read_record(trained)["world"], "OURS", 0)
+    weights.parent.mkdir(parents=True)
+    weights.write_bytes(b"the run's weights")
     written = refile_all([analysis, trained], "smoke", "the rule chose it", root=root)
     assert [p.parent.parent.name for p in written] == ["Hopper-v5", "Hopper-v5-analysis"]  # training record first
     new, old = read_record(written[0]), read_record(trained)
@@ -53,6 +57,7 @@ def test_a_variants_runs_become_the_presets_and_say_where_they_came_from(variant
     pointer = read_record(written[1])["config"]["model"]["training_record"]
     assert pointer.endswith(str(record_path("smoke", "Hopper-v5", "OURS", 0, root).relative_to(root.parent)))
     assert trained.exists() and analysis.exists()  # the source stays
+    assert model_path("smoke", "Hopper-v5", "OURS", 0).read_bytes() == b"the run's weights"  # the cache follows
     with pytest.raises(FileExistsError, match="never replaced"):
         refile(trained, "smoke", "again", root=root)
 
