@@ -342,3 +342,18 @@ def test_the_appendix_tasks_show_their_moving_robot(task):
     assert info["state"].shape == env.state_space.shape and first.shape == (SIZE, SIZE, 3)
     assert len({f.tobytes() for f in frames}) > 10  # the robot moves in the picture
     assert first.std() > 10  # not a blank frame: the camera sees the scene (Reacher: from above, the table)
+
+
+def test_mujocos_warnings_go_through_pythons_and_leave_no_log_file(tmp_path, monkeypatch):
+    import gymnasium as gym
+    import mujoco
+
+    from copycat_lite.worlds.mujoco_log import MujocoWarning, route_mujoco_warnings
+
+    monkeypatch.chdir(tmp_path)  # MuJoCo's own handler appends MUJOCO_LOG.TXT to the working directory
+    route_mujoco_warnings()
+    route_mujoco_warnings()  # idempotent
+    assert mujoco.get_mju_user_warning() is not None
+    with pytest.warns(MujocoWarning, match="settotalmass"):  # gymnasium's HalfCheetah XML uses a deprecated attribute
+        gym.make("HalfCheetah-v5").close()
+    assert not (tmp_path / "MUJOCO_LOG.TXT").exists()

@@ -280,7 +280,9 @@ def _expert(task: str):
 @lru_cache(maxsize=None)
 def _task_action_bounds(task: str) -> tuple[np.ndarray, np.ndarray]:
     import gymnasium as gym
+    from ..worlds.mujoco_log import route_mujoco_warnings
 
+    route_mujoco_warnings()
     env = gym.make(task)
     space = env.action_space
     env.close()
@@ -291,7 +293,9 @@ def _task_action_bounds(task: str) -> tuple[np.ndarray, np.ndarray]:
 def _task_velocity_dim(task: str) -> int:
     """The task's ``nv``: the width of ``qvel``."""
     import gymnasium as gym
+    from ..worlds.mujoco_log import route_mujoco_warnings
 
+    route_mujoco_warnings()
     env = gym.make(task)
     nv = int(env.unwrapped.model.nv)
     env.close()

@@ -236,10 +236,12 @@ def load_expert(task: str, root: Path | None = None) -> Expert:
     import gymnasium as gym
     from sb3_contrib import TRPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from ..worlds.mujoco_log import route_mujoco_warnings
 
     info = read_expert_info(task, root)
     paths = expert_paths(task, root)
     remedy = f"Make it again with: {train_command(task)}"
+    route_mujoco_warnings()
     venv = DummyVecEnv([lambda: gym.make(task)])
     try:
         model = TRPO.load(paths["model"], device="cpu")
@@ -280,7 +282,9 @@ def evaluate_expert(expert: Expert, episodes: int, seed: int = EXPERT_EVAL_SEED,
     """
     import gymnasium as gym
     from tqdm.auto import tqdm
+    from ..worlds.mujoco_log import route_mujoco_warnings
 
+    route_mujoco_warnings()
     env = gym.make(expert.task)
     pitch_index = PITCH_QPOS_INDEX.get(expert.task)
     returns, lengths, upright = [], [], []

@@ -463,8 +463,10 @@ def _load_unchecked(task: str, root: Path, info: dict) -> Expert:
     import gymnasium as gym
     from sb3_contrib import TRPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+    from ..worlds.mujoco_log import route_mujoco_warnings
 
     paths = expert_paths(task, root)
+    route_mujoco_warnings()
     venv = DummyVecEnv([lambda: gym.make(task)])
     normalizer = VecNormalize.load(str(paths["vecnormalize"]), venv)
     normalizer.training, normalizer.norm_reward = False, False

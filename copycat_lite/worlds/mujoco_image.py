@@ -35,6 +35,8 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 from gymnasium import spaces  # noqa: E402
 
+from .mujoco_log import route_mujoco_warnings  # noqa: E402
+
 RENDERER_VERSION = 1  # bump when the picture changes (camera, flags): it keys the demonstration cache
 
 
@@ -62,6 +64,8 @@ try:
     import mujoco
 except RuntimeError as _err:  # mujoco refuses an unknown MUJOCO_GL at import time
     raise RenderBackendError(f"mujoco could not start with MUJOCO_GL={gl_backend_name()!r} ({_err}).\n{GL_HELP}") from None
+
+route_mujoco_warnings()  # each MuJoCo warning once, through Python's warnings (worlds/mujoco_log.py)
 
 
 @dataclass(frozen=True)
