@@ -66,8 +66,9 @@ ARCHIVES: dict[str, tuple[str, str]] = {
     "lite-design1": ("lite", "MuJoCo-Image's diagnosis of issue 41 (data/results/lite/mujoco-design.md), made while lite's "
                              "heads were linear and had no velocity term (recipe R0): HalfCheetah-v5 and Hopper-v5, "
                              "BCSO, BCOH and OURS at R0 and at the candidate recipes R1-R4 and R6 (<task>+KEY=VALUE), "
-                             "OURS without the stop-gradient at R0, design seeds 0-1, and HalfCheetah's seven methods "
-                             "at R6, seeds 0-4, on exact-pass collections in fp32 on an AVX2 AMD EPYC. The rule chose "
+                             "OURS without the stop-gradient at R0, design seeds 0-1, HalfCheetah's seven methods "
+                             "at R6, seeds 0-4, and Hopper's BCSO, BCOH and OURS at R6, seeds 2-4 (begun as the "
+                             "variant before the preset took it), on exact-pass collections in fp32 on an AVX2 AMD EPYC. The rule chose "
                              "R6; its runs are also filed, as the preset's, in the lite grid (`python -m copycat_lite "
                              "refile`, each record saying so)"),
 }
