@@ -8,6 +8,7 @@ from copycat_lite.experiments.worlds import make_world
 from copycat_lite.paths import model_path
 from copycat_lite.records import RecordError, read_record, record_path, write_record
 from copycat_lite.refile import refile, refile_all, setting_differences
+from copycat_lite.reproduce import world_of_record
 
 VARIANT = {"learning_rate": 3e-4}
 
@@ -56,6 +57,8 @@ def test_a_variants_runs_become_the_presets_and_say_where_they_came_from(variant
     assert new["provenance"]["refiled"]["from"].endswith("OURS/seed0.json")
     pointer = read_record(written[1])["config"]["model"]["training_record"]
     assert pointer.endswith(str(record_path("smoke", "Hopper-v5", "OURS", 0, root).relative_to(root.parent)))
+    rebuilt = world_of_record(new)  # reproduce rebuilds the run from the copy: the preset's world, the run's settings
+    assert rebuilt.record_world == "Hopper-v5" and rebuilt.settings.learning_rate == VARIANT["learning_rate"]
     assert trained.exists() and analysis.exists()  # the source stays
     assert model_path("smoke", "Hopper-v5", "OURS", 0).read_bytes() == b"the run's weights"  # the cache follows
     with pytest.raises(FileExistsError, match="never replaced"):
