@@ -13,6 +13,11 @@ uses); the cell after it checks the student's work with plain ``assert``s.
 at the indentation of its ``BEGIN`` line. The hint is the text of a
 ``# HINT: ...`` comment inside the region, or else names the exercise.
 
+A **clean copy** (``notebooks/exercises/clean/``, the habit of fastbook's ``clean/`` folder) is the
+student copy with the prose taken out: every markdown cell is cut to its headings, except the
+exercises' statements and the questionnaire, which stay whole; the code cells stay. A student
+who has read the lesson once works through it there, from the questions.
+
 A lesson's **questionnaire** is a markdown cell of questions; each answer sits
 between the lines ``<!-- BEGIN ANSWER -->`` and ``<!-- END ANSWER -->`` and the
 student copy shows ``*Your answer:*`` in its place (the instructor copy, the
@@ -61,6 +66,7 @@ ANSWER_STUB = "*Your answer:*"
 NOTEBOOK_GLOB = "[0-9][0-9]_*.ipynb"
 DEFAULT_SOURCE_DIR = REPO_ROOT / "notebooks"
 DEFAULT_OUT_DIR = DEFAULT_SOURCE_DIR / "exercises"
+CLEAN_DIR = "clean"  # the clean copies' folder, inside the student copies' folder
 FIX_COMMAND = "python -m copycat_lite.classroom generate"
 
 # Metadata that records a particular run (timings, papermill status, widget
@@ -207,6 +213,62 @@ def make_student_copy(source_nb: NotebookNode) -> NotebookNode:
     return student
 
 
+_EXERCISE_HEADING = re.compile(r"^#+\s*Exercise\b")
+# "(work: about ten minutes...)" in an exercise's heading, "(about ten minutes)" in a questionnaire's text
+_WORK = re.compile(r"\((?:work: )?about (?P<n>[a-z]+|\d+) minutes\b")
+_NUMBER_WORDS = {"one": 1, "two": 2, "three": 3, "five": 5, "ten": 10, "fifteen": 15, "twenty": 20, "thirty": 30}
+
+
+def _sections(text: str) -> list[tuple[bool, list[str]]]:
+    """A markdown cell as (kept whole, lines) sections, one per heading (and any text before the first): an
+    exercise's statement and the questionnaire are kept whole; of the rest the clean copy keeps the heading."""
+    sections: list[tuple[bool, list[str]]] = []
+    for line in text.split("\n"):
+        if line.startswith("#") or not sections:
+            whole = bool(_EXERCISE_HEADING.match(line)) or line.lstrip("#").strip().startswith("Questionnaire")
+            sections.append((whole, [line]))
+        else:
+            sections[-1][1].append(line)
+    return sections
+
+
+def make_clean_copy(source_nb: NotebookNode) -> NotebookNode:
+    """The student copy of ``source_nb`` with the prose out: markdown cells cut to their headings (a cell
+    without one goes), exercise statements and the questionnaire kept whole, code cells kept."""
+    clean = make_student_copy(source_nb)
+    cells = []
+    for cell in clean.cells:
+        if cell.cell_type == "markdown":
+            kept = []
+            for whole, lines in _sections(_source_text(cell)):
+                kept += lines if whole else [line for line in lines[:1] if line.startswith("#")]
+            if not kept:
+                continue
+            cell.source = "\n".join(kept).strip("\n")
+        cells.append(cell)
+    clean.cells = cells
+    return clean
+
+
+def work_minutes(nb: NotebookNode) -> int:
+    """The minutes of work a lesson's exercises and questionnaire say they take (``(work: about ten
+    minutes)`` in an exercise's heading, ``(about ten minutes)`` in the questionnaire's text), summed."""
+    total = 0
+    for cell in nb.cells:
+        if cell.cell_type != "markdown":
+            continue
+        for whole, lines in _sections(_source_text(cell)):
+            if not whole:
+                continue
+            for match in _WORK.finditer("\n".join(lines)):
+                word = match.group("n")
+                if not word.isdigit() and word not in _NUMBER_WORDS:
+                    raise ValueError(f"cannot read the work time {match.group(0)!r}: write it as a number or "
+                                     f"one of {', '.join(_NUMBER_WORDS)}")
+                total += int(word) if word.isdigit() else _NUMBER_WORDS[word]
+    return total
+
+
 def strip_answers(text: str, cell_index: int = 0) -> str:
     """A questionnaire's markdown with every answer block replaced by :data:`ANSWER_STUB`.
 
@@ -293,15 +355,16 @@ def _plan(source: Path, out: Path) -> list[_Change]:
             student = make_student_copy(source_nb)
         except ValueError as error:
             raise ValueError(f"{path.name}: {error}") from error
-        target = out / path.name
-        if not target.exists():
-            changes.append(_Change(target, "missing", student))
-        elif target.read_text(encoding="utf-8") != render(student):
-            changes.append(_Change(target, "out of date", student))
+        for target, copy_nb in ((out / path.name, student), (out / CLEAN_DIR / path.name, make_clean_copy(source_nb))):
+            if not target.exists():
+                changes.append(_Change(target, "missing", copy_nb))
+            elif target.read_text(encoding="utf-8") != render(copy_nb):
+                changes.append(_Change(target, "out of date", copy_nb))
     names = {path.name for path in sources}
-    for orphan in sorted(out.glob(NOTEBOOK_GLOB)) if out.is_dir() else []:
-        if orphan.name not in names:
-            changes.append(_Change(orphan, "no source notebook", None))
+    for folder in (out, out / CLEAN_DIR):
+        for orphan in sorted(folder.glob(NOTEBOOK_GLOB)) if folder.is_dir() else []:
+            if orphan.name not in names:
+                changes.append(_Change(orphan, "no source notebook", None))
     return sorted(changes, key=lambda change: change.path.name)
 
 
@@ -419,7 +482,8 @@ def main(argv: Sequence[str] | None = None) -> int:
                     exercises = list_exercises(nb)
                 except ValueError as error:
                     raise ValueError(f"{path.name}: {error}") from error
-                print(f"{path.name}: {len(exercises)} exercise{'s' * (len(exercises) != 1)}")
+                print(f"{path.name}: {len(exercises)} exercise{'s' * (len(exercises) != 1)}, about "
+                      f"{work_minutes(nb)} minutes of work (exercises and questionnaire, as the lesson states them)")
                 for index, title in exercises:
                     after = nb.cells[index + 1] if index + 1 < len(nb.cells) else None
                     has_check = after is not None and after.cell_type == "code" and "assert" in _source_text(after)

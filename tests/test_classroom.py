@@ -174,16 +174,18 @@ def course(tmp_path):
 def test_generate_writes_numbered_copies_and_is_byte_identical_on_rerun(course):
     source, out = course
     written = generate(source)
-    assert written == [out / "01_first.ipynb", out / "02_no_exercises.ipynb"]
-    assert sorted(p.name for p in out.iterdir()) == ["01_first.ipynb", "02_no_exercises.ipynb"]
-    first = {p.name: p.read_bytes() for p in out.iterdir()}
+    clean = out / classroom.CLEAN_DIR
+    assert written == [out / "01_first.ipynb", clean / "01_first.ipynb", out / "02_no_exercises.ipynb",
+                       clean / "02_no_exercises.ipynb"]
+    assert sorted(p.name for p in out.iterdir()) == ["01_first.ipynb", "02_no_exercises.ipynb", "clean"]
+    first = {p.name: p.read_bytes() for p in out.glob("*.ipynb")}
     expected = render(make_student_copy(nbformat.read(source / "01_first.ipynb", as_version=4)))
     assert first["01_first.ipynb"].decode("utf-8") == expected
 
     assert generate(source) == [] and generate(source, check=True) == []
     (out / "01_first.ipynb").unlink()
     generate(source, out)
-    assert {p.name: p.read_bytes() for p in out.iterdir()} == first
+    assert {p.name: p.read_bytes() for p in out.glob("*.ipynb")} == first
 
 
 def test_check_reports_stale_missing_and_orphan_copies_and_writes_nothing(course):
@@ -194,15 +196,18 @@ def test_check_reports_stale_missing_and_orphan_copies_and_writes_nothing(course
     write(edited, source / "01_first.ipynb")
     (out / "02_no_exercises.ipynb").unlink()
     (out / "07_renamed.ipynb").write_text("{}")
-    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    (out / classroom.CLEAN_DIR / "07_renamed.ipynb").write_text("{}")
+    before = {p: p.read_bytes() for p in out.rglob("*.ipynb")}
 
     stale = generate(source, check=True)
-    assert stale == [out / "01_first.ipynb", out / "02_no_exercises.ipynb", out / "07_renamed.ipynb"]
-    assert {p.name: p.read_bytes() for p in out.iterdir()} == before
+    clean = out / classroom.CLEAN_DIR
+    assert stale == [out / "01_first.ipynb", clean / "01_first.ipynb", out / "02_no_exercises.ipynb",
+                     out / "07_renamed.ipynb", clean / "07_renamed.ipynb"]
+    assert {p: p.read_bytes() for p in out.rglob("*.ipynb")} == before
 
     assert generate(source) == stale
     assert generate(source, check=True) == []
-    assert not (out / "07_renamed.ipynb").exists()
+    assert not (out / "07_renamed.ipynb").exists() and not (clean / "07_renamed.ipynb").exists()
 
 
 def test_generate_names_the_notebook_with_bad_markers_and_refuses_to_overwrite_sources(tmp_path):
@@ -317,3 +322,31 @@ def test_every_lesson_from_02_ends_with_a_questionnaire_whose_answers_the_studen
         student = make_student_copy(nb)
         text = "\n".join(c.source for c in student.cells if c.cell_type == "markdown")
         assert BEGIN_ANSWER not in text and text.count(ANSWER_STUB) >= answers
+
+
+def test_the_clean_copy_keeps_headings_exercises_questionnaire_and_code_and_drops_the_prose():
+    nb = new_notebook(cells=[
+        new_markdown_cell("# 09 · A lesson\n\nA long introduction the student has read once."),
+        new_markdown_cell("Prose without a heading."),
+        new_code_cell("x = 1"),
+        new_markdown_cell("## 1 · A section\n\nMore prose.\n\n### Exercise 1 — double it (work: about five minutes)\n\n"
+                          "Write `double(xs)`."),
+        new_code_cell("def double(xs):\n    ### BEGIN SOLUTION\n    return [2 * x for x in xs]\n    ### END SOLUTION"),
+        new_markdown_cell("## Questionnaire\n\nA few questions (about ten minutes).\n\n1. Why?\n\n"
+                          "<!-- BEGIN ANSWER -->\nBecause.\n<!-- END ANSWER -->"),
+    ])
+    for k, cell in enumerate(nb.cells):
+        cell["id"] = f"c{k}"
+    clean = classroom.make_clean_copy(nb)
+    texts = [(c.cell_type, c.source) for c in clean.cells]
+    assert texts[0] == ("markdown", "# 09 · A lesson")  # the heading, not the prose
+    assert ("markdown", "Prose without a heading.") not in texts and len(clean.cells) == len(nb.cells) - 1
+    assert texts[1] == ("code", "x = 1")
+    assert texts[2] == ("markdown", "## 1 · A section\n### Exercise 1 — double it (work: about five minutes)\n\n"
+                                    "Write `double(xs)`.")
+    assert "NotImplementedError" in texts[3][1] and "2 * x" not in texts[3][1]  # a student copy's stub
+    assert "A few questions" in texts[4][1] and "Because." not in texts[4][1]  # the questionnaire, answers out
+    assert classroom.work_minutes(nb) == 15  # five for the exercise, ten for the questionnaire
+    nb.cells[3].source = nb.cells[3].source.replace("five", "several")
+    with pytest.raises(ValueError, match="cannot read the work time"):
+        classroom.work_minutes(nb)
