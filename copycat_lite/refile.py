@@ -121,6 +121,11 @@ def refile_all(paths, into: str, why: str, root: Path | None = None) -> list[Pat
     if not paths:
         raise RecordError("no records to refile")
     records = {p: _checked(p, into, why) for p in paths}  # all or nothing: one wrong record stops the lot
+    for p, record in records.items():
+        task, _, analysis = _task_of(record["world"])
+        target = record_path(into, analysis_world(task) if analysis else task, record["method"], record["seed"], root)
+        if target.exists():
+            raise FileExistsError(f"{target} exists; it is never replaced (nothing was filed)")
     paths.sort(key=lambda p: (_task_of(records[p]["world"])[2], str(p)))
     return [refile(p, into, why, root) for p in paths]
 

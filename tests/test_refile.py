@@ -63,6 +63,10 @@ def test_a_variants_runs_become_the_presets_and_say_where_they_came_from(variant
     assert model_path("smoke", "Hopper-v5", "OURS", 0).read_bytes() == b"the run's weights"  # the cache follows
     with pytest.raises(FileExistsError, match="never replaced"):
         refile(trained, "smoke", "again", root=root)
+    written[0].unlink()  # one of the two is free again: refile_all still files neither
+    with pytest.raises(FileExistsError, match="nothing was filed"):
+        refile_all([trained, analysis], "smoke", "again", root=root)
+    assert not written[0].exists()
 
 
 def test_bad_requests_get_one_clear_error(variant_runs, monkeypatch, capsys):
