@@ -34,7 +34,7 @@ WORLD_HELP = f"toy or a MuJoCo-Image task ({', '.join(ALL_TASKS)})"
 PRESET_HELP = "smoke, lite or paper (default: $COPYCAT_PRESET, else lite)"
 RECORDS_HELP = PRESET_HELP[:-1] + f"; or an archived record set: {', '.join(ARCHIVES)})"
 DESIGN_RECORDS = "lite-design1"  # the records `recipe` reads unless told: the MuJoCo-Image diagnosis
-READS_RECORDS = ("table", "variants", "recipe", "refile")  # commands that only read records: an archived set is a valid --preset
+READS_RECORDS = ("table", "variants", "recipe")  # commands that only read records: an archived set is a valid --preset
 
 
 def _seed(text: str) -> int:

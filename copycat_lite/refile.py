@@ -81,13 +81,16 @@ def _checked(path: Path, into: str, why: str) -> dict:
     return record
 
 
-def refile(path: Path, into: str, why: str, root: Path | None = None) -> Path:
-    """Copy the record at ``path`` into preset ``into``'s grid as a run of the preset; returns the new path."""
-    path = Path(path)
-    record = _checked(path, into, why)
+def _target(record: dict, into: str, root: Path | None) -> tuple[str, bool, Path]:
+    """(the preset's world, whether it is an analysis, the copy's path) of a record filed into ``into``."""
     task, _, analysis = _task_of(record["world"])
     world = analysis_world(task) if analysis else task
-    target = record_path(into, world, record["method"], record["seed"], root)
+    return world, analysis, record_path(into, world, record["method"], record["seed"], root)
+
+
+def _write_copy(path: Path, record: dict, into: str, why: str, root: Path | None) -> Path:
+    """Write the checked ``record`` (read from ``path``) as the preset's run; never replaces."""
+    world, analysis, target = _target(record, into, root)
     if target.exists():
         raise FileExistsError(f"{target} exists; it is never replaced (delete it first if it is the wrong run)")
     new = copy.deepcopy(record)
@@ -97,8 +100,8 @@ def refile(path: Path, into: str, why: str, root: Path | None = None) -> Path:
     if analysis:
         model = new["config"].get("model") or {}
         if model.get("training_record"):
-            trained = record_path(into, task, record["method"], record["seed"], root)
-            model["training_record"] = repo_relative(trained)
+            task = world[: -len(ANALYSIS)]
+            model["training_record"] = repo_relative(record_path(into, task, record["method"], record["seed"], root))
     new["provenance"]["refiled"] = {"from": repo_relative(path), "on": now_iso(), "git_commit": git_commit(),
                                     "why": why}
     target.parent.mkdir(parents=True, exist_ok=True)
@@ -114,6 +117,12 @@ def refile(path: Path, into: str, why: str, root: Path | None = None) -> Path:
     return target
 
 
+def refile(path: Path, into: str, why: str, root: Path | None = None) -> Path:
+    """Copy the record at ``path`` into preset ``into``'s grid as a run of the preset; returns the new path."""
+    path = Path(path)
+    return _write_copy(path, _checked(path, into, why), into, why, root)
+
+
 def refile_all(paths, into: str, why: str, root: Path | None = None) -> list[Path]:
     """:func:`refile` every record of ``paths`` (training records first, so analyses point at a filed run);
     every record is checked before any is written."""
@@ -121,13 +130,12 @@ def refile_all(paths, into: str, why: str, root: Path | None = None) -> list[Pat
     if not paths:
         raise RecordError("no records to refile")
     records = {p: _checked(p, into, why) for p in paths}  # all or nothing: one wrong record stops the lot
-    for p, record in records.items():
-        task, _, analysis = _task_of(record["world"])
-        target = record_path(into, analysis_world(task) if analysis else task, record["method"], record["seed"], root)
+    for record in records.values():
+        target = _target(record, into, root)[2]
         if target.exists():
             raise FileExistsError(f"{target} exists; it is never replaced (nothing was filed)")
-    paths.sort(key=lambda p: (_task_of(records[p]["world"])[2], str(p)))
-    return [refile(p, into, why, root) for p in paths]
+    paths.sort(key=lambda p: (_target(records[p], into, root)[1], str(p)))
+    return [_write_copy(p, records[p], into, why, root) for p in paths]
 
 
 __all__ = ["refile", "refile_all", "setting_differences"]

@@ -279,11 +279,9 @@ def _expert(task: str):
 
 @lru_cache(maxsize=None)
 def _task_action_bounds(task: str) -> tuple[np.ndarray, np.ndarray]:
-    import gymnasium as gym
-    from ..worlds.mujoco_log import route_mujoco_warnings
+    from ..worlds.mujoco_log import make_state_env
 
-    route_mujoco_warnings()
-    env = gym.make(task)
+    env = make_state_env(task)
     space = env.action_space
     env.close()
     return space.low.astype(np.float32), space.high.astype(np.float32)
@@ -292,11 +290,9 @@ def _task_action_bounds(task: str) -> tuple[np.ndarray, np.ndarray]:
 @lru_cache(maxsize=None)
 def _task_velocity_dim(task: str) -> int:
     """The task's ``nv``: the width of ``qvel``."""
-    import gymnasium as gym
-    from ..worlds.mujoco_log import route_mujoco_warnings
+    from ..worlds.mujoco_log import make_state_env
 
-    route_mujoco_warnings()
-    env = gym.make(task)
+    env = make_state_env(task)
     nv = int(env.unwrapped.model.nv)
     env.close()
     return nv

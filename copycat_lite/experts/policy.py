@@ -233,16 +233,15 @@ def read_expert_info(task: str, root: Path | None = None) -> dict:
 
 def load_expert(task: str, root: Path | None = None) -> Expert:
     """Load the committed TRPO expert of ``task`` (sb3's own ``load``), after checking its files."""
-    import gymnasium as gym
     from sb3_contrib import TRPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
-    from ..worlds.mujoco_log import route_mujoco_warnings
+
+    from ..worlds.mujoco_log import make_state_env
 
     info = read_expert_info(task, root)
     paths = expert_paths(task, root)
     remedy = f"Make it again with: {train_command(task)}"
-    route_mujoco_warnings()
-    venv = DummyVecEnv([lambda: gym.make(task)])
+    venv = DummyVecEnv([lambda: make_state_env(task)])
     try:
         model = TRPO.load(paths["model"], device="cpu")
         normalizer = VecNormalize.load(str(paths["vecnormalize"]), venv)
@@ -280,12 +279,11 @@ def evaluate_expert(expert: Expert, episodes: int, seed: int = EXPERT_EVAL_SEED,
     For the planar tasks the result also holds ``upright_share``: per episode, the share of
     steps whose torso is within a quarter turn of level (see :func:`is_upright`).
     """
-    import gymnasium as gym
     from tqdm.auto import tqdm
-    from ..worlds.mujoco_log import route_mujoco_warnings
 
-    route_mujoco_warnings()
-    env = gym.make(expert.task)
+    from ..worlds.mujoco_log import make_state_env
+
+    env = make_state_env(expert.task)
     pitch_index = PITCH_QPOS_INDEX.get(expert.task)
     returns, lengths, upright = [], [], []
     for k in tqdm(range(episodes), desc=f"evaluating {expert.task} expert", disable=not progress):

@@ -460,14 +460,13 @@ def add_upright_share(task: str, root: Path | None = None) -> float:
 
 def _load_unchecked(task: str, root: Path, info: dict) -> Expert:
     """Load freshly written files before their JSON is final (used only by :func:`publish_expert`)."""
-    import gymnasium as gym
     from sb3_contrib import TRPO
     from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
-    from ..worlds.mujoco_log import route_mujoco_warnings
+
+    from ..worlds.mujoco_log import make_state_env
 
     paths = expert_paths(task, root)
-    route_mujoco_warnings()
-    venv = DummyVecEnv([lambda: gym.make(task)])
+    venv = DummyVecEnv([lambda: make_state_env(task)])
     normalizer = VecNormalize.load(str(paths["vecnormalize"]), venv)
     normalizer.training, normalizer.norm_reward = False, False
     return Expert(task=task, model=TRPO.load(paths["model"], device="cpu"), normalizer=normalizer, info=info)

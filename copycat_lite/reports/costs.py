@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 
 from ..methods import ABLATIONS
-from ..presets import get_preset
+from ..presets import ALL_TASKS, get_preset
 from ..records import load_records, record_set, record_set_preset, record_tasks
 from .tables import MUJOCO_METHODS
 
@@ -135,8 +135,6 @@ def reproduce_cost(record_sets=("lite", "lite-grid1"), tasks=None, methods=MUJOC
     with another took longer than one alone). The first reproduction on a machine also collects
     the task's demonstrations, which no run record times.
     """
-    from ..presets import ALL_TASKS
-
     rows = []
     for task in (ALL_TASKS if tasks is None else tasks):
         for name in record_sets:

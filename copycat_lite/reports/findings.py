@@ -273,7 +273,7 @@ def readme_block(text: str, begin: str = BEGIN, end: str = END) -> str:
 def _cost_block() -> str:
     from .costs import format_reproduce_cost, reproduce_cost
 
-    return format_reproduce_cost(reproduce_cost())
+    return format_reproduce_cost(reproduce_cost((GRID_RECORDS, MUJOCO_RECORDS)))
 
 
 def main(argv=None) -> int:

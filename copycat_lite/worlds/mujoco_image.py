@@ -35,7 +35,7 @@ import gymnasium as gym  # noqa: E402
 import numpy as np  # noqa: E402
 from gymnasium import spaces  # noqa: E402
 
-from .mujoco_log import route_mujoco_warnings  # noqa: E402
+from .mujoco_log import make_state_env  # noqa: E402
 
 RENDERER_VERSION = 1  # bump when the picture changes (camera, flags): it keys the demonstration cache
 
@@ -64,8 +64,6 @@ try:
     import mujoco
 except RuntimeError as _err:  # mujoco refuses an unknown MUJOCO_GL at import time
     raise RenderBackendError(f"mujoco could not start with MUJOCO_GL={gl_backend_name()!r} ({_err}).\n{GL_HELP}") from None
-
-route_mujoco_warnings()  # each MuJoCo warning once, through Python's warnings (worlds/mujoco_log.py)
 
 
 @dataclass(frozen=True)
@@ -163,7 +161,7 @@ class MujocoImageEnv(gym.Env):
         self.task = task
         self.image_size = int(image_size)
         self.render_mode = render_mode
-        self.state_env = gym.make(task, **task_kwargs)
+        self.state_env = make_state_env(task, **task_kwargs)  # MuJoCo's warnings once (worlds/mujoco_log.py)
         inner = self.state_env.unwrapped
         self.metadata = {**self.metadata, "render_fps": int(round(1.0 / inner.dt))}
         self.action_space = self.state_env.action_space

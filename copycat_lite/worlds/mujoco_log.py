@@ -22,6 +22,14 @@ def _warn(message: str) -> None:
     warnings.warn(f"MuJoCo: {message}", MujocoWarning, stacklevel=1)
 
 
+def make_state_env(task: str, **kwargs):
+    """``gymnasium.make(task, **kwargs)`` with MuJoCo's warnings routed first: every MuJoCo env this package makes."""
+    import gymnasium as gym
+
+    route_mujoco_warnings()
+    return gym.make(task, **kwargs)
+
+
 def route_mujoco_warnings() -> None:
     """Send MuJoCo's warnings to :func:`warnings.warn` (idempotent; a handler set by someone else stays)."""
     import mujoco
