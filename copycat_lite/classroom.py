@@ -235,7 +235,12 @@ def _sections(text: str) -> list[tuple[bool, list[str]]]:
 def make_clean_copy(source_nb: NotebookNode) -> NotebookNode:
     """The student copy of ``source_nb`` with the prose out: markdown cells cut to their headings (a cell
     without one goes), exercise statements and the questionnaire kept whole, code cells kept."""
-    clean = make_student_copy(source_nb)
+    return _without_prose(make_student_copy(source_nb))
+
+
+def _without_prose(student: NotebookNode) -> NotebookNode:
+    """:func:`make_clean_copy` of a student copy already made (the copy is left as it is)."""
+    clean = copy.deepcopy(student)
     cells = []
     for cell in clean.cells:
         if cell.cell_type == "markdown":
@@ -355,7 +360,7 @@ def _plan(source: Path, out: Path) -> list[_Change]:
             student = make_student_copy(source_nb)
         except ValueError as error:
             raise ValueError(f"{path.name}: {error}") from error
-        for target, copy_nb in ((out / path.name, student), (out / CLEAN_DIR / path.name, make_clean_copy(source_nb))):
+        for target, copy_nb in ((out / path.name, student), (out / CLEAN_DIR / path.name, _without_prose(student))):
             if not target.exists():
                 changes.append(_Change(target, "missing", copy_nb))
             elif target.read_text(encoding="utf-8") != render(copy_nb):
