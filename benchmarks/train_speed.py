@@ -47,6 +47,8 @@ def time_method(name: str, world, steps: int, warmup: int, precision: str = "fp3
     method = prepare_model(world.build_method(name, ACTION_DIM), precision)
     if name == "Keyframe":  # its loss looks up per-row weights: give every row weight 1
         method.row_weights = torch.ones(settings.batch_size, device=device)
+    if method.regularises_velocity:  # the preset's speed regularisation: standardised targets, one per row
+        method.velocity_targets = torch.randn(settings.batch_size, method.velocity_dim, generator=generator).to(device)
     optimizer = method.configure_optimizer(settings.learning_rate, settings.weight_decay)
     method.train()
     times = []
