@@ -144,6 +144,11 @@ def build_parser() -> argparse.ArgumentParser:
     reproduce.add_argument("record", help="a run record, e.g. data/results/lite/Hopper-v5/OURS/seed0.json")
     reproduce.add_argument("--no-check", action="store_true",
                            help="go on when this machine's demonstrations differ from the record's (another set)")
+    reproduce.add_argument("--precision", choices=("fp32", "bf16"), default=None,
+                           help="train in this precision in place of the record's (read against the column's spread)")
+    reproduce.add_argument("--save", action="store_true",
+                           help="keep the comparison as a reproduction record under "
+                                "data/results/<set>/reproductions/ (never replaces one)")
 
     experts = sub.add_parser("experts", help="the TRPO experts on state that drive MuJoCo-Image")
     esub = experts.add_subparsers(dest="experts_cmd", required=True)
@@ -454,14 +459,21 @@ def _reproduce(args, parser) -> int:
     import torch
 
     from .records import RecordError
-    from .reproduce import format_reproduction, reproduce
+    from .reproduce import format_reproduction, reproduce, save_reproduction
 
     torch.set_num_threads(1)  # as the sweep's workers train: one thread a run
     try:
-        result = reproduce(args.record, check=not args.no_check)
+        result = reproduce(args.record, check=not args.no_check, precision=args.precision)
     except RecordError as err:
         parser.error(str(err))
     print(format_reproduction(result))
+    if args.save:
+        try:
+            command = " ".join(["python -m copycat_lite reproduce", args.record, *(["--no-check"] if args.no_check else []),
+                                *([f"--precision {args.precision}"] if args.precision else []), "--save"])
+            print(f"kept: {save_reproduction(result, command=command)}")
+        except FileExistsError as err:
+            parser.error(str(err))
     return 0
 
 

@@ -14,13 +14,23 @@ difference is then set against the spread of the record's column (the same world
 the recorded seeds), and read as within it (at most two standard deviations of the column) or not.
 Timings are shown apart; they differ by machine, not by model.
 
+``--precision bf16`` (or fp32) re-makes the run in another precision than the record's: a run of
+the same recipe, never the same digits, read against the column's spread as on another CPU
+(this is how lite's choice of precision is checked: "the same validation loss within the seed
+spread"). ``--save`` keeps the comparison as a reproduction record,
+``data/results/<set>/reproductions/<world>/<method>/seed<k>+<cpu>+<precision>.json``, with its
+own provenance, so that "this record re-makes on that CPU" is itself a record.
+
 This module sits above both the runner (it trains) and the reports (it reads records): like the
 command line, nothing imports it.
 """
 
 from __future__ import annotations
 
+import json
 import math
+import os
+import re
 import time
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
@@ -32,7 +42,8 @@ from .devices import cpu_model, cpu_vector_flags
 from .experiments.runner import TIMING_KEYS, run_one
 from .experiments.world_spec import World
 from .experiments.worlds import world_class
-from .records import RecordError, load_records, read_record, record_set_of
+from .paths import REPO_ROOT, RESULTS_DIR
+from .records import RecordError, git_commit, load_records, machine_description, now_iso, read_record, record_set_of
 from .reports import DIGEST_KEYS, record_digest
 
 SPREAD = 2.0  # a difference within this many of the column's standard deviations is "within the spread"
@@ -65,8 +76,9 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(float(value))
 
 
-def world_of_record(record: dict) -> World:
-    """The world a record's run trained in, rebuilt from the record's own settings and overrides.
+def world_of_record(record: dict, precision: str | None = None) -> World:
+    """The world a record's run trained in, rebuilt from the record's own settings and overrides, in the
+    record's precision (or ``precision``, fp32 or bf16, where given).
 
     Settings this code has and the record lacks (added since) take the preset's value; a setting
     the record has and this code lacks is one clear error (the record needs the code it was made with).
@@ -91,7 +103,9 @@ def world_of_record(record: dict) -> World:
     values = {k: tuple(v) if isinstance(known[k], tuple) and isinstance(v, list) else v for k, v in kept.items()}
     overrides = tuple(sorted((k, tuple(v) if isinstance(v, list) else v)
                              for k, v in (record["config"].get("overrides") or {}).items()))
-    precision = record["config"].get("precision")
+    if precision is not None and precision not in ("fp32", "bf16"):
+        raise ReproduceError(f"precision {precision!r}: choose fp32 or bf16")
+    precision = precision or record["config"].get("precision")
     return cls(name=name, preset=record["preset"], settings=replace(base, **values), overrides=overrides,
                machine_precision=precision if precision in ("fp32", "bf16") else None)
 
@@ -148,6 +162,12 @@ class Reproduction:
     rows: list[MetricRow]
     timings: list[MetricRow]
     wall_s: float
+    precision: str | None = None  # the re-made run's (None: the record's)
+    started: str | None = None
+
+    @property
+    def other_precision(self) -> bool:
+        return self.precision is not None and self.precision != self.record["config"].get("precision")
 
     @property
     def verdict(self) -> str:
@@ -165,12 +185,14 @@ class Reproduction:
 
 
 def reproduce(path: Path | str, check: bool = True, progress: bool = True, root: Path | None = None,
-              log=print) -> Reproduction:
+              log=print, precision: str | None = None) -> Reproduction:
     """Re-make the run of the record at ``path``; see the module's docstring. ``check=False`` goes on with a
-    collection whose digests differ from the record's (the comparison then reads another set's run)."""
+    collection whose digests differ from the record's (the comparison then reads another set's run);
+    ``precision`` (fp32 or bf16) trains in it in place of the record's."""
     path = Path(path)
     record = read_record(path)
-    world = world_of_record(record)
+    world = world_of_record(record, precision)
+    started_at = now_iso()
     recorded_world = world.record_world
     if recorded_world != record["world"]:
         raise ReproduceError(f"the record's settings rebuild the world {recorded_world}, not {record['world']}")
@@ -179,9 +201,15 @@ def reproduce(path: Path | str, check: bool = True, progress: bool = True, root:
         f"{record['provenance']['wall_s'] / 60:.1f} min on {machine.get('cpu_model') or 'a CPU it does not name'} "
         f"({record['config'].get('precision')}); expect about that here")
     same = same_cpu_kind(record)
-    log("this CPU is of the record's kind: expect identical metrics" if same else
-        "this CPU is of another kind than the record's: expect a run of the same recipe, read against the column's "
-        "seed spread" if same is False else "the record names no CPU: expect the column's seed spread")
+    other_precision = precision is not None and precision != record["config"].get("precision")
+    if other_precision:
+        log(f"re-made in {precision}, not the record's {record['config'].get('precision')}: expect a run of the "
+            "same recipe, read against the column's seed spread")
+    elif same:
+        log("this CPU is of the record's kind: expect identical metrics")
+    else:
+        log("this CPU is of another kind than the record's: expect a run of the same recipe, read against the "
+            "column's seed spread" if same is False else "the record names no CPU: expect the column's seed spread")
     started = time.perf_counter()
     data = world.demonstrations(progress=progress, verbose=progress)
     differ = check_demonstrations(record, {"train": data[0].digests(), "val": data[1].digests()})
@@ -196,7 +224,59 @@ def reproduce(path: Path | str, check: bool = True, progress: bool = True, root:
     column = [r for r in load_records(record_set_of(path), record["world"], record["method"],
                                       root=Path(path).resolve().parents[3] if root is None else root)]
     rows, timings = compare(record, run.metrics, column)
-    return Reproduction(record, path, same, differ, rows, timings, time.perf_counter() - started)
+    return Reproduction(record, path, same, differ, rows, timings, time.perf_counter() - started,
+                        precision=world.precision if precision is not None else None, started=started_at)
+
+
+def cpu_kind_slug() -> str:
+    """This CPU's kind in a file name: its model name and its widest vector flag (``AMD-EPYC+avx512_bf16``)."""
+    flags = cpu_vector_flags()
+    model = re.sub(r"[^A-Za-z0-9]+", "-", cpu_model() or "unknown-cpu").strip("-")
+    return f"{model}+{flags[-1] if flags else 'novector'}"
+
+
+def reproduction_path(rep: Reproduction, root: Path | None = None) -> Path:
+    root = RESULTS_DIR if root is None else Path(root)
+    r = rep.record
+    precision = rep.precision or r["config"].get("precision") or "auto"
+    return (root / record_set_of(rep.path) / "reproductions" / r["world"] / r["method"]
+            / f"seed{r['seed']}+{cpu_kind_slug()}+{precision}.json")
+
+
+def save_reproduction(rep: Reproduction, command: str, root: Path | None = None) -> Path:
+    """Keep ``rep`` as a reproduction record (see the module's docstring); never replaces one."""
+    path = reproduction_path(rep, root)
+    if path.exists():
+        raise FileExistsError(f"{path} exists: a reproduction on this CPU kind and precision is kept already; "
+                              "delete it to keep a new one")
+    try:
+        source = str(rep.path.resolve().relative_to(REPO_ROOT))
+    except ValueError:
+        source = str(rep.path)
+    row = lambda m: {"key": m.key, "recorded": m.recorded, "now": m.now, "column_std": m.column_std,
+                     "verdict": m.verdict}
+    body = {
+        "record": source, "world": rep.record["world"], "method": rep.record["method"], "seed": rep.record["seed"],
+        "record_commit": rep.record["provenance"].get("git_commit"),
+        "record_machine": rep.record["provenance"].get("machine"),
+        "record_precision": rep.record["config"].get("precision"),
+        "precision": rep.precision or rep.record["config"].get("precision"),
+        "same_cpu_kind": rep.same_cpu, "demonstrations_differ": rep.demonstrations_differ,
+        "verdict": rep.verdict, "metrics": [row(m) for m in rep.rows], "timings": [row(m) for m in rep.timings],
+        "provenance": {"command": command, "git_commit": git_commit(), "started": rep.started,
+                       "wall_s": round(rep.wall_s, 3), "machine": machine_description()},
+    }
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(body, indent=2, sort_keys=True) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+def load_reproductions(record_set: str, root: Path | None = None) -> list[dict]:
+    """Every kept reproduction of one record set, by world, method, seed and file name."""
+    base = (RESULTS_DIR if root is None else Path(root)) / record_set / "reproductions"
+    return [json.loads(p.read_text()) | {"file": p.name} for p in sorted(base.glob("*/*/seed*.json"))]
 
 
 def format_reproduction(rep: Reproduction) -> str:

@@ -88,3 +88,24 @@ def test_a_metric_that_moved_is_read_against_the_columns_seed_spread(tmp_path):
                             (["outside the spread", "no spread"], "outside the spread")):
         verdict.rows = [type(rows[0])(f"m{i}", 1, 2, None, v) for i, v in enumerate(found)]
         assert verdict.verdict == expected, found
+
+
+def test_another_precision_is_read_against_the_spread_and_kept_as_a_reproduction(recorded, tmp_path, capsys):
+    from copycat_lite.reproduce import load_reproductions, save_reproduction
+
+    path = recorded["toy"]
+    assert json.loads(path.read_text())["config"]["precision"] == "fp32"
+    rep = reproduce(path, progress=False, log=lambda *_: None, precision="bf16")
+    assert rep.other_precision and rep.precision == "bf16"
+    assert any(r.verdict != "identical" for r in rep.rows)  # another rounding: never the same digits
+    kept_root = tmp_path / "kept"
+    saved = save_reproduction(rep, command="test", root=kept_root)
+    assert saved.parent == kept_root / "smoke" / "reproductions" / "toy" / "BCOH"
+    assert saved.name.startswith("seed0+") and saved.name.endswith("+bf16.json")
+    [kept] = load_reproductions("smoke", root=kept_root)
+    assert kept["verdict"] == rep.verdict and kept["precision"] == "bf16" and kept["record_precision"] == "fp32"
+    assert {m["key"] for m in kept["metrics"]} >= {"val_action_mse"} and kept["provenance"]["command"] == "test"
+    with pytest.raises(FileExistsError, match="delete it"):  # never replaced
+        save_reproduction(rep, command="test", root=kept_root)
+    with pytest.raises(ReproduceError, match="fp32 or bf16"):
+        world_of_record(json.loads(path.read_text()), "fp16")
