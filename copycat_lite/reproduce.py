@@ -11,7 +11,11 @@ What to expect: training depends on the CPU's vector path (AVX2, AVX-512, AMX ro
 so a run re-made on a CPU of the record's kind (its model and its vector flags) gives the same
 metrics, to the last digit, and on another CPU it gives a run of the same recipe: each metric's
 difference is then set against the spread of the record's column (the same world and method over
-the recorded seeds), and read as within it (at most two standard deviations of the column) or not.
+the recorded seeds), and read as within it or not. Two runs of one recipe differ by about
+sqrt(2) column standard deviations, so "within the spread" is a difference of at most
+2·sqrt(2) of them (a 95% band for the difference of two draws, not for one draw). The verdict is
+read on the headline metrics, the ones the tables and claims read (:data:`HEADLINE`): the others
+(stopping iterations, a return's std) are shown with their own verdicts and do not decide it.
 Timings are shown apart; they differ by machine, not by model.
 
 ``--precision bf16`` (or fp32) re-makes the run in another precision than the record's: a run of
@@ -46,7 +50,9 @@ from .paths import REPO_ROOT, RESULTS_DIR
 from .records import RecordError, git_commit, load_records, machine_description, now_iso, read_record, record_set_of
 from .reports import DIGEST_KEYS, record_digest
 
-SPREAD = 2.0  # a difference within this many of the column's standard deviations is "within the spread"
+SPREAD = 2.0 * math.sqrt(2.0)  # a difference within this many of the column's standard deviations is "within
+# the spread": two draws of one recipe differ with a std of sqrt(2) column stds, and 2 of those bound 95% of them
+HEADLINE = ("val_action_mse", "mean_return", "success_rate")  # what the tables and claims read; the verdict's metrics
 
 
 class ReproduceError(RecordError):
@@ -171,12 +177,13 @@ class Reproduction:
 
     @property
     def verdict(self) -> str:
-        """Read on the metrics both the record and the new run have: ``identical`` (every one), ``outside the
-        spread`` (a number beyond two of its column's standard deviations), ``unclear`` (a number whose column has
-        under two seeds), else ``within the spread``. Sequences that differ follow their numbers and do not count."""
-        compared = {r.verdict for r in self.rows} - {"not recorded", "not measured"}
-        if compared <= {"identical"}:
+        """``identical`` where every metric both runs have is; otherwise read on the :data:`HEADLINE` metrics:
+        ``outside the spread`` (one beyond :data:`SPREAD` of its column's standard deviations), ``unclear`` (one
+        whose column has under two seeds), else ``within the spread``. Sequences follow their numbers."""
+        every = {r.verdict for r in self.rows} - {"not recorded", "not measured"}
+        if every <= {"identical"}:
             return "identical"
+        compared = {r.verdict for r in self.rows if r.key in HEADLINE} - {"not recorded", "not measured"}
         if "outside the spread" in compared:
             return "outside the spread"
         if "no spread" in compared:
@@ -292,11 +299,14 @@ def format_reproduction(rep: Reproduction) -> str:
     for r in rep.rows:
         diff = "" if r.diff is None or r.verdict == "identical" else f"{r.diff:+.4g}"
         std = "" if r.column_std is None else f"{r.column_std:.4g}"
-        lines.append(f"{r.key:40s} {show(r.recorded):>14s} {show(r.now):>14s} {diff:>12s} {std:>11s}  {r.verdict}")
+        key = f"{r.key} *" if r.key in HEADLINE else r.key
+        lines.append(f"{key:40s} {show(r.recorded):>14s} {show(r.now):>14s} {diff:>12s} {std:>11s}  {r.verdict}")
     lines.append("timings (they differ by machine, not by model): " + ", ".join(
         f"{r.key} {show(r.recorded)} -> {show(r.now)}" for r in rep.timings))
     counts = {v: sum(r.verdict == v for r in rep.rows) for v in (
         "identical", "within the spread", "outside the spread", "no spread", "differs", "not recorded", "not measured")}
+    lines.append(f"* the headline metrics the verdict reads; a difference is within the spread up to {SPREAD:.2f} "
+                 "column stds (two runs of one recipe differ by sqrt(2) of them)")
     lines.append(f"{len(rep.rows)} metrics: " + ", ".join(f"{n} {v}" for v, n in counts.items() if n)
                  + f". Verdict: {rep.verdict} (re-made in {rep.wall_s / 60:.1f} min)")
     return "\n".join(lines)

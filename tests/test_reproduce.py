@@ -9,7 +9,7 @@ from copycat_lite.cli import main
 from copycat_lite.experiments.runner import sweep
 from copycat_lite.experiments.worlds import make_world
 from copycat_lite.records import record_path, write_record
-from copycat_lite.reproduce import ReproduceError, compare, reproduce, world_of_record
+from copycat_lite.reproduce import HEADLINE, ReproduceError, compare, reproduce, world_of_record
 
 
 @pytest.fixture
@@ -77,7 +77,9 @@ def test_a_metric_that_moved_is_read_against_the_columns_seed_spread(tmp_path):
     assert rows[0].diff == pytest.approx(0.003) and rows[0].column_std == pytest.approx(0.002)
     assert [r.key for r in timings] == ["train_s"]
     rows, _ = compare(column[0], {"val_action_mse": 0.0151, "train_s": 1.0}, column)
-    assert rows[0].verdict == "outside the spread"
+    assert rows[0].verdict == "within the spread"  # 2.55 stds: two draws of one recipe differ by sqrt(2) of them
+    rows, _ = compare(column[0], {"val_action_mse": 0.0161, "train_s": 1.0}, column)
+    assert rows[0].verdict == "outside the spread"  # 3.05 stds, beyond 2 sqrt(2)
     rows, _ = compare(column[0], {"val_action_mse": 0.011}, column[:1])
     assert rows[0].verdict == "no spread"  # one seed: no spread to read it by
     rows, _ = compare(column[0], {"val_action_mse": 0.010, "val_curve": [[1, 0.1]]}, column)
@@ -86,9 +88,27 @@ def test_a_metric_that_moved_is_read_against_the_columns_seed_spread(tmp_path):
     for found, expected in ((["identical", "not recorded"], "identical"), (["within the spread", "differs"],
                             "within the spread"), (["no spread", "within the spread"], "unclear"),
                             (["outside the spread", "no spread"], "outside the spread")):
-        verdict.rows = [type(rows[0])(f"m{i}", 1, 2, None, v) for i, v in enumerate(found)]
+        verdict.rows = [type(rows[0])(HEADLINE[i], 1, 2, None, v) for i, v in enumerate(found)]
         assert verdict.verdict == expected, found
 
+
+
+def test_the_verdict_is_read_on_the_headline_metrics(tmp_path):
+    from copycat_lite.reproduce import Reproduction
+
+    def rec(seed, mse, stop):
+        write_record(world="toy", method="BCOH", preset="smoke", seed=seed, root=tmp_path, command="test",
+                     started="now", wall_s=1.0, config={}, metrics={"val_action_mse": mse, "best_iteration": stop})
+        return json.loads(record_path("smoke", "toy", "BCOH", seed, tmp_path).read_text())
+
+    column = [rec(0, 0.010, 1200), rec(1, 0.012, 1200), rec(2, 0.014, 1150)]
+    rows, timings = compare(column[0], {"val_action_mse": 0.011, "best_iteration": 600}, column)
+    assert dict((r.key, r.verdict) for r in rows) == {"val_action_mse": "within the spread",
+                                                     "best_iteration": "outside the spread"}
+    rep = Reproduction(column[0], tmp_path, False, [], rows, timings, 1.0)
+    assert rep.verdict == "within the spread"  # a stopping iteration is shown, and does not decide
+    rows, timings = compare(column[0], {"val_action_mse": 0.030, "best_iteration": 1200}, column)
+    assert Reproduction(column[0], tmp_path, False, [], rows, timings, 1.0).verdict == "outside the spread"
 
 def test_another_precision_is_read_against_the_spread_and_kept_as_a_reproduction(recorded, tmp_path, capsys):
     from copycat_lite.reproduce import load_reproductions, save_reproduction
