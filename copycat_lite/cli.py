@@ -148,7 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
                            help="train in this precision in place of the record's (read against the column's spread)")
     reproduce.add_argument("--save", action="store_true",
                            help="keep the comparison as a reproduction record under "
-                                "data/results/<set>/reproductions/ (never replaces one)")
+                                "data/reproductions/<set>/ (never replaces one)")
 
     experts = sub.add_parser("experts", help="the TRPO experts on state that drive MuJoCo-Image")
     esub = experts.add_subparsers(dest="experts_cmd", required=True)

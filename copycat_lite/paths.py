@@ -13,6 +13,7 @@ PACKAGE_DIR = Path(__file__).resolve().parent
 REPO_ROOT = PACKAGE_DIR.parent
 DATA_DIR = REPO_ROOT / "data"
 RESULTS_DIR = DATA_DIR / "results"
+REPRODUCTIONS_DIR = DATA_DIR / "reproductions"  # `reproduce --save`: records re-made elsewhere, beside their own
 
 
 def repo_relative(path: Path) -> str:

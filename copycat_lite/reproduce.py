@@ -22,7 +22,7 @@ Timings are shown apart; they differ by machine, not by model.
 the same recipe, never the same digits, read against the column's spread as on another CPU
 (this is how lite's choice of precision is checked: "the same validation loss within the seed
 spread"). ``--save`` keeps the comparison as a reproduction record,
-``data/results/<set>/reproductions/<world>/<method>/seed<k>+<cpu>+<precision>.json``, with its
+``data/reproductions/<set>/<world>/<method>/seed<k>+<cpu>+<precision>.json``, with its
 own provenance, so that "this record re-makes on that CPU" is itself a record.
 
 This module sits above both the runner (it trains) and the reports (it reads records): like the
@@ -46,7 +46,7 @@ from .devices import cpu_model, cpu_vector_flags
 from .experiments.runner import TIMING_KEYS, run_one
 from .experiments.world_spec import World
 from .experiments.worlds import world_class
-from .paths import REPO_ROOT, RESULTS_DIR
+from .paths import REPO_ROOT, REPRODUCTIONS_DIR
 from .records import RecordError, git_commit, load_records, machine_description, now_iso, read_record, record_set_of
 from .reports import DIGEST_KEYS, record_digest
 
@@ -243,10 +243,10 @@ def cpu_kind_slug() -> str:
 
 
 def reproduction_path(rep: Reproduction, root: Path | None = None) -> Path:
-    root = RESULTS_DIR if root is None else Path(root)
+    root = REPRODUCTIONS_DIR if root is None else Path(root)
     r = rep.record
     precision = rep.precision or r["config"].get("precision") or "auto"
-    return (root / record_set_of(rep.path) / "reproductions" / r["world"] / r["method"]
+    return (root / record_set_of(rep.path) / r["world"] / r["method"]
             / f"seed{r['seed']}+{cpu_kind_slug()}+{precision}.json")
 
 
@@ -282,7 +282,7 @@ def save_reproduction(rep: Reproduction, command: str, root: Path | None = None)
 
 def load_reproductions(record_set: str, root: Path | None = None) -> list[dict]:
     """Every kept reproduction of one record set, by world, method, seed and file name."""
-    base = (RESULTS_DIR if root is None else Path(root)) / record_set / "reproductions"
+    base = (REPRODUCTIONS_DIR if root is None else Path(root)) / record_set
     return [json.loads(p.read_text()) | {"file": p.name} for p in sorted(base.glob("*/*/seed*.json"))]
 
 

@@ -120,7 +120,7 @@ def test_another_precision_is_read_against_the_spread_and_kept_as_a_reproduction
     assert any(r.verdict != "identical" for r in rep.rows)  # another rounding: never the same digits
     kept_root = tmp_path / "kept"
     saved = save_reproduction(rep, command="test", root=kept_root)
-    assert saved.parent == kept_root / "smoke" / "reproductions" / "toy" / "BCOH"
+    assert saved.parent == kept_root / "smoke" / "toy" / "BCOH"
     assert saved.name.startswith("seed0+") and saved.name.endswith("+bf16.json")
     [kept] = load_reproductions("smoke", root=kept_root)
     assert kept["verdict"] == rep.verdict and kept["precision"] == "bf16" and kept["record_precision"] == "fp32"
