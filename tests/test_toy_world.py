@@ -255,3 +255,20 @@ def test_a_crossing_share_empties_some_crossings_and_keeps_every_route():
     for bad in (0.0, 1.5):
         with pytest.raises(ValueError, match="crossing_share"):
             CopycatDrivingEnv(crossing=True, crossing_share=bad)
+
+
+def test_a_traffic_setting_holds_every_route_and_condition_to_one_density():
+    """``traffic``: the demonstrations, the evaluation and the held-out conditions all draw that density;
+    ``mixed`` (the default) is the world of the records before the setting, and a bad value is one clear error."""
+    from copycat_lite.data.collect import toy_env
+    from copycat_lite.experiments.worlds import make_world, parse_overrides
+
+    dense = make_world("toy", "smoke", parse_overrides("toy", ["traffic=dense"], "smoke"))
+    assert dense.record_world == "toy+traffic=dense"
+    for env in (toy_env(dense.settings), dense.make_env(), dense.make_env("new_town_weather")):
+        assert {env.reset(seed=s)[1]["traffic"] for s in range(8)} == {"dense"}
+    mixed = make_world("toy", "smoke")
+    assert {mixed.make_env().reset(seed=s)[1]["traffic"] for s in range(8)} == {"regular", "dense"}
+    assert mixed.make_env(traffic="regular").reset(seed=0)[1]["traffic"] == "regular"  # a caller's traffic wins
+    with pytest.raises(ValueError, match="traffic must be one of regular, dense, mixed"):
+        make_world("toy", "smoke", {"traffic": "heavy"})

@@ -90,10 +90,11 @@ def collect_demonstrations(
 
 
 def toy_env(settings: ToySettings, **options):
-    """The toy env of ``settings``: its image size and world (the crossing, the pedestrians' pace);
-    ``options``: the env's other arguments (traffic, weather, town)."""
+    """The toy env of ``settings``: its image size and world (the crossing, the pedestrians' pace, its traffic);
+    ``options``: the env's other arguments (weather, town; a traffic in place of the settings')."""
     from ..worlds.toy import CopycatDrivingEnv
 
+    options.setdefault("traffic", settings.traffic)
     return CopycatDrivingEnv(image_size=settings.image_size, crossing=settings.crossing,
                              pedestrian_speed=settings.pedestrian_speed, crossing_share=settings.crossing_share,
                              **options)
@@ -113,6 +114,7 @@ def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bo
               **({"crossing": True, "pedestrian_speed": settings.pedestrian_speed} if settings.crossing else {}),
               # a share below 1 is another collection; at 1 the key stays the one the committed records name
               **({"crossing_share": settings.crossing_share} if settings.crossing and settings.crossing_share < 1 else {}),
+              **({"traffic": settings.traffic} if settings.traffic != "mixed" else {}),  # the same rule
               "world_constants": world_constants()}
     path = cache_dir() / "demos" / f"toy-{config_hash(config)}.npz"
     expect = {"world": TOY_WORLD, "config_hash": config_hash(config)}

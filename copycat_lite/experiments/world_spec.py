@@ -261,13 +261,20 @@ def method_options_taken(cls: type) -> Callable[[str], bool]:
 
 
 def check_method_settings(settings) -> None:
-    """One clear :class:`ValueError` for a bad value of the methods' opt-in settings."""
+    """One clear :class:`ValueError` for a bad value of the methods' opt-in settings (and the toy's traffic)."""
     from ..methods.base import check_action_loss, check_velocity_weight
 
     if not isinstance(settings.memory_final_relu, bool):
         raise ValueError(f"memory_final_relu must be true or false, got {settings.memory_final_relu!r}")
     check_velocity_weight(settings.velocity_weight)
     check_action_loss(settings.action_loss)
+    traffic = getattr(settings, "traffic", None)  # the toy world's; a world without one has nothing to check
+    if traffic is not None:
+        from ..worlds.traffic import TRAFFICS
+
+        if traffic not in TRAFFICS:
+            raise ValueError(f"traffic must be one of {', '.join(TRAFFICS)} (NoCrash's densities, or mixed: one "
+                             f"drawn per episode), got {traffic!r}")
 
 
 def variant_world(name: str, overrides: dict | None = None) -> str:

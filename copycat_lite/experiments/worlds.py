@@ -80,7 +80,8 @@ class ToyWorld(World):
     def preset_settings(cls, preset: str | None, name: str | None = None) -> ToySettings:
         return get_preset(preset).toy
     demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "train_episodes", "val_episodes",
-                                                         "crossing", "pedestrian_speed", "crossing_share")
+                                                         "crossing", "pedestrian_speed", "crossing_share",
+                                                         "traffic")
     record_info: ClassVar[tuple[str, ...]] = ("speed", "gap", "lead_speed", "closing_speed", "dense", "red_light",
                                               "red_lights_met", "red_lights_run", "crossing", "nearest", "hit")
     outcomes: ClassVar[tuple[str, ...]] = ("success", "collision", "timeout", "red_light")
@@ -100,15 +101,16 @@ class ToyWorld(World):
 
         return toy_demonstrations(self.settings, progress=progress, verbose=verbose)
 
-    def make_env(self, condition: str = "training", traffic: str = "mixed"):
-        """The toy env of a NoCrash condition (:data:`CONDITIONS`) and traffic (``mixed``: drawn per episode)."""
+    def make_env(self, condition: str = "training", traffic: str | None = None):
+        """The toy env of a NoCrash condition (:data:`CONDITIONS`) and traffic (``mixed``: drawn per episode;
+        default: the settings' traffic)."""
         from ..data.collect import toy_env
 
         if condition not in CONDITIONS:
             raise ValueError(f"unknown condition {condition!r}; the conditions are: {', '.join(CONDITIONS)}")
-        return toy_env(self.settings, traffic=traffic, **CONDITIONS[condition])
+        return toy_env(self.settings, traffic=traffic or self.settings.traffic, **CONDITIONS[condition])
 
-    def evaluate_condition(self, policy, condition: str, episodes: int | None = None, traffic: str = "mixed",
+    def evaluate_condition(self, policy, condition: str, episodes: int | None = None, traffic: str | None = None,
                            keep_frames: bool = False, progress: bool = True) -> Evaluation:
         """Like :meth:`evaluate`, in a held-out condition: the same evaluation seeds, so the same routes and traffic."""
         episodes = self.settings.heldout_episodes if episodes is None else episodes
