@@ -76,6 +76,13 @@ def cpu_vector_flags() -> list[str]:
     return [flag for flag in VECTOR_FLAGS if flag in present]
 
 
+def widest_vector_flag(flags) -> str | None:
+    """The widest vector unit of :func:`cpu_vector_flags`'s list (``avx2``, ``avx512f``, ``avx512_bf16``,
+    ``amx_bf16``, ...; FMA comes with AVX2 and names no kind of its own): a CPU's kind in a word."""
+    named = [flag for flag in flags if flag != "fma"]
+    return named[-1] if named else None
+
+
 def cpu_has_bf16() -> bool:
     """Whether this CPU does bf16 arithmetic natively (AMX-BF16 or AVX512-BF16, from ``/proc/cpuinfo``)."""
     flags = _cpuinfo()

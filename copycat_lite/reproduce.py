@@ -42,13 +42,14 @@ from typing import Any
 
 import numpy as np
 
-from .devices import cpu_model, cpu_vector_flags
+from .devices import cpu_model, cpu_vector_flags, widest_vector_flag
 from .experiments.runner import TIMING_KEYS, run_one
 from .experiments.world_spec import World
 from .experiments.worlds import world_class
 from .paths import REPO_ROOT, REPRODUCTIONS_DIR
 from .records import RecordError, git_commit, load_records, machine_description, now_iso, read_record, record_set_of
 from .reports import DIGEST_KEYS, record_digest
+from .reports.reproductions import load_reproductions  # noqa: F401  (the reader, beside the writer)
 
 SPREAD = 2.0 * math.sqrt(2.0)  # a difference within this many of the column's standard deviations is "within
 # the spread": two draws of one recipe differ with a std of sqrt(2) column stds, and 2 of those bound 95% of them
@@ -237,9 +238,8 @@ def reproduce(path: Path | str, check: bool = True, progress: bool = True, root:
 
 def cpu_kind_slug() -> str:
     """This CPU's kind in a file name: its model name and its widest vector flag (``AMD-EPYC+avx512_bf16``)."""
-    flags = cpu_vector_flags()
     model = re.sub(r"[^A-Za-z0-9]+", "-", cpu_model() or "unknown-cpu").strip("-")
-    return f"{model}+{flags[-1] if flags else 'novector'}"
+    return f"{model}+{widest_vector_flag(cpu_vector_flags()) or 'novector'}"
 
 
 def reproduction_path(rep: Reproduction, root: Path | None = None) -> Path:
@@ -279,11 +279,6 @@ def save_reproduction(rep: Reproduction, command: str, root: Path | None = None)
     os.replace(tmp, path)
     return path
 
-
-def load_reproductions(record_set: str, root: Path | None = None) -> list[dict]:
-    """Every kept reproduction of one record set, by world, method, seed and file name."""
-    base = (REPRODUCTIONS_DIR if root is None else Path(root)) / record_set
-    return [json.loads(p.read_text()) | {"file": p.name} for p in sorted(base.glob("*/*/seed*.json"))]
 
 
 def format_reproduction(rep: Reproduction) -> str:

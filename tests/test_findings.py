@@ -6,6 +6,7 @@ give, so that a re-made grid means re-running ``python -m copycat_lite.reports.f
 README.md``, never editing a test.
 """
 
+import json
 from pathlib import Path
 
 import pytest
@@ -157,6 +158,10 @@ def test_the_readme_block_is_the_table_of_the_committed_records():
     assert findings.readme_block(text, findings.COST_BEGIN, findings.COST_END) == cost, (
         "README.md's reproduce-cost table is not what the committed records give: run "
         "`python -m copycat_lite.reports.findings --write README.md`")
+    kept = reports.format_reproductions(reports.reproduction_rows(("lite", "lite-grid1")))
+    assert findings.readme_block(text, findings.REPRODUCTIONS_BEGIN, findings.REPRODUCTIONS_END) == kept, (
+        "README.md's reproductions table is not what data/reproductions/ gives: run "
+        "`python -m copycat_lite.reports.findings --write README.md`")
 
 
 def test_reproduce_cost_reads_each_task_from_the_first_record_set_that_has_it(tmp_path):
@@ -224,3 +229,25 @@ def test_the_presets_re_made_grid_gets_a_column_per_complete_task_beside_the_arc
     assert head.rstrip(" |").endswith("Walker2d, re-made grid") and "| Walker2d |" in head
     without = reports.findings_rows("lite", "lite-grid1", root=fabricated, grid_records=None, tasks=("Walker2d-v5", "Hopper-v5"))
     assert [r for r in rows if not r["column"].endswith("@lite")] == without
+
+
+def test_a_kept_reproduction_is_one_row_of_the_readmes_table(tmp_path):
+    rep = {"world": "toy", "method": "BCOH", "seed": 3, "record_precision": "fp32", "precision": "bf16",
+           "record_machine": {"cpu_model": "AMD EPYC", "cpu_flags": ["avx2", "fma"]},
+           "verdict": "within the spread",
+           "metrics": [{"key": "val_action_mse", "recorded": 0.01, "now": 0.012, "column_std": 0.002,
+                        "verdict": "within the spread"},
+                       {"key": "success_rate", "recorded": 0.4, "now": 0.5, "column_std": 0.1,
+                        "verdict": "within the spread"}],
+           "provenance": {"wall_s": 60.0, "machine": {"cpu_model": "AMD EPYC",
+                                                       "cpu_flags": ["avx2", "avx512f", "avx512_bf16"]}}}
+    folder = tmp_path / "lite" / "toy" / "BCOH"
+    folder.mkdir(parents=True)
+    (folder / "seed3+AMD-EPYC+avx512_bf16+bf16.json").write_text(json.dumps(rep))
+    [row] = reports.reproduction_rows(("lite",), root=tmp_path)
+    assert row["made_on"] == "AMD EPYC (avx2)" and row["remade_on"] == "AMD EPYC (avx512_bf16)"
+    table = reports.format_reproductions([row])
+    assert "| `toy` BCOH seed 3 | AMD EPYC (avx2), fp32 | AMD EPYC (avx512_bf16), bf16 |" in table
+    assert "0.01 → 0.012 (seeds' std 0.002)" in table and "40 → 50 (seeds' std 10) %" in table
+    assert table.endswith("| within the spread |")
+    assert reports.format_reproductions([]) == "_no reproductions kept yet_"

@@ -14,6 +14,7 @@ the executors) imports this package (``tests/test_layout.py``).
 * :mod:`.recipes` - the OURS - BCOH offline gap of each recorded variant, and the pre-registered rule that
   chooses a recipe on it (``data/results/lite/mujoco-design.md``).
 * :mod:`.knob` - the copycat knob: one world parameter swept, per method (``toy-copycat-design.md``);
+* :mod:`.reproductions` - the kept reproductions: records re-made on another CPU or in another precision;
 * :mod:`.findings` - every claim on every world it is checked on, in three words (reproduced, reversed, not
   shown): the README's findings table (``python -m copycat_lite.reports.findings --write README.md``).
 """
@@ -31,6 +32,7 @@ from .knob import (
                    knob_rows,
                    knob_world,
 )
+from .reproductions import format_reproductions, load_reproductions, reproduction_rows
 from .recipes import (ADMISSIBLE_WORSENING, PRESET_LABEL, REFERENCE_METHOD, choose_recipe, diagnosis_rows,
                       format_choice, format_diagnosis, measure_residual_baselines, read_residual_baselines,
                       recipe_gaps)

@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .reproductions import REPRODUCTIONS_BEGIN, REPRODUCTIONS_END
 from ..experiments.worlds import TOY
 from ..methods import ABLATIONS, METHODS
 from ..presets import EXTRA_TASKS, MAIN_TASKS, UnknownPresetError, get_preset
@@ -276,6 +277,12 @@ def _cost_block() -> str:
     return format_reproduce_cost(reproduce_cost((GRID_RECORDS, MUJOCO_RECORDS)))
 
 
+def _reproductions_block() -> str:
+    from .reproductions import format_reproductions, reproduction_rows
+
+    return format_reproductions(reproduction_rows((GRID_RECORDS, MUJOCO_RECORDS)))
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m copycat_lite.reports.findings",
                                      description="The findings table (claim x world) from the records.")
@@ -301,20 +308,22 @@ def main(argv=None) -> int:
     except (OSError, ValueError) as err:
         print(f"{path}: {err}", file=sys.stderr)
         return 2
-    # the reproduce-cost block, where the file has one (the README does)
-    cost = _cost_block() if COST_BEGIN in text else None
+    # the reproduce-cost and reproductions blocks, where the file has them (the README does)
+    blocks = {markers: make() for markers, make in (((COST_BEGIN, COST_END), _cost_block),
+                                                     ((REPRODUCTIONS_BEGIN, REPRODUCTIONS_END), _reproductions_block))
+              if markers[0] in text}
     if args.check:
-        if current == table and (cost is None or readme_block(text, COST_BEGIN, COST_END) == cost):
+        if current == table and all(readme_block(text, *markers) == block for markers, block in blocks.items()):
             return 0
-        print(f"{path}'s findings or reproduce-cost block is not what the records give: python -m "
+        print(f"{path}'s findings, reproduce-cost or reproductions block is not what the records give: python -m "
               f"copycat_lite.reports.findings --write {path}", file=sys.stderr)
         return 1
     text = replace_block(text, table)
-    if cost is not None:
-        text = replace_block(text, cost, COST_BEGIN, COST_END)
+    for markers, block in blocks.items():
+        text = replace_block(text, block, *markers)
     path.write_text(text)
     print(f"wrote the findings table ({table.count(chr(10)) + 1} lines)"
-          + (" and the reproduce-cost table" if cost is not None else "") + f" into {path}")
+          + "".join(f" and the {markers[0][5:].split(':')[0]} table" for markers in blocks) + f" into {path}")
     return 0
 
 
