@@ -162,6 +162,10 @@ def test_the_readme_block_is_the_table_of_the_committed_records():
     assert findings.readme_block(text, findings.REPRODUCTIONS_BEGIN, findings.REPRODUCTIONS_END) == kept, (
         "README.md's reproductions table is not what data/reproductions/ gives: run "
         "`python -m copycat_lite.reports.findings --write README.md`")
+    times = reports.format_lesson_times(reports.read_lesson_times())
+    assert findings.readme_block(text, findings.LESSON_TIMES_BEGIN, findings.LESSON_TIMES_END) == times, (
+        "README.md's lesson-times table is not data/reference/lesson_times.json's: run "
+        "`python -m copycat_lite.reports.findings --write README.md`")
 
 
 def test_reproduce_cost_reads_each_task_from_the_first_record_set_that_has_it(tmp_path):
@@ -251,3 +255,27 @@ def test_a_kept_reproduction_is_one_row_of_the_readmes_table(tmp_path):
     assert "0.01 → 0.012 (seeds' std 0.002)" in table and "40 → 50 (seeds' std 10) %" in table
     assert table.endswith("| within the spread |")
     assert reports.format_reproductions([]) == "_no reproductions kept yet_"
+
+
+def test_the_lesson_times_table_reads_each_preset_and_pass(tmp_path):
+    entry = {"preset": "lite", "started": "2026-12-24T04:00:00+00:00", "git_commit": "abcdef1234",
+             "machine": {"cpu_model": "AMD EPYC", "cpu_flags": ["avx2", "fma"], "cpu_count": 2},
+             "cache_models_at_start": 0,
+             "passes": [[{"lesson": "01_toy.ipynb", "seconds": 300.0, "models_cached_before": 0},
+                         {"lesson": "02_mi.ipynb", "seconds": 40.0, "models_cached_before": 2}],
+                        [{"lesson": "01_toy.ipynb", "seconds": 200.0, "models_cached_before": 2},
+                         {"lesson": "02_mi.ipynb", "seconds": 41.0, "models_cached_before": 2}]]}
+    smoke = {**entry, "preset": "smoke", "cache_models_at_start": 3,
+             "passes": [[{"lesson": "01_toy.ipynb", "seconds": 30.0, "models_cached_before": 3}]]}
+    path = tmp_path / "times.json"
+    path.write_text(json.dumps({"smoke": smoke, "lite": entry}))
+    table = reports.format_lesson_times(reports.read_lesson_times(path))
+    lines = table.splitlines()
+    assert lines[0] == "| lesson | `lite`, first run | `lite`, again | `smoke`, first run |"  # lite first
+    assert lines[2] == "| `01_toy.ipynb` | 5.0 min | 3.3 min | 30 s |"
+    assert lines[3] == "| `02_mi.ipynb` | 40 s | 41 s | – |"
+    assert lines[4] == "| all | 5.7 min | 4.0 min | 30 s |"
+    assert "AMD EPYC (avx2), 2 cores, commit abcdef1, starting from an empty model cache" in table
+    assert "starting from 3 models cached" in table
+    assert reports.read_lesson_times(tmp_path / "none.json") == {}
+    assert reports.format_lesson_times({}).startswith("_not measured yet")

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 
 from ..methods import ABLATIONS
+from ..paths import DATA_DIR
 from ..presets import ALL_TASKS, get_preset
 from ..records import load_records, record_set, record_set_preset, record_tasks
 from .tables import MUJOCO_METHODS
@@ -163,3 +165,47 @@ def format_reproduce_cost(rows: list[dict]) -> str:
                      f"| {r['min_s'] / 60:.1f}-{r['max_s'] / 60:.1f} | {r['cpu_model'] or 'not recorded'} "
                      f"| {', '.join(map(str, r['workers']))} |")
     return "\n".join(lines)
+
+
+# the README's lesson-times block: what benchmarks/lesson_times.py measured, per preset
+LESSON_TIMES_PATH = DATA_DIR / "reference" / "lesson_times.json"
+LESSON_TIMES_BEGIN, LESSON_TIMES_END = "<!-- lesson-times:begin -->", "<!-- lesson-times:end -->"
+
+
+def read_lesson_times(path: Path | None = None) -> dict:
+    """The kept lesson timings, ``{preset: entry}`` (``benchmarks/lesson_times.py``); ``{}`` if none are kept."""
+    path = LESSON_TIMES_PATH if path is None else Path(path)
+    return json.loads(path.read_text()) if path.exists() else {}
+
+
+def _minutes(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.1f} min"
+
+
+def format_lesson_times(kept: dict) -> str:
+    """Markdown: one row per lesson, a column per preset and pass, then where and when each was measured."""
+    if not kept:
+        return "_not measured yet: python benchmarks/lesson_times.py_"
+    from ..devices import widest_vector_flag
+
+    columns, lessons = [], []
+    for preset, entry in sorted(kept.items(), key=lambda item: item[0] != "lite"):  # lite first
+        for number, rows in enumerate(entry["passes"]):
+            head = f"`{preset}`, " + ("first run" if number == 0 else "again" if number == 1 else f"run {number + 1}")
+            columns.append((head, {r["lesson"]: r for r in rows}))
+            lessons += [r["lesson"] for r in rows if r["lesson"] not in lessons]
+    lines = ["| lesson | " + " | ".join(head for head, _ in columns) + " |", "|---" * (len(columns) + 1) + "|"]
+    for lesson in sorted(lessons):
+        cells = [_minutes(rows[lesson]["seconds"]) if lesson in rows else "–" for _, rows in columns]
+        lines.append(f"| `{lesson}` | " + " | ".join(cells) + " |")
+    totals = [_minutes(sum(r["seconds"] for r in rows.values())) for _, rows in columns]
+    lines.append("| all | " + " | ".join(totals) + " |")
+    notes = []
+    for preset, entry in kept.items():
+        machine = entry["machine"]
+        flag = widest_vector_flag(machine.get("cpu_flags") or [])
+        cache = ("an empty model cache" if entry["cache_models_at_start"] == 0
+                 else f"{entry['cache_models_at_start']} models cached")
+        notes.append(f"`{preset}`: {entry['started'][:10]}, {machine.get('cpu_model')} ({flag or 'vector flags unknown'}), "
+                     f"{machine.get('cpu_count')} cores, commit {entry['git_commit'][:7]}, starting from {cache}")
+    return "\n".join(lines) + "\n\nMeasured by `python benchmarks/lesson_times.py` (" + "; ".join(notes) + ")."
