@@ -64,7 +64,8 @@ MEMORY_CLAIM = ("OURS", "OURS with m_t = 0", "the policy uses its memory: OURS >
 # whose two methods both have records there are checked (the preset's recipe has BCSO, BCOH and OURS)
 CROSSING_WORLDS = {"toy+crossing=True,velocity_weight=0.05": "toy crossing, the rule's recipe",
                    "toy+crossing=True": "toy crossing, the preset's recipe",
-                   "toy+crossing=True,crossing_share=0.5": "toy, half the routes crossed"}
+                   "toy+crossing=True,crossing_share=0.5": "toy, half the routes crossed",
+                   "toy+crossing=True,pedestrian_speed=0.21,traffic=dense": "toy crossing, Dense traffic alone"}
 
 BEGIN, END = "<!-- findings:begin -->", "<!-- findings:end -->"
 
