@@ -9,6 +9,11 @@ range per method, the ratio to BCSO, and the fp32/bf16 speed-up. Usage::
 
     python benchmarks/train_speed.py                      # lite sizes (64 px, batch 64)
     python benchmarks/train_speed.py --preset paper --steps 20 --precision fp32
+    python benchmarks/train_speed.py --save    # keep the medians in data/reference/train_speed.json
+
+``--save`` keeps this machine's medians under its CPU kind (model and widest vector unit), with the
+machine, the commit and the date, replacing an earlier measurement of the same kind and preset: the
+precision choice of issue 41 reads them from there.
 
 Run it on an otherwise idle machine: on a shared or virtual CPU the figures move with
 the load (the lite Hopper records show 60-146 ms for the same method).
@@ -17,6 +22,7 @@ the load (the lite Hopper records show 60-146 ms for the same method).
 from __future__ import annotations
 
 import argparse
+import json
 import platform
 import time
 
@@ -27,9 +33,13 @@ from copycat_lite.data import Batch
 from copycat_lite.devices import autocast, cpu_has_bf16, prepare_model
 from copycat_lite.experiments.worlds import make_world
 from copycat_lite.methods import METHODS
+from copycat_lite.devices import cpu_model, cpu_vector_flags, widest_vector_flag
+from copycat_lite.paths import DATA_DIR
 from copycat_lite.presets import get_preset
+from copycat_lite.records import git_commit, machine_description, now_iso
 
 ACTION_DIM = 3  # Hopper's
+SPEED_PATH = DATA_DIR / "reference" / "train_speed.json"
 
 
 def synthetic_batch(settings, generator: torch.Generator, device: torch.device | str = "cpu") -> Batch:
@@ -74,6 +84,7 @@ def main() -> None:
     parser.add_argument("--methods", nargs="+", default=list(METHODS))
     parser.add_argument("--precision", nargs="+", default=["fp32", "bf16"], choices=["fp32", "bf16"])
     parser.add_argument("--threads", type=int, default=1, help="torch threads (default 1, as in the sweep)")
+    parser.add_argument("--save", action="store_true", help=f"keep the medians in {SPEED_PATH.relative_to(DATA_DIR.parent)}")
     args = parser.parse_args()
     torch.set_num_threads(args.threads)
     settings = get_preset(args.preset).mujoco
@@ -96,6 +107,15 @@ def main() -> None:
         if len(args.precision) == 2:
             row += f"  {medians[(name, 'fp32')] / medians[(name, 'bf16')]:9.2f}"
         print(row, flush=True)
+    if args.save:
+        kind = f"{cpu_model()} ({widest_vector_flag(cpu_vector_flags()) or 'no vector flags'})"
+        kept = json.loads(SPEED_PATH.read_text()) if SPEED_PATH.exists() else {}
+        kept.setdefault(args.preset, {})[kind] = {
+            "median_ms": {name: {p: round(medians[(name, p)], 2) for p in args.precision} for name in args.methods},
+            "steps": args.steps, "warmup": args.warmup, "threads": args.threads, "started": now_iso(),
+            "git_commit": git_commit(), "machine": machine_description()}
+        SPEED_PATH.write_text(json.dumps(kept, indent=2, sort_keys=True) + "\n")
+        print(f"kept under {kind!r} in {SPEED_PATH}")
 
 
 if __name__ == "__main__":
