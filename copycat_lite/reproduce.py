@@ -49,7 +49,6 @@ from .experiments.worlds import world_class
 from .paths import REPO_ROOT, REPRODUCTIONS_DIR
 from .records import RecordError, git_commit, load_records, machine_description, now_iso, read_record, record_set_of
 from .reports import DIGEST_KEYS, record_digest
-from .reports.reproductions import load_reproductions  # noqa: F401  (the reader, beside the writer)
 
 SPREAD = 2.0 * math.sqrt(2.0)  # a difference within this many of the column's standard deviations is "within
 # the spread": two draws of one recipe differ with a std of sqrt(2) column stds, and 2 of those bound 95% of them

@@ -111,7 +111,8 @@ def test_the_verdict_is_read_on_the_headline_metrics(tmp_path):
     assert Reproduction(column[0], tmp_path, False, [], rows, timings, 1.0).verdict == "outside the spread"
 
 def test_another_precision_is_read_against_the_spread_and_kept_as_a_reproduction(recorded, tmp_path, capsys):
-    from copycat_lite.reproduce import load_reproductions, save_reproduction
+    from copycat_lite.reports import load_reproductions
+    from copycat_lite.reproduce import save_reproduction
 
     path = recorded["toy"]
     assert json.loads(path.read_text())["config"]["precision"] == "fp32"
