@@ -237,7 +237,12 @@ PRESETS: dict[str, Preset] = {
         #   MuJoCo table value, for ResNets with batch norm, which an L2 penalty does not shrink to constants);
         # * no augmentation: a 4-pixel random shift doubled BCSO's Hopper validation MSE (0.096 vs 0.053);
         # * batch 64, Adam 1e-3 (the first recipe's; lr 0.1, the paper's MuJoCo table, learns the mean action);
-        # * precision auto: bf16 autocast here (AMX-BF16), within seed spread of fp32 on validation MSE;
+        # * precision fp32 (the first grid, lite-grid1, ran "auto": bf16 autocast on an AMX-BF16 Xeon, within
+        #   seed spread of fp32 on validation MSE). The re-made grid (issue 41) is fp32 on every CPU: a column
+        #   trains in one precision, it is resumed across sessions on CPUs of four kinds, two of them without
+        #   native bf16 (where bf16 is emulated, slower than fp32), and fp32 re-makes a record anywhere. bf16's
+        #   speed-up is measured per CPU kind (benchmarks/train_speed.py --save) and its fit by
+        #   `reproduce --precision bf16` (data/reproductions/); `sweep --precision bf16` uses it;
         # * 20 evaluation episodes, 5 seeds (0-1 chose the recipe, 2-4 confirm it), the learning curve at the
         #   budgets below (one run's snapshots, runner.learning_curve).
         # * a validation at least every 2 epochs (eval_epochs): 500 iterations are 1.8 epochs of Hopper's and
@@ -259,7 +264,7 @@ PRESETS: dict[str, Preset] = {
         mujoco=MujocoSettings(name="lite", image_size=64, expert_eval_episodes=5, iterations=40_000, eval_every=500,
                               eval_epochs=2.0, head_hidden=256, velocity_weight=0.05,
                               lr_patience=3, early_stop_patience=6, eval_episodes=20, seeds=(0, 1, 2, 3, 4),
-                              curve_budgets=(1000, 3000, 5000, 10_000, 20_000, 30_000)),
+                              curve_budgets=(1000, 3000, 5000, 10_000, 20_000, 30_000), precision="fp32"),
     ),
     "paper": Preset(
         name="paper",
