@@ -32,6 +32,8 @@ class ToySettings:
     pedestrian_speed: float = 0.15
     # the share of routes whose crossing has a pedestrian (the others cross an empty one); 1: every route's
     crossing_share: float = 1.0
+    # the side of the crossing pedestrian's square, m (1: about two pixels of the 32 x 32 frame)
+    pedestrian_size: float = 1.0
     # NoCrash's traffic of every route (demonstrations, evaluation, held-out conditions): "mixed" draws regular or
     # dense per episode (every record before 2026-12-24); "dense" or "regular" holds one (the paper's Table 1 reads
     # the two apart and runs its ablations on Dense)

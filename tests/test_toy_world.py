@@ -272,3 +272,26 @@ def test_a_traffic_setting_holds_every_route_and_condition_to_one_density():
     assert mixed.make_env(traffic="regular").reset(seed=0)[1]["traffic"] == "regular"  # a caller's traffic wins
     with pytest.raises(ValueError, match="traffic must be one of regular, dense, mixed"):
         make_world("toy", "smoke", {"traffic": "heavy"})
+
+
+def test_a_larger_pedestrian_is_seen_larger_and_the_expert_still_waits_for_it():
+    """``pedestrian_size`` (world E): the side of its square. The same routes; at 2 m it covers about four
+    times the pixels of the 1 m default (2 of the frame's 1,024); the expert still stops before it, waits until the lane is clear and
+    finishes the routes; a size out of (0, 4] is one clear error. The default is the world before the setting."""
+    small, large = CopycatDrivingEnv(crossing=True), CopycatDrivingEnv(crossing=True, pedestrian_size=2.0)
+    areas = []
+    for env in (small, large):
+        env.reset(seed=0)
+        ped = env.state.pedestrians[0]
+        env.state.car_y, env.state.lead.x = ped.y - 12.0, 10.0  # the lead car has turned off
+        areas.append(float(env._pedestrian_cover(ped).sum()))  # in pixels: 1 m x 0.5 m each at 32 px
+        assert ped.half_size == env.pedestrian_size / 2 and env.pedestrian_mask().any()
+    assert areas == pytest.approx([2.0, 8.0])
+    assert (small.reset(seed=3)[0] == CopycatDrivingEnv(crossing=True, pedestrian_size=1.0).reset(seed=3)[0]).all()
+    for traffic in ("regular", "dense"):
+        env = CopycatDrivingEnv(crossing=True, pedestrian_size=2.0, traffic=traffic)
+        outcomes = [run_policy(env, seed)[0] for seed in range(40)]
+        assert outcomes.count("success") >= 38, outcomes
+    for bad in (0.0, -1.0, 4.5):
+        with pytest.raises(ValueError, match="pedestrian_size"):
+            CopycatDrivingEnv(crossing=True, pedestrian_size=bad)

@@ -97,7 +97,7 @@ def toy_env(settings: ToySettings, **options):
     options.setdefault("traffic", settings.traffic)
     return CopycatDrivingEnv(image_size=settings.image_size, crossing=settings.crossing,
                              pedestrian_speed=settings.pedestrian_speed, crossing_share=settings.crossing_share,
-                             **options)
+                             pedestrian_size=settings.pedestrian_size, **options)
 
 
 def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bool = True
@@ -115,6 +115,8 @@ def toy_demonstrations(settings: ToySettings, progress: bool = True, verbose: bo
               # a share below 1 is another collection; at 1 the key stays the one the committed records name
               **({"crossing_share": settings.crossing_share} if settings.crossing and settings.crossing_share < 1 else {}),
               **({"traffic": settings.traffic} if settings.traffic != "mixed" else {}),  # the same rule
+              **({"pedestrian_size": settings.pedestrian_size}
+                 if settings.crossing and settings.pedestrian_size != 1.0 else {}),
               "world_constants": world_constants()}
     path = cache_dir() / "demos" / f"toy-{config_hash(config)}.npz"
     expect = {"world": TOY_WORLD, "config_hash": config_hash(config)}

@@ -81,7 +81,7 @@ class ToyWorld(World):
         return get_preset(preset).toy
     demonstration_settings: ClassVar[tuple[str, ...]] = ("image_size", "train_episodes", "val_episodes",
                                                          "crossing", "pedestrian_speed", "crossing_share",
-                                                         "traffic")
+                                                         "traffic", "pedestrian_size")
     record_info: ClassVar[tuple[str, ...]] = ("speed", "gap", "lead_speed", "closing_speed", "dense", "red_light",
                                               "red_lights_met", "red_lights_run", "crossing", "nearest", "hit")
     outcomes: ClassVar[tuple[str, ...]] = ("success", "collision", "timeout", "red_light")

@@ -135,6 +135,7 @@ class CopycatDrivingEnv(gym.Env):
         crossing: bool = False,
         pedestrian_speed: float = PEDESTRIAN_SPEED,
         crossing_share: float = 1.0,
+        pedestrian_size: float = 2 * PED_HALF_SIZE,
     ):
         if image_size < 16:
             raise ValueError(f"image_size must be at least 16 pixels, got {image_size}")
@@ -148,7 +149,11 @@ class CopycatDrivingEnv(gym.Env):
         if not 0.0 < crossing_share <= 1.0:
             raise ValueError(f"crossing_share must be in (0, 1] (the share of routes whose crossing has a "
                              f"pedestrian), got {crossing_share}")
+        if not 0.0 < pedestrian_size <= 4.0:
+            raise ValueError(f"pedestrian_size must be in (0, 4] m (the side of the pedestrian's square), "
+                             f"got {pedestrian_size}")
         self.pedestrian_speed = float(pedestrian_speed)
+        self.pedestrian_size = float(pedestrian_size)
         self.crossing_share = float(crossing_share)
         self.image_size = int(image_size)
         self.crossing = bool(crossing)
@@ -234,8 +239,8 @@ class CopycatDrivingEnv(gym.Env):
 
     def _pedestrian_cover(self, ped: Pedestrian) -> np.ndarray:
         rel = ped.y - self.state.car_y
-        return np.outer(self._cover_y(rel - PED_HALF_SIZE, rel + PED_HALF_SIZE),
-                        self._cover_x(ped.x - PED_HALF_SIZE, ped.x + PED_HALF_SIZE))
+        half = ped.half_size
+        return np.outer(self._cover_y(rel - half, rel + half), self._cover_x(ped.x - half, ped.x + half))
 
     def render_frame(self) -> np.ndarray:
         """The observation image of the current state."""
@@ -307,7 +312,8 @@ class CopycatDrivingEnv(gym.Env):
         rng = self.np_random
         return [Pedestrian(y=float(JUNCTION_AT[traffic] + rng.uniform(*CROSSING_AFTER_JUNCTION)),
                            x=float(rng.uniform(*PED_START_X)),
-                           speed=float(self.pedestrian_speed * rng.uniform(*PED_SPEED_SPREAD)))]
+                           speed=float(self.pedestrian_speed * rng.uniform(*PED_SPEED_SPREAD)),
+                           half_size=self.pedestrian_size / 2)]
 
     def _spawn_lights(self, traffic: str, first: float) -> list[TrafficLight]:
         rng = self.np_random
@@ -326,7 +332,8 @@ class CopycatDrivingEnv(gym.Env):
             return 1
         for ped in st.pedestrians:
             rel = ped.y - st.car_y
-            if -CAR_LENGTH - PED_HALF_SIZE < rel < PED_HALF_SIZE and abs(ped.x) < CAR_HALF_WIDTH + PED_HALF_SIZE:
+            half = ped.half_size
+            if -CAR_LENGTH - half < rel < half and abs(ped.x) < CAR_HALF_WIDTH + half:
                 return 3
         return 0
 

@@ -65,7 +65,7 @@ VIEW_AHEAD = 29.0  # metres visible beyond the car's front bumper (at 32 px: 1 m
 
 # --- a pedestrian crossing past the junction: the copycat's trigger ---------------------
 CROSSING_AFTER_JUNCTION = (15.0, 25.0)  # m past the junction where one pedestrian per route crosses
-PED_HALF_SIZE = 0.5  # m: a 1 m square
+PED_HALF_SIZE = 0.5  # m: a 1 m square (the env's default `pedestrian_size`; a setting, since world E of issue 40)
 PED_START_X = (4.6, 5.6)  # m: waiting on the right sidewalk
 PEDESTRIAN_SPEED = 0.15  # m/step, the pedestrians' typical pace (the env's `pedestrian_speed`: the copycat knob)
 PED_SPEED_SPREAD = (2 / 3, 4 / 3)  # each pedestrian walks at this fraction of it (0.1-0.2 m/step: 37-74 steps to
@@ -187,15 +187,16 @@ class Pedestrian:
     x: float  # lateral (m), 0 is the lane's centre
     speed: float  # m/step while walking
     mode: str = "waiting"  # "waiting", "walking", "standing" (past the lane, for good)
+    half_size: float = PED_HALF_SIZE  # m: half the side of its square (the env's `pedestrian_size` / 2)
 
     @property
     def cleared(self) -> bool:
         """Whether it has walked past the ego's lane (with the expert's margin)."""
-        return self.x < -(CAR_HALF_WIDTH + PED_HALF_SIZE + PED_CLEAR_MARGIN)
+        return self.x < -(CAR_HALF_WIDTH + self.half_size + PED_CLEAR_MARGIN)
 
     def blocking(self, ego_front: float) -> bool:
         """Whether it makes the expert stop: walking, not yet clear of the lane, and not yet passed."""
-        return self.mode == "walking" and not self.cleared and self.y + PED_HALF_SIZE > ego_front - CAR_LENGTH
+        return self.mode == "walking" and not self.cleared and self.y + self.half_size > ego_front - CAR_LENGTH
 
     def step(self, ego_front: float, lane_free: bool) -> None:
         if self.mode == "waiting" and lane_free and self.y - ego_front < PED_TRIGGER:
@@ -275,7 +276,7 @@ def expert_acceleration(state: ToyState) -> float:
         wished = min(wished, idm_acceleration(state.speed, to_line, state.speed))
     ped = state.crossing_ahead()
     if ped is not None:
-        wished = min(wished, crossing_acceleration(state.speed, ped.y - PED_HALF_SIZE - state.car_y))
+        wished = min(wished, crossing_acceleration(state.speed, ped.y - ped.half_size - state.car_y))
     return wished
 
 
