@@ -65,7 +65,8 @@ MEMORY_CLAIM = ("OURS", "OURS with m_t = 0", "the policy uses its memory: OURS >
 CROSSING_WORLDS = {"toy+crossing=True,velocity_weight=0.05": "toy crossing, the rule's recipe",
                    "toy+crossing=True": "toy crossing, the preset's recipe",
                    "toy+crossing=True,crossing_share=0.5": "toy, half the routes crossed",
-                   "toy+crossing=True,pedestrian_speed=0.21,traffic=dense": "toy crossing, Dense traffic alone"}
+                   "toy+crossing=True,pedestrian_speed=0.21,traffic=dense": "toy crossing, Dense traffic alone",
+                   "toy+crossing=True,pedestrian_size=2.0,pedestrian_speed=0.21": "toy crossing, a 2 m pedestrian"}
 
 BEGIN, END = "<!-- findings:begin -->", "<!-- findings:end -->"
 
