@@ -162,6 +162,10 @@ def test_the_readme_block_is_the_table_of_the_committed_records():
     assert findings.readme_block(text, findings.REPRODUCTIONS_BEGIN, findings.REPRODUCTIONS_END) == kept, (
         "README.md's reproductions table is not what data/reproductions/ gives: run "
         "`python -m copycat_lite.reports.findings --write README.md`")
+    grids = reports.format_toy_grid_times(reports.read_toy_grid_times())
+    assert findings.readme_block(text, findings.TOY_GRID_BEGIN, findings.TOY_GRID_END) == grids, (
+        "README.md's toy-grid table is not data/reference/toy_grid_times.json's: run "
+        "`python -m copycat_lite.reports.findings --write README.md`")
     times = reports.format_lesson_times(reports.read_lesson_times())
     assert findings.readme_block(text, findings.LESSON_TIMES_BEGIN, findings.LESSON_TIMES_END) == times, (
         "README.md's lesson-times table is not data/reference/lesson_times.json's: run "
@@ -194,7 +198,7 @@ def test_reproduce_cost_reads_each_task_from_the_first_record_set_that_has_it(tm
 
 
 def test_the_crossing_worlds_get_a_column_each_with_only_the_claims_they_have_records_for(fabricated):
-    chosen, preset, share = list(findings.CROSSING_WORLDS)
+    chosen, preset, share, *later = list(findings.CROSSING_WORLDS)  # later: the worlds added since (D, E)
     _seeds(fabricated, preset, "BCSO", [0.1, 0.12, 0.14, 0.16, 0.18], "success_rate")
     _seeds(fabricated, preset, "BCOH", [0.1, 0.15, 0.12, 0.2, 0.11], "success_rate")
     _seeds(fabricated, preset, "OURS", [0.8, 0.82, 0.84, 0.86, 0.88], "success_rate",
@@ -203,11 +207,13 @@ def test_the_crossing_worlds_get_a_column_each_with_only_the_claims_they_have_re
     crossing = {(r["a"], r["b"]): r for r in rows if r["world"] == preset}
     assert set(crossing) == {("BCOH", "BCSO"), ("OURS", "BCSO"), ("OURS", "BCOH"), ("OURS", "OURS with m_t = 0")}
     assert crossing["OURS", "BCOH"]["finding"] == "reproduced" and crossing["BCOH", "BCSO"]["finding"] == "not shown"
-    assert not [r for r in rows if r["world"] in (chosen, share)]  # no records there: no column
+    assert not [r for r in rows if r["world"] in (chosen, share, *later)]  # no records there: no column
     head = reports.format_findings_table(rows).split("\n")[0]
     assert "toy crossing, the preset's recipe" in head and "the rule's recipe" not in head
     assert "half the routes" not in head and findings.world_label(share) == "toy, half the routes crossed"
     assert findings.world_label(chosen) == "toy crossing, the rule's recipe"
+    assert [findings.world_label(w) for w in later] == ["toy crossing, Dense traffic alone",
+                                                        "toy crossing, a 2 m pedestrian"]
 
 
 def test_the_presets_re_made_grid_gets_a_column_per_complete_task_beside_the_archive(fabricated):
@@ -278,4 +284,23 @@ def test_the_lesson_times_table_reads_each_preset_and_pass(tmp_path):
     assert "AMD EPYC (avx2), 2 cores, commit abcdef1, starting from an empty model cache" in table
     assert "starting from 3 models cached" in table
     assert reports.read_lesson_times(tmp_path / "none.json") == {}
+    kept = reports.read_lesson_times(path)
+    assert reports.format_lesson_time("01_toy.ipynb", kept) == (
+        "Measured run time of 01_toy.ipynb: `lite` 5.0 min on a fresh clone (an empty model cache), 3.3 min again; "
+        "`smoke` 30 s (benchmarks/lesson_times.py, 2026-12-24, AMD EPYC (avx2), 2 cores).")
+    assert reports.format_lesson_time("09_none.ipynb", kept).endswith("not measured yet (python benchmarks/lesson_times.py)")
     assert reports.format_lesson_times({}).startswith("_not measured yet")
+
+
+def test_the_toy_grid_table_reads_each_timed_grid(tmp_path):
+    entry = {"wall_s": 284.2, "runs": 35, "methods": ["BCSO"] * 7, "seeds": [0, 1, 2, 3, 4], "workers": 2,
+             "started": "2026-12-24T03:25:00+00:00", "git_commit": "abcdef1234",
+             "machine": {"cpu_model": "AMD EPYC", "cpu_flags": ["avx2", "fma", "avx512f", "avx512_bf16"],
+                         "cpu_count": 2}}
+    path = tmp_path / "grids.json"
+    path.write_text(json.dumps({"lite": {"toy": entry, "toy+crossing=True": {**entry, "wall_s": 600.0}}}))
+    table = reports.format_toy_grid_times(reports.read_toy_grid_times(path)).splitlines()
+    assert table[2] == ("| `lite` | `toy` | 35 (7 methods × 5 seeds) | 2 | 4.7 min | 2026-12-24, AMD EPYC "
+                        "(avx512_bf16), 2 cores, commit abcdef1 |")
+    assert "| 10.0 min |" in table[3]
+    assert reports.format_toy_grid_times({}).startswith("_not measured yet")

@@ -172,10 +172,14 @@ LESSON_TIMES_PATH = DATA_DIR / "reference" / "lesson_times.json"
 LESSON_TIMES_BEGIN, LESSON_TIMES_END = "<!-- lesson-times:begin -->", "<!-- lesson-times:end -->"
 
 
+def _read_kept(path: Path) -> dict:
+    """A benchmark's kept JSON (``data/reference/``), ``{}`` where it has not been kept yet."""
+    return json.loads(Path(path).read_text()) if Path(path).exists() else {}
+
+
 def read_lesson_times(path: Path | None = None) -> dict:
     """The kept lesson timings, ``{preset: entry}`` (``benchmarks/lesson_times.py``); ``{}`` if none are kept."""
-    path = LESSON_TIMES_PATH if path is None else Path(path)
-    return json.loads(path.read_text()) if path.exists() else {}
+    return _read_kept(LESSON_TIMES_PATH if path is None else path)
 
 
 def _minutes(seconds: float) -> str:
@@ -209,3 +213,58 @@ def format_lesson_times(kept: dict) -> str:
         notes.append(f"`{preset}`: {entry['started'][:10]}, {machine.get('cpu_model')} ({flag or 'vector flags unknown'}), "
                      f"{machine.get('cpu_count')} cores, commit {entry['git_commit'][:7]}, starting from {cache}")
     return "\n".join(lines) + "\n\nMeasured by `python benchmarks/lesson_times.py` (" + "; ".join(notes) + ")."
+
+
+# the README's toy-grid block: what benchmarks/toy_grid_time.py measured
+TOY_GRID_TIMES_PATH = DATA_DIR / "reference" / "toy_grid_times.json"
+TOY_GRID_BEGIN, TOY_GRID_END = "<!-- toy-grid-times:begin -->", "<!-- toy-grid-times:end -->"
+
+
+def read_toy_grid_times(path: Path | None = None) -> dict:
+    """The kept toy-grid timings, ``{preset: {world: entry}}`` (``benchmarks/toy_grid_time.py``)."""
+    return _read_kept(TOY_GRID_TIMES_PATH if path is None else path)
+
+
+def format_toy_grid_times(kept: dict) -> str:
+    """Markdown: one row per (preset, toy world) grid that ``benchmarks/toy_grid_time.py`` timed."""
+    if not kept:
+        return "_not measured yet: python benchmarks/toy_grid_time.py_"
+    from ..devices import widest_vector_flag
+
+    lines = ["| preset | world | runs | workers | wall time | measured on |", "|---|---|---|---|---|---|"]
+    for preset, grids in sorted(kept.items()):
+        for world, g in sorted(grids.items()):
+            machine = g["machine"]
+            flag = widest_vector_flag(machine.get("cpu_flags") or []) or "vector flags unknown"
+            lines.append(f"| `{preset}` | `{world}` | {g['runs']} ({len(g['methods'])} methods × {len(g['seeds'])} "
+                         f"seeds) | {g['workers']} | {_minutes(g['wall_s'])} | {g['started'][:10]}, "
+                         f"{machine.get('cpu_model')} ({flag}), {machine.get('cpu_count')} cores, "
+                         f"commit {g['git_commit'][:7]} |")
+    return "\n".join(lines)
+
+
+def format_lesson_time(lesson: str, kept: dict | None = None) -> str:
+    """One line a lesson prints about itself: what ``benchmarks/lesson_times.py`` measured for ``lesson``
+    (its file name) per preset and pass, and on which machine."""
+    kept = read_lesson_times() if kept is None else kept
+    parts, where = [], None
+    for preset, entry in sorted(kept.items(), key=lambda item: item[0] != "lite"):  # lite first
+        times = [next((r["seconds"] for r in rows if r["lesson"] == lesson), None) for rows in entry["passes"]]
+        if times[0] is None:
+            continue
+        start = ("on a fresh clone (an empty model cache)" if entry["cache_models_at_start"] == 0
+                 else "with the cache as it was")
+        text = f"`{preset}` {_minutes(times[0])}" + (f" {start}" if preset == "lite" else "")
+        if len(times) > 1 and times[1] is not None:
+            text += f", {_minutes(times[1])} again"
+        parts.append(text)
+        if where is None:
+            from ..devices import widest_vector_flag
+
+            machine = entry["machine"]
+            where = (f"{entry['started'][:10]}, {machine.get('cpu_model')} "
+                     f"({widest_vector_flag(machine.get('cpu_flags') or []) or 'vector flags unknown'}), "
+                     f"{machine.get('cpu_count')} cores")
+    if not parts:
+        return f"{lesson}: run time not measured yet (python benchmarks/lesson_times.py)"
+    return f"Measured run time of {lesson}: " + "; ".join(parts) + f" (benchmarks/lesson_times.py, {where})."

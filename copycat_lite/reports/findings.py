@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .costs import LESSON_TIMES_BEGIN, LESSON_TIMES_END
+from .costs import LESSON_TIMES_BEGIN, LESSON_TIMES_END, TOY_GRID_BEGIN, TOY_GRID_END
 from .reproductions import REPRODUCTIONS_BEGIN, REPRODUCTIONS_END
 from ..experiments.worlds import TOY
 from ..methods import ABLATIONS, METHODS
@@ -286,6 +286,12 @@ def _lesson_times_block() -> str:
     return format_lesson_times(read_lesson_times())
 
 
+def _toy_grid_block() -> str:
+    from .costs import format_toy_grid_times, read_toy_grid_times
+
+    return format_toy_grid_times(read_toy_grid_times())
+
+
 def _reproductions_block() -> str:
     from .reproductions import format_reproductions, reproduction_rows
 
@@ -320,12 +326,13 @@ def main(argv=None) -> int:
     # the reproduce-cost and reproductions blocks, where the file has them (the README does)
     blocks = {markers: make() for markers, make in (((COST_BEGIN, COST_END), _cost_block),
                                                      ((REPRODUCTIONS_BEGIN, REPRODUCTIONS_END), _reproductions_block),
-                                                     ((LESSON_TIMES_BEGIN, LESSON_TIMES_END), _lesson_times_block))
+                                                     ((LESSON_TIMES_BEGIN, LESSON_TIMES_END), _lesson_times_block),
+                                                     ((TOY_GRID_BEGIN, TOY_GRID_END), _toy_grid_block))
               if markers[0] in text}
     if args.check:
         if current == table and all(readme_block(text, *markers) == block for markers, block in blocks.items()):
             return 0
-        print(f"{path}'s findings, reproduce-cost, reproductions or lesson-times block is not what the records "
+        print(f"{path}'s findings, reproduce-cost, reproductions, lesson-times or toy-grid block is not what the records "
               f"give: python -m "
               f"copycat_lite.reports.findings --write {path}", file=sys.stderr)
         return 1
