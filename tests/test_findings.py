@@ -154,22 +154,21 @@ def test_the_readme_block_is_the_table_of_the_committed_records():
     assert findings.readme_block(text) == expected, (
         "README.md's findings table is not what the committed records give: run "
         "`python -m copycat_lite.reports.findings --write README.md`")
-    cost = reports.format_reproduce_cost(reports.reproduce_cost())
-    assert findings.readme_block(text, findings.COST_BEGIN, findings.COST_END) == cost, (
-        "README.md's reproduce-cost table is not what the committed records give: run "
-        "`python -m copycat_lite.reports.findings --write README.md`")
-    kept = reports.format_reproductions(reports.reproduction_rows(("lite", "lite-grid1")))
-    assert findings.readme_block(text, findings.REPRODUCTIONS_BEGIN, findings.REPRODUCTIONS_END) == kept, (
-        "README.md's reproductions table is not what data/reproductions/ gives: run "
-        "`python -m copycat_lite.reports.findings --write README.md`")
-    grids = reports.format_toy_grid_times(reports.read_toy_grid_times())
-    assert findings.readme_block(text, findings.TOY_GRID_BEGIN, findings.TOY_GRID_END) == grids, (
-        "README.md's toy-grid table is not data/reference/toy_grid_times.json's: run "
-        "`python -m copycat_lite.reports.findings --write README.md`")
-    times = reports.format_lesson_times(reports.read_lesson_times())
-    assert findings.readme_block(text, findings.LESSON_TIMES_BEGIN, findings.LESSON_TIMES_END) == times, (
-        "README.md's lesson-times table is not data/reference/lesson_times.json's: run "
-        "`python -m copycat_lite.reports.findings --write README.md`")
+    generated = {  # the README's other generated blocks: (its markers, what they must hold, where that comes from)
+        "reproduce-cost": ((findings.COST_BEGIN, findings.COST_END),
+                           reports.format_reproduce_cost(reports.reproduce_cost()), "the committed records"),
+        "reproductions": ((findings.REPRODUCTIONS_BEGIN, findings.REPRODUCTIONS_END),
+                          reports.format_reproductions(reports.reproduction_rows(("lite", "lite-grid1"))),
+                          "data/reproductions/"),
+        "toy-grid": ((findings.TOY_GRID_BEGIN, findings.TOY_GRID_END),
+                     reports.format_toy_grid_times(reports.read_toy_grid_times()), "data/reference/toy_grid_times.json"),
+        "lesson-times": ((findings.LESSON_TIMES_BEGIN, findings.LESSON_TIMES_END),
+                         reports.format_lesson_times(reports.read_lesson_times()), "data/reference/lesson_times.json"),
+    }
+    for name, (markers, block, source) in generated.items():
+        assert findings.readme_block(text, *markers) == block, (
+            f"README.md's {name} table is not what {source} gives: run "
+            "`python -m copycat_lite.reports.findings --write README.md`")
 
 
 def test_reproduce_cost_reads_each_task_from_the_first_record_set_that_has_it(tmp_path):
