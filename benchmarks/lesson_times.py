@@ -25,11 +25,10 @@ import time
 from pathlib import Path
 
 from copycat_lite.notebook_runner import execute_notebook, lesson_notebooks
-from copycat_lite.paths import DATA_DIR, cache_dir
+from copycat_lite.paths import cache_dir
 from copycat_lite.presets import ENV_VAR, preset_name
 from copycat_lite.records import git_commit, machine_description, now_iso
-
-TIMES_PATH = DATA_DIR / "reference" / "lesson_times.json"
+from copycat_lite.reports.costs import LESSON_TIMES_PATH as TIMES_PATH, read_lesson_times
 
 
 def cached_models() -> int:
@@ -58,7 +57,7 @@ def main() -> None:
                 rows.append({"lesson": path.name, "seconds": round(seconds, 1), "models_cached_before": before})
                 print(f"pass {number + 1}: {path.name} in {seconds:.0f} s ({before} models cached before)", flush=True)
             entry["passes"].append(rows)
-    kept = json.loads(args.out.read_text()) if args.out.exists() else {}
+    kept = read_lesson_times(args.out)
     kept[args.preset] = entry
     args.out.write_text(json.dumps(kept, indent=2, sort_keys=True) + "\n")
     print(f"kept in {args.out}")

@@ -23,10 +23,8 @@ import time
 from copycat_lite.experiments import runner
 from copycat_lite.experiments.worlds import make_world, parse_overrides
 from copycat_lite.methods import METHODS
-from copycat_lite.paths import DATA_DIR
 from copycat_lite.records import git_commit, machine_description, now_iso
-
-TIMES_PATH = DATA_DIR / "reference" / "toy_grid_times.json"
+from copycat_lite.reports.costs import TOY_GRID_TIMES_PATH as TIMES_PATH, read_toy_grid_times
 DEFAULT_VARIANTS = ((), ("crossing=true",))
 
 
@@ -37,7 +35,7 @@ def main() -> None:
     parser.add_argument("--preset", default="lite")
     args = parser.parse_args()
     variants = DEFAULT_VARIANTS if args.set is None else (tuple(args.set),)
-    kept = json.loads(TIMES_PATH.read_text()) if TIMES_PATH.exists() else {}
+    kept = read_toy_grid_times()
     for pairs in variants:
         world = make_world("toy", args.preset, parse_overrides("toy", pairs, args.preset))
         with tempfile.TemporaryDirectory() as cache:

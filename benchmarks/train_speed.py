@@ -33,13 +33,13 @@ from copycat_lite.data import Batch
 from copycat_lite.devices import autocast, cpu_has_bf16, prepare_model
 from copycat_lite.experiments.worlds import make_world
 from copycat_lite.methods import METHODS
-from copycat_lite.devices import cpu_model, cpu_vector_flags, widest_vector_flag
+from copycat_lite.devices import cpu_kind
 from copycat_lite.paths import DATA_DIR
 from copycat_lite.presets import get_preset
+from copycat_lite.reports.costs import TRAIN_SPEED_PATH as SPEED_PATH, read_train_speed
 from copycat_lite.records import git_commit, machine_description, now_iso
 
 ACTION_DIM = 3  # Hopper's
-SPEED_PATH = DATA_DIR / "reference" / "train_speed.json"
 
 
 def synthetic_batch(settings, generator: torch.Generator, device: torch.device | str = "cpu") -> Batch:
@@ -108,12 +108,13 @@ def main() -> None:
             row += f"  {medians[(name, 'fp32')] / medians[(name, 'bf16')]:9.2f}"
         print(row, flush=True)
     if args.save:
-        kind = f"{cpu_model()} ({widest_vector_flag(cpu_vector_flags()) or 'no vector flags'})"
-        kept = json.loads(SPEED_PATH.read_text()) if SPEED_PATH.exists() else {}
+        machine = machine_description()
+        kind = cpu_kind(machine)
+        kept = read_train_speed()
         kept.setdefault(args.preset, {})[kind] = {
             "median_ms": {name: {p: round(medians[(name, p)], 2) for p in args.precision} for name in args.methods},
             "steps": args.steps, "warmup": args.warmup, "threads": args.threads, "started": now_iso(),
-            "git_commit": git_commit(), "machine": machine_description()}
+            "git_commit": git_commit(), "machine": machine}
         SPEED_PATH.write_text(json.dumps(kept, indent=2, sort_keys=True) + "\n")
         print(f"kept under {kind!r} in {SPEED_PATH}")
 

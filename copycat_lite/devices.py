@@ -83,6 +83,16 @@ def widest_vector_flag(flags) -> str | None:
     return named[-1] if named else None
 
 
+def cpu_kind(machine) -> str:
+    """A record's machine (:func:`copycat_lite.records.machine_description`) as its CPU kind in words: the model
+    and the widest vector unit, ``AMD EPYC (avx512_bf16)``; the names the project's reports and kept
+    benchmarks file timings and reproductions under."""
+    machine = machine or {}
+    flags = machine.get("cpu_flags")
+    widest = widest_vector_flag(flags) if flags is not None else None
+    return f"{machine.get('cpu_model') or 'CPU not recorded'} ({widest or 'vector flags unknown'})"
+
+
 def cpu_has_bf16() -> bool:
     """Whether this CPU does bf16 arithmetic natively (AMX-BF16 or AVX512-BF16, from ``/proc/cpuinfo``)."""
     flags = _cpuinfo()

@@ -22,7 +22,7 @@ the executors) imports this package (``tests/test_layout.py``).
 from ..paper import PAPER_METHODS
 from ..records import analysis_world
 from .costs import (ABLATION_COST_LIKE, COST_PARTS, ablation_cost, cost_rows, format_lesson_time, format_lesson_times, format_reproduce_cost,
-                    format_toy_grid_times, grid_cost, read_lesson_times, read_toy_grid_times, reproduce_cost)
+                    format_toy_grid_times, grid_cost, read_lesson_times, read_toy_grid_times, read_train_speed, reproduce_cost)
 from .knob import (
                    CROSSING_COLUMNS,
                    CROSSING_LABELS,

@@ -182,6 +182,13 @@ def read_lesson_times(path: Path | None = None) -> dict:
     return _read_kept(LESSON_TIMES_PATH if path is None else path)
 
 
+def _measured_on(entry: dict) -> str:
+    """When and where a kept benchmark ran: ``2026-12-24, AMD EPYC (avx512_bf16), 2 cores``."""
+    from ..devices import cpu_kind
+
+    return f"{entry['started'][:10]}, {cpu_kind(entry['machine'])}, {entry['machine'].get('cpu_count')} cores"
+
+
 def _minutes(seconds: float) -> str:
     return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.1f} min"
 
@@ -190,8 +197,6 @@ def format_lesson_times(kept: dict) -> str:
     """Markdown: one row per lesson, a column per preset and pass, then where and when each was measured."""
     if not kept:
         return "_not measured yet: python benchmarks/lesson_times.py_"
-    from ..devices import widest_vector_flag
-
     columns, lessons = [], []
     for preset, entry in sorted(kept.items(), key=lambda item: item[0] != "lite"):  # lite first
         for number, rows in enumerate(entry["passes"]):
@@ -206,13 +211,19 @@ def format_lesson_times(kept: dict) -> str:
     lines.append("| all | " + " | ".join(totals) + " |")
     notes = []
     for preset, entry in kept.items():
-        machine = entry["machine"]
-        flag = widest_vector_flag(machine.get("cpu_flags") or [])
         cache = ("an empty model cache" if entry["cache_models_at_start"] == 0
                  else f"{entry['cache_models_at_start']} models cached")
-        notes.append(f"`{preset}`: {entry['started'][:10]}, {machine.get('cpu_model')} ({flag or 'vector flags unknown'}), "
-                     f"{machine.get('cpu_count')} cores, commit {entry['git_commit'][:7]}, starting from {cache}")
+        notes.append(f"`{preset}`: {_measured_on(entry)}, commit {entry['git_commit'][:7]}, starting from {cache}")
     return "\n".join(lines) + "\n\nMeasured by `python benchmarks/lesson_times.py` (" + "; ".join(notes) + ")."
+
+
+# one training step per method and precision, per CPU kind: what benchmarks/train_speed.py --save kept
+TRAIN_SPEED_PATH = DATA_DIR / "reference" / "train_speed.json"
+
+
+def read_train_speed(path: Path | None = None) -> dict:
+    """The kept step timings, ``{preset: {cpu kind: entry}}`` (``benchmarks/train_speed.py --save``)."""
+    return _read_kept(TRAIN_SPEED_PATH if path is None else path)
 
 
 # the README's toy-grid block: what benchmarks/toy_grid_time.py measured
@@ -229,16 +240,11 @@ def format_toy_grid_times(kept: dict) -> str:
     """Markdown: one row per (preset, toy world) grid that ``benchmarks/toy_grid_time.py`` timed."""
     if not kept:
         return "_not measured yet: python benchmarks/toy_grid_time.py_"
-    from ..devices import widest_vector_flag
-
     lines = ["| preset | world | runs | workers | wall time | measured on |", "|---|---|---|---|---|---|"]
     for preset, grids in sorted(kept.items()):
         for world, g in sorted(grids.items()):
-            machine = g["machine"]
-            flag = widest_vector_flag(machine.get("cpu_flags") or []) or "vector flags unknown"
             lines.append(f"| `{preset}` | `{world}` | {g['runs']} ({len(g['methods'])} methods × {len(g['seeds'])} "
-                         f"seeds) | {g['workers']} | {_minutes(g['wall_s'])} | {g['started'][:10]}, "
-                         f"{machine.get('cpu_model')} ({flag}), {machine.get('cpu_count')} cores, "
+                         f"seeds) | {g['workers']} | {_minutes(g['wall_s'])} | {_measured_on(g)}, "
                          f"commit {g['git_commit'][:7]} |")
     return "\n".join(lines)
 
@@ -259,12 +265,7 @@ def format_lesson_time(lesson: str, kept: dict | None = None) -> str:
             text += f", {_minutes(times[1])} again"
         parts.append(text)
         if where is None:
-            from ..devices import widest_vector_flag
-
-            machine = entry["machine"]
-            where = (f"{entry['started'][:10]}, {machine.get('cpu_model')} "
-                     f"({widest_vector_flag(machine.get('cpu_flags') or []) or 'vector flags unknown'}), "
-                     f"{machine.get('cpu_count')} cores")
+            where = _measured_on(entry)
     if not parts:
         return f"{lesson}: run time not measured yet (python benchmarks/lesson_times.py)"
     return f"Measured run time of {lesson}: " + "; ".join(parts) + f" (benchmarks/lesson_times.py, {where})."

@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from ..devices import widest_vector_flag
+from ..devices import cpu_kind
 from ..paths import REPRODUCTIONS_DIR
 
 REPRODUCTIONS_BEGIN, REPRODUCTIONS_END = "<!-- reproductions:begin -->", "<!-- reproductions:end -->"
@@ -23,13 +23,6 @@ def load_reproductions(record_set: str, root: Path | None = None) -> list[dict]:
     return [json.loads(p.read_text()) | {"file": p.name} for p in sorted(base.glob("*/*/seed*.json"))]
 
 
-def _cpu_kind(machine: dict | None) -> str:
-    machine = machine or {}
-    flags = machine.get("cpu_flags")
-    widest = "flags not recorded" if flags is None else widest_vector_flag(flags) or "no vector flags"
-    return f"{machine.get('cpu_model') or 'CPU not recorded'} ({widest})"
-
-
 def reproduction_rows(record_sets=("lite",), root: Path | None = None) -> list[dict]:
     """One row per kept reproduction of ``record_sets``: what was re-made where, and how close it came."""
     rows = []
@@ -38,8 +31,8 @@ def reproduction_rows(record_sets=("lite",), root: Path | None = None) -> list[d
             metrics = {m["key"]: m for m in rep["metrics"]}
             score = "success_rate" if "success_rate" in metrics else "mean_return"
             rows.append({"record_set": name, "world": rep["world"], "method": rep["method"], "seed": rep["seed"],
-                         "made_on": _cpu_kind(rep["record_machine"]), "made_in": rep["record_precision"],
-                         "remade_on": _cpu_kind(rep["provenance"]["machine"]), "remade_in": rep["precision"],
+                         "made_on": cpu_kind(rep["record_machine"]), "made_in": rep["record_precision"],
+                         "remade_on": cpu_kind(rep["provenance"]["machine"]), "remade_in": rep["precision"],
                          "score": score, "mse": metrics.get("val_action_mse"), "score_row": metrics.get(score),
                          "verdict": rep["verdict"], "minutes": rep["provenance"]["wall_s"] / 60})
     return rows
