@@ -92,7 +92,8 @@ def check_throttle_attribution(my_throttle_attribution: Callable, namespace: dic
     each non-empty map inside its mask."""
     rng = new_rng()
     for case, (batch, frames) in enumerate(zip(sizes(rng, 3, 8, n), sizes(rng, 2, 4, n))):
-        for _ in range(20):  # maps not all empty; in the first case, some empty and some not
+        for _ in range(200):  # maps not all empty; in the first case, some empty and some not (with 20 tries a CI
+            # run once let the "empty map counts" slip through, likely because no draw gave an empty map)
             model, size, dim = _bcoh(rng, frames)
             history = random_frames(rng, batch, frames, 3, size, size)
             if case == 0:
