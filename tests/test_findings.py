@@ -154,19 +154,8 @@ def test_the_readme_block_is_the_table_of_the_committed_records():
     assert findings.readme_block(text) == expected, (
         "README.md's findings table is not what the committed records give: run "
         "`python -m copycat_lite.reports.findings --write README.md`")
-    generated = {  # the README's other generated blocks: (its markers, what they must hold, where that comes from)
-        "reproduce-cost": ((findings.COST_BEGIN, findings.COST_END),
-                           reports.format_reproduce_cost(reports.reproduce_cost()), "the committed records"),
-        "reproductions": ((findings.REPRODUCTIONS_BEGIN, findings.REPRODUCTIONS_END),
-                          reports.format_reproductions(reports.reproduction_rows(("lite", "lite-grid1"))),
-                          "data/reproductions/"),
-        "toy-grid": ((findings.TOY_GRID_BEGIN, findings.TOY_GRID_END),
-                     reports.format_toy_grid_times(reports.read_toy_grid_times()), "data/reference/toy_grid_times.json"),
-        "lesson-times": ((findings.LESSON_TIMES_BEGIN, findings.LESSON_TIMES_END),
-                         reports.format_lesson_times(reports.read_lesson_times()), "data/reference/lesson_times.json"),
-    }
-    for name, (markers, block, source) in generated.items():
-        assert findings.readme_block(text, *markers) == block, (
+    for name, markers, make, source in findings.GENERATED_BLOCKS:  # the README's other generated blocks
+        assert findings.readme_block(text, *markers) == make(), (
             f"README.md's {name} table is not what {source} gives: run "
             "`python -m copycat_lite.reports.findings --write README.md`")
 
@@ -289,6 +278,11 @@ def test_the_lesson_times_table_reads_each_preset_and_pass(tmp_path):
         "`smoke` 30 s (benchmarks/lesson_times.py, 2026-12-24, AMD EPYC (avx2), 2 cores).")
     assert reports.format_lesson_time("09_none.ipynb", kept).endswith("not measured yet (python benchmarks/lesson_times.py)")
     assert reports.format_lesson_times({}).startswith("_not measured yet")
+    with_work = reports.format_lesson_times(kept, {"01_toy.ipynb": 60, "02_mi.ipynb": 30}).splitlines()
+    assert with_work[0].endswith("| `smoke`, first run | student's work, as the lesson states it |")
+    assert with_work[2] == "| `01_toy.ipynb` | 5.0 min | 3.3 min | 30 s | about 60 min |"
+    assert with_work[4] == "| all | 5.7 min | 4.0 min | 30 s | about 1.5 h |"
+    assert reports.format_lesson_times(kept, {"01_toy.ipynb": 60}).splitlines()[3].endswith("| – | – |")
 
 
 def test_the_toy_grid_table_reads_each_timed_grid(tmp_path):

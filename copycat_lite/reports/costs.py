@@ -193,8 +193,13 @@ def _minutes(seconds: float) -> str:
     return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.1f} min"
 
 
-def format_lesson_times(kept: dict) -> str:
-    """Markdown: one row per lesson, a column per preset and pass, then where and when each was measured."""
+def format_lesson_times(kept: dict, work: dict[str, int] | None = None) -> str:
+    """Markdown: one row per lesson, a column per preset and pass, then where and when each was measured.
+
+    ``work``: ``{lesson: minutes}``, the student's work each lesson states for its exercises and
+    questionnaire (:func:`copycat_lite.classroom.work_minutes`), a last column where given. It is the
+    lesson's own estimate, not a measurement; the column's head says so.
+    """
     if not kept:
         return "_not measured yet: python benchmarks/lesson_times.py_"
     columns, lessons = [], []
@@ -203,11 +208,16 @@ def format_lesson_times(kept: dict) -> str:
             head = f"`{preset}`, " + ("first run" if number == 0 else "again" if number == 1 else f"run {number + 1}")
             columns.append((head, {r["lesson"]: r for r in rows}))
             lessons += [r["lesson"] for r in rows if r["lesson"] not in lessons]
-    lines = ["| lesson | " + " | ".join(head for head, _ in columns) + " |", "|---" * (len(columns) + 1) + "|"]
+    heads = [head for head, _ in columns] + (["student's work, as the lesson states it"] if work else [])
+    lines = ["| lesson | " + " | ".join(heads) + " |", "|---" * (len(heads) + 1) + "|"]
     for lesson in sorted(lessons):
         cells = [_minutes(rows[lesson]["seconds"]) if lesson in rows else "–" for _, rows in columns]
+        if work:
+            cells.append(f"about {work[lesson]} min" if work.get(lesson) else "–")
         lines.append(f"| `{lesson}` | " + " | ".join(cells) + " |")
     totals = [_minutes(sum(r["seconds"] for r in rows.values())) for _, rows in columns]
+    if work:
+        totals.append(f"about {sum(work.get(lesson, 0) for lesson in lessons) / 60:.1f} h")
     lines.append("| all | " + " | ".join(totals) + " |")
     notes = []
     for preset, entry in kept.items():

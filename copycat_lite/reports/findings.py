@@ -281,9 +281,15 @@ def _cost_block() -> str:
 
 
 def _lesson_times_block() -> str:
+    import nbformat
+
+    from ..classroom import NOTEBOOK_GLOB, work_minutes
+    from ..paths import REPO_ROOT
     from .costs import format_lesson_times, read_lesson_times
 
-    return format_lesson_times(read_lesson_times())
+    work = {path.name: work_minutes(nbformat.read(path, as_version=4))
+            for path in sorted((REPO_ROOT / "notebooks").glob(NOTEBOOK_GLOB))}
+    return format_lesson_times(read_lesson_times(), work)
 
 
 def _toy_grid_block() -> str:
@@ -296,6 +302,15 @@ def _reproductions_block() -> str:
     from .reproductions import format_reproductions, reproduction_rows
 
     return format_reproductions(reproduction_rows((GRID_RECORDS, MUJOCO_RECORDS)))
+
+
+# the README's other generated blocks: name, markers, what makes the block, where its numbers come from
+GENERATED_BLOCKS = (("reproduce-cost", (COST_BEGIN, COST_END), _cost_block, "the committed records"),
+                    ("reproductions", (REPRODUCTIONS_BEGIN, REPRODUCTIONS_END), _reproductions_block,
+                     "data/reproductions/"),
+                    ("lesson-times", (LESSON_TIMES_BEGIN, LESSON_TIMES_END), _lesson_times_block,
+                     "data/reference/lesson_times.json and the lessons' stated work times"),
+                    ("toy-grid", (TOY_GRID_BEGIN, TOY_GRID_END), _toy_grid_block, "data/reference/toy_grid_times.json"))
 
 
 def main(argv=None) -> int:
@@ -324,11 +339,7 @@ def main(argv=None) -> int:
         print(f"{path}: {err}", file=sys.stderr)
         return 2
     # the reproduce-cost and reproductions blocks, where the file has them (the README does)
-    blocks = {markers: make() for markers, make in (((COST_BEGIN, COST_END), _cost_block),
-                                                     ((REPRODUCTIONS_BEGIN, REPRODUCTIONS_END), _reproductions_block),
-                                                     ((LESSON_TIMES_BEGIN, LESSON_TIMES_END), _lesson_times_block),
-                                                     ((TOY_GRID_BEGIN, TOY_GRID_END), _toy_grid_block))
-              if markers[0] in text}
+    blocks = {markers: make() for _, markers, make, _ in GENERATED_BLOCKS if markers[0] in text}
     if args.check:
         if current == table and all(readme_block(text, *markers) == block for markers, block in blocks.items()):
             return 0
