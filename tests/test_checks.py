@@ -292,6 +292,8 @@ WRONG_05_07 = [
     (checks.check_verdict, lambda a, b: {"yes": "no", "no": "yes"}.get(verdict(a, b), verdict(a, b)),
      "wrong way round"),
     (checks.check_verdict, lambda a, b: "n/a" if min(len(a), len(b)) < 3 else "unclear", "compare mean(a) - mean(b)"),
+    (checks.check_verdict, lambda a, b: verdict(a, b, ses=2.2), "two standard errors exactly"),
+    (checks.check_verdict, lambda a, b: verdict(a, b, ses=1.9), "two standard errors"),
     (checks.check_still_past, lambda h, k: still_past(h, k, last=k), "one frame too few"),
     (checks.check_still_past, lambda h, k: still_past(h, k, last=k + 2), "one frame too many"),
     (checks.check_still_past, lambda h, k: h[:, :1].expand_as(h) if k else h, "return a new tensor"),
@@ -370,6 +372,13 @@ def test_the_verdict_cases_sit_where_each_slip_shows():
         assert verdict(a, b) == "unclear" and verdict(a, b, ses=1.0) != "unclear"
         a, b = checks.lesson07._seed_case(rng, "few seeds of b")
         assert len(b) == 2 and verdict(a, b, one_side=True) != "n/a"
+        # either side of two standard errors, within 2.3: a threshold of 1.97 or 2.03 already gives another verdict
+        a, b = checks.lesson07._seed_case(rng, "a hair over two")
+        assert verdict(a, b) in ("yes", "no") and verdict(a, b, ses=2.03) == "unclear"
+        a, b = checks.lesson07._seed_case(rng, "just over two")
+        assert verdict(a, b) in ("yes", "no") and verdict(a, b, ses=2.3) == "unclear"
+        a, b = checks.lesson07._seed_case(rng, "a hair under two")
+        assert verdict(a, b) == "unclear" and verdict(a, b, ses=1.97) != "unclear"
 
 
 # Lessons 02, 03, 04 and 06's checks, outside the notebooks: the same three properties.

@@ -633,6 +633,19 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "se = np.sqrt(np.var(a, ddof=1) / len(a) + np.var(b, ddof=1) / len(b))\n"
             "diff = a.mean() - b.mean()\n"
             "return 'yes' if diff > se else 'no' if diff < -se else 'unclear'",
+            # a threshold a little off two standard errors: 2.2 (safer), 1.9 (looser)
+            "a, b = np.asarray(a, float), np.asarray(b, float)\n"
+            "if min(len(a), len(b)) < 3:\n"
+            "    return 'n/a'\n"
+            "se = np.sqrt(np.var(a, ddof=1) / len(a) + np.var(b, ddof=1) / len(b))\n"
+            "diff = a.mean() - b.mean()\n"
+            "return 'yes' if diff > 2.2 * se else 'no' if diff < -2.2 * se else 'unclear'",
+            "a, b = np.asarray(a, float), np.asarray(b, float)\n"
+            "if min(len(a), len(b)) < 3:\n"
+            "    return 'n/a'\n"
+            "se = np.sqrt(np.var(a, ddof=1) / len(a) + np.var(b, ddof=1) / len(b))\n"
+            "diff = a.mean() - b.mean()\n"
+            "return 'yes' if diff > 1.9 * se else 'no' if diff < -1.9 * se else 'unclear'",
             # too few seeds looked for on one side only
             "a, b = np.asarray(a, float), np.asarray(b, float)\n"
             "if len(a) < 3:\n"

@@ -137,17 +137,23 @@ def _seed_case(rng: np.random.Generator, kind: str) -> tuple[np.ndarray, np.ndar
     scale, centre = float(rng.choice([0.05, 1.0, 30.0, 500.0])), float(rng.uniform(-100, 100))
     a, b = rng.normal(centre, scale, na), rng.normal(centre, scale * rng.uniform(0.5, 2.0), nb)
     se = np.sqrt(a.var(ddof=1) / na + b.var(ddof=1) / nb)
+    side = rng.choice([-1, 1])
+    # near the threshold: a gap a hair over two standard errors, and one further over but under 2.3, is a verdict;
+    # a hair under, and further under, is not. A threshold other than 2 (1.9, 2.2, ...) fails on one of them
     z = {"yes": rng.uniform(2.3, 6.0), "no": -rng.uniform(2.3, 6.0), "unclear": rng.uniform(-1.6, 1.6),
-         "sample std": rng.choice([-1, 1]) * rng.uniform(1.9, 1.97), "one SE": rng.choice([-1, 1]) * rng.uniform(1.2, 1.8),
-         }.get(kind, rng.choice([-1, 1]) * rng.uniform(4.0, 8.0))  # few seeds: far apart, but no verdict
+         "sample std": side * rng.uniform(1.9, 1.97), "one SE": side * rng.uniform(1.2, 1.8),
+         "a hair over two": side * rng.uniform(2.001, 2.03), "just over two": side * rng.uniform(2.03, 2.299),
+         "a hair under two": side * rng.uniform(1.97, 1.999), "just under two": side * rng.uniform(1.7, 1.97),
+         }.get(kind, side * rng.uniform(4.0, 8.0))  # few seeds: far apart, but no verdict
     a = a - a.mean() + b.mean() + z * se
     return a, b
 
 
-KINDS = ("yes", "no", "unclear", "sample std", "one SE", "few seeds of a", "few seeds of b")
+NEAR_TWO = ("a hair over two", "just over two", "a hair under two", "just under two")
+KINDS = ("yes", "no", "unclear", "sample std", "one SE", *NEAR_TWO, "few seeds of a", "few seeds of b")
 
 
-def check_verdict(my_verdict: Callable, namespace: dict | None = None, n: int = 12) -> None:
+def check_verdict(my_verdict: Callable, namespace: dict | None = None, n: int = 16) -> None:
     """Exercise 07·3: "yes", "no", "unclear" or "n/a" from two arrays of seed values, at two standard errors."""
     rng = new_rng()
     kinds = list(KINDS) + [str(k) for k in rng.choice(KINDS, max(n - len(KINDS), 0))]
@@ -171,6 +177,10 @@ def check_verdict(my_verdict: Callable, namespace: dict | None = None, n: int = 
         expect({out, expected} != {"yes", "no"}, "the verdict is the wrong way round: 'yes' when mean(a) - mean(b) "
                                                  "is above two standard errors, 'no' when below minus two")
         population, one = out == _verdict(a, b, ddof=0), out == _verdict(a, b, standard_errors=1.0)
+        expect(kind not in NEAR_TWO or population, "the threshold is two standard errors exactly: compare mean(a) - "
+                                                   "mean(b) with 2 * SE itself, not a rounder or safer number (a gap a "
+                                                   "little over 2 SE is a verdict, 'yes' or 'no'; a little under is "
+                                                   "'unclear')")
         expect(not (population and one), "the threshold is two standard errors, each from sample standard "
                                          "deviations (n - 1 in the denominator)")
         expect(not population, "the standard deviations must be sample ones, with n - 1 in the denominator "
@@ -179,5 +189,5 @@ def check_verdict(my_verdict: Callable, namespace: dict | None = None, n: int = 
         fail("compare mean(a) - mean(b) with plus and minus 2 * sqrt(s_a^2 / n_a + s_b^2 / n_b), s the sample "
              "standard deviations")
     passed(f"{len(kinds)} random pairs of seed arrays (3 to 7 seeds, gaps drawn around the two standard errors, "
-           "some sides with two seeds only)")
+           "some a hair either side of them, some sides with two seeds only)")
 
