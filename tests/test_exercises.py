@@ -40,6 +40,16 @@ class WholeCell(str):
     function cannot express."""
 
 
+def lesson_cell(notebook: str, cell_id: str, until: str | None = None) -> str:
+    """The source of one of a lesson's cells (up to ``until``): a wrong answer that copies the lesson's own code."""
+    source = next(c.source for c in nbformat.read(NOTEBOOKS / f"{notebook}.ipynb", as_version=4).cells
+                  if c.get("id") == cell_id)
+    return source if until is None else source[: source.index(until)]
+
+
+# lesson 02's random tight joint (cell f84c2a6c, after exercise 2): a copied answer to 02·2 (a)
+LESSON_TIGHT_JOINT = lesson_cell("02_mutual_information_bound", "f84c2a6c", "\n\ntight =")
+
 # notebook -> exercise number (1-based, in order) -> wrong answers (code replacing the solution region)
 WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
     "01_copycat_toy": {
@@ -233,7 +243,13 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "prev_loose, action_loose = np.array([0.0, 1.0]), np.array([0.0])\n"
             "p_loose = np.full((2, 2, 1), 0.25)\n"
             "p_tight, prev_tight, action_tight = p_loose, prev_loose, action_loose",
-            # the lesson's tight_joint for both
+            # the lesson's tight_joint (its cell, copied in: the lesson builds it after the exercise) for (a), with a
+            # right (b); the same for both
+            LESSON_TIGHT_JOINT + "\n\n"
+            "p_tight, prev_tight, action_tight = tight_joint(rng)\n"
+            "prev_loose, action_loose = np.array([0.0, 1.0]), np.array([0.0])\n"
+            "p_loose = np.full((2, 2, 1), 0.25)",
+            LESSON_TIGHT_JOINT + "\n\n"
             "p_tight, prev_tight, action_tight = tight_joint(np.random.default_rng(5))\n"
             "p_loose, prev_loose, action_loose = p_tight, prev_tight, action_tight",
             # weights that do not add up to 1
