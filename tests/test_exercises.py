@@ -288,23 +288,6 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
     },
     "03_mujoco_image": {
         1: [STUB,
-            "share_small = 0.5",
-            # episode starts left in (a_{-1} = 0 is a convention, not an action)
-            "share_small = float(np.mean(np.sum((d.actions - d.prev_actions) ** 2, axis=1) < 1e-2))",
-            # the largest joint's change instead of the sum over joints
-            "inside = ~np.asarray(d.episode_starts, bool)\n"
-            "share_small = float(np.mean(np.max((d.actions[inside] - d.prev_actions[inside]) ** 2, axis=1) < 1e-2))",
-            # the package's Table 1 bins, by the lesson's import; the lesson's own table of the first task, copied
-            "bins = action_change_fractions(d)\n"
-            "share_small = bins['[0, 1e-3)'] + bins['[1e-3, 1e-2)']",
-            "share_small = fractions[TASKS[0]]['[0, 1e-3)'] + fractions[TASKS[0]]['[1e-3, 1e-2)']",
-            # Table 1's first edge for the exercise's; Hopper's three joints written in
-            "inside = ~np.asarray(d.episode_starts, bool)\n"
-            "share_small = float(np.mean(np.sum((d.actions[inside] - d.prev_actions[inside]) ** 2, axis=1) < 1e-3))",
-            "inside = ~np.asarray(d.episode_starts, bool)\n"
-            "change = (d.actions[inside] - d.prev_actions[inside]).reshape(-1, 3)\n"
-            "share_small = float(np.mean(np.sum(change ** 2, axis=1) < 1e-2))"],
-        2: [STUB,
             # a copied frame: renders nothing
             "return frame_a_ex2.copy()",
             # renders the env's current state, ignoring the pose asked for
@@ -324,6 +307,25 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "return env.renderer.render(env.mj_data)",
             # the frame of a reset (the exercise's seed 3), whatever the state asked for
             "return env.reset(seed=3)[0]"],
+        2: [STUB,
+            "share_small = 0.5",
+            # episode starts left in (a_{-1} = 0 is a convention, not an action)
+            "share_small = float(np.mean(np.sum((d.actions - d.prev_actions) ** 2, axis=1) < 1e-2))",
+            # the largest joint's change instead of the sum over joints
+            "inside = ~np.asarray(d.episode_starts, bool)\n"
+            "share_small = float(np.mean(np.max((d.actions[inside] - d.prev_actions[inside]) ** 2, axis=1) < 1e-2))",
+            # the package's Table 1 bins, by the lesson's import and by their module (the lesson's table comes after)
+            "bins = action_change_fractions(d)\n"
+            "share_small = bins['[0, 1e-3)'] + bins['[1e-3, 1e-2)']",
+            "from copycat_lite.analysis import action_change\n"
+            "bins = action_change.action_change_fractions(d)\n"
+            "share_small = bins['[0, 1e-3)'] + bins['[1e-3, 1e-2)']",
+            # Table 1's first edge for the exercise's; Hopper's three joints written in
+            "inside = ~np.asarray(d.episode_starts, bool)\n"
+            "share_small = float(np.mean(np.sum((d.actions[inside] - d.prev_actions[inside]) ** 2, axis=1) < 1e-3))",
+            "inside = ~np.asarray(d.episode_starts, bool)\n"
+            "change = (d.actions[inside] - d.prev_actions[inside]).reshape(-1, 3)\n"
+            "share_small = float(np.mean(np.sum(change ** 2, axis=1) < 1e-2))"],
         3: [STUB,
             "r2 = 0.5",
             # one slope shared by every joint instead of one per joint

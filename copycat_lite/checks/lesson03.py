@@ -69,7 +69,7 @@ def _run_on_demos(function: Callable, d: Demonstrations, step: str, namespace: d
 
 
 def check_share_small(my_share_small: Callable, namespace: dict | None = None, n: int = 6) -> None:
-    """Exercise 03·1: the share of the steps inside episodes with ||a_t - a_(t-1)||^2 < 1e-2."""
+    """Exercise 03·2: the share of the steps inside episodes with ||a_t - a_(t-1)||^2 < 1e-2."""
     rng = new_rng()
     for dim in sizes(rng, 1, 6, n):
         d = _changing_actions(rng, dim)
@@ -96,7 +96,7 @@ def check_share_small(my_share_small: Callable, namespace: dict | None = None, n
 
 
 # ---------------------------------------------------------------------------------------------
-# Exercise 03·2: a frame rendered from a state
+# Exercise 03·1: a frame rendered from a state
 
 @_hidden
 def _render(env, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
@@ -110,7 +110,7 @@ def _render(env, qpos: np.ndarray, qvel: np.ndarray) -> np.ndarray:
 
 
 def check_frame_of(frame_of: Callable, env, namespace: dict | None = None, n: int = 4) -> None:
-    """Exercise 03·2: ``frame_of(env, qpos, qvel)`` puts the state in ``env.mj_data`` and renders it."""
+    """Exercise 03·1: ``frame_of(env, qpos, qvel)`` puts the state in ``env.mj_data`` and renders it."""
     rng = new_rng()
     size = env.image_size
     for _ in range(n):
@@ -182,7 +182,10 @@ def _r2(d: Demonstrations, inside_only: bool = True, fit: str = "per joint", poo
 def check_copycat_r2(my_copycat_r2: Callable, namespace: dict | None = None, n: int = 6) -> None:
     """Exercise 03·3: R^2 of a_t fitted by one least-squares line of a_(t-1) per joint, inside episodes."""
     rng = new_rng()
-    for dim in sizes(rng, 1, 6, n):
+    dims = sizes(rng, 1, 6, n)
+    if max(dims) < 4:  # one case with more joints than Hopper's three: a joint count written in fails every run
+        dims[int(rng.integers(len(dims)))] = int(rng.integers(4, 7))
+    for dim in dims:
         d = _linear_copycat_actions(rng, dim)
         out = _run_on_demos(my_copycat_r2, d, "the linear copycat's R^2", namespace)
         try:
