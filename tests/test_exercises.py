@@ -479,17 +479,24 @@ WRONG_ANSWERS: dict[str, dict[int, list[str]]] = {
             "d = np.linalg.norm(after - before, axis=1)\n"
             "return np.array([np.mean(d > t) for t in thresholds])"],
         3: [STUB,
-            # a_t appended where a_{t-1} is asked
-            "features_ex3 = {s: probe.frozen_outputs(ours_ex3, b)[0] for s, b in (('train', train_batches), ('val', val_batches))}\n"
-            "act_ex3 = {s: probe.probe_targets(b)['action'] for s, b in (('train', train_batches), ('val', val_batches))}\n"
-            "prev_ex3 = {s: probe.probe_targets(b)['prev_action'] for s, b in (('train', train_batches), ('val', val_batches))}\n"
-            "leaky_features = {s: np.hstack([features_ex3[s], act_ex3[s] + rng_ex3.normal(0, 0.05, act_ex3[s].shape)])\n"
-            "                  for s in features_ex3}\n"
-            "leaky_score, _ = probe.probe_scores(leaky_features['train'], prev_ex3['train'], leaky_features['val'],\n"
-            "                                    prev_ex3['val'], 'prev_action', seed=LIVE_SEED)",
+            # no noise; noise of variance 0.05 (not its std); of std 0.5
+            "return np.hstack([features, prev_action])",
+            "return np.hstack([features, prev_action + rng.normal(0, np.sqrt(0.05), np.shape(prev_action))])",
+            "return np.hstack([features, prev_action + rng.normal(0, 0.5, np.shape(prev_action))])",
+            # the previous action first, the features after
+            "return np.hstack([prev_action + rng.normal(0, 0.05, np.shape(prev_action)), features])",
+            # one noise draw per row, shared by every action dimension
+            "return np.hstack([features, prev_action + rng.normal(0, 0.05, (len(prev_action), 1))])",
+            # in place: the previous actions given are overwritten
+            "prev_action += rng.normal(0, 0.05, np.shape(prev_action))\n"
+            "return np.hstack([features, prev_action])",
+            # a constant column (hand-built), the old cell's a_t for a_(t-1), the package's targets of the lesson's rows
+            "return np.hstack([features, np.zeros_like(prev_action)])",
+            "return np.hstack([features, probe.probe_targets(val_batches)['action'][: len(features)]])",
+            "return np.hstack([features, probe.probe_targets(val_batches)['prev_action'][: len(features)]\n"
+            "                  + rng.normal(0, 0.05, np.shape(prev_action))])",
             # the honest features, nothing appended
-            "leaky_features = {s: probe.frozen_outputs(ours_ex3, b)[0] for s, b in (('train', train_batches), ('val', val_batches))}\n"
-            "leaky_score = probes['OURS']['prev_action']"],
+            "return np.array(features, copy=True)"],
     },
     "06_attention_maps": {
         1: [STUB,

@@ -22,7 +22,7 @@ from .lesson01 import (
 from .lesson02 import check_chain_terms, check_tight_and_loose, check_two_coordinate_covariance
 from .lesson03 import check_copycat_r2, check_frame_of, check_share_small
 from .lesson04 import check_adam_runs, check_drop_history, check_table_cell
-from .lesson05 import check_change_rates, check_still_past
+from .lesson05 import check_change_rates, check_leak_previous_action, check_still_past
 from .lesson06 import check_box_share, check_throttle_attribution, check_untrained_attribution
 from .lesson07 import (
                        check_branch_targets,
@@ -57,6 +57,7 @@ __all__ = [
                        "check_drop_history",
                        "check_frame_of",
                        "check_intervention",
+                       "check_leak_previous_action",
                        "check_ours_forward",
                        "check_ours_loss",
                        "check_residual_target",

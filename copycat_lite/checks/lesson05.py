@@ -202,3 +202,74 @@ def check_change_rates(my_change_rates: Callable, namespace: dict | None = None,
     passed(f"{n} random stand-in policies and demonstration sets (1 to 3 action dimensions, up to "
            f"{max(len(b) for _, b in cases)} states, one policy that reads o_t alone)")
 
+
+
+# ---------------------------------------------------------------------------------------------
+# Exercise 05·3: a feature that leaks the previous action
+
+LEAK_NOISE = 0.05  # the exercise's noise: a standard deviation, in action units
+_PROBE = "copycat_lite.analysis.probe"
+
+
+@_hidden
+def _leak(features: np.ndarray, prev_action: np.ndarray, noise: np.ndarray) -> np.ndarray:
+    return np.concatenate([features, prev_action + noise], axis=1)
+
+
+def check_leak_previous_action(my_leak: Callable, namespace: dict | None = None, n: int = 5, leaky_score=None,
+                               honest_score=None) -> None:
+    """Exercise 05·3: ``my_leak(features, prev_action, rng)`` appends a_(t-1) plus N(0, 0.05²) noise as new columns.
+
+    Random features (N rows, F columns) and previous actions (A dimensions), sizes drawn anew; the noise is judged
+    by its statistics (its mean and standard deviation over the rows), not by its draws. With ``leaky_score`` and
+    ``honest_score`` (the probes' scores on the lesson's own features) it also checks that the leaky feature is the
+    easier one to probe, on the same validation rows.
+    """
+    rng = new_rng()
+    for rows, width, dim in zip(sizes(rng, 1500, 4000, n), sizes(rng, 1, 40, n), sizes(rng, 1, 3, n)):
+        features = rng.normal(0, 1, (rows, width)).astype(np.float32)
+        prev = rng.uniform(-1, 1, (rows, dim)).astype(np.float32)
+        given = features.copy(), prev.copy()
+        with forbidden((_PROBE, "frozen_outputs"), (_PROBE, "probe_targets"), (_PROBE, "probe_model"),
+                       (_PROBE, "probe_scores"), step="appending the previous action to the features",
+                       namespace=namespace):
+            out = my_leak(given[0], given[1], np.random.default_rng(int(rng.integers(2**31))))
+        expect(np.array_equal(given[0], features) and np.array_equal(given[1], prev),
+               "an input was changed in place: leave the features and the previous actions as they are")
+        try:
+            out = np.asarray(out, dtype=np.float64)
+        except (TypeError, ValueError):
+            fail(f"return an array of shape (N, F + A), not {type(out).__name__}")
+        shape = (rows, width + dim)
+        expect(out.shape == shape, f"for N = {rows} rows, F = {width} feature columns and an action of A = {dim} "
+                                   f"dimensions the leaky features have shape (N, F + A) = {shape}, yours "
+                                   f"{out.shape}: N, F and A change from case to case, so read them from the inputs")
+        if np.allclose(out[:, :dim], prev, atol=0.3) and not np.allclose(out[:, :width], features):
+            fail("the previous action comes first: append it after the feature's own columns")
+        expect(np.allclose(out[:, :width], features, rtol=0, atol=1e-6),
+               "the feature's own columns must stay as they are, first, and the previous action's after them")
+        noise = out[:, width:] - prev
+        expect(np.max(np.abs(noise)) < 1.0, "the new columns are not the previous action plus a little noise: append "
+                                            "a_(t-1) itself, the array given as prev_action")
+        std = noise.std(axis=0)
+        expect(np.all(std > 0.5 * LEAK_NOISE), "the new columns are a_(t-1) without noise (or with almost none): add "
+                                               "Gaussian noise of standard deviation 0.05")
+        expect(not np.all(np.abs(std - np.sqrt(LEAK_NOISE)) < 0.03),
+               "that noise has variance 0.05: the exercise's 0.05 is its standard deviation")
+        expect(np.all(np.abs(std - LEAK_NOISE) < 0.2 * LEAK_NOISE),
+               "the noise's standard deviation is not 0.05 (measured over the rows of each new column)")
+        expect(np.all(np.abs(noise.mean(axis=0)) < 5 * LEAK_NOISE / np.sqrt(rows)),
+               "the noise is not centred on zero: a_(t-1) plus noise of mean 0")
+        if dim > 1:
+            expect(np.max(np.abs(np.corrcoef(noise.T) - np.eye(dim))) < 0.2,
+                   "the noise is the same in every action dimension: draw it anew for each entry")
+        expect(np.allclose(out, _leak(features, prev, noise)), "append a_(t-1) plus noise after the features")
+    if leaky_score is not None and honest_score is not None:
+        expect(leaky_score.val_rows == honest_score.val_rows,
+               "probe the same validation rows as the honest feature's probe")
+        expect(leaky_score.normalised_mse < honest_score.normalised_mse,
+               "the probe of a feature that contains a_(t-1) must find it more easily than the honest feature's probe "
+               "does: probe the leaky features of both splits, with a_(t-1) as the target")
+    passed(f"{n} random sets of features (1500 to 4000 rows, up to 40 columns, 1 to 3 action dimensions): "
+           "a_(t-1) appended with noise of std 0.05, the inputs untouched"
+           + ("; and the leaky feature is the easier to probe" if leaky_score is not None else ""))
