@@ -66,7 +66,8 @@ CROSSING_WORLDS = {"toy+crossing=True,velocity_weight=0.05": "toy crossing, the 
                    "toy+crossing=True": "toy crossing, the preset's recipe",
                    "toy+crossing=True,crossing_share=0.5": "toy, half the routes crossed",
                    "toy+crossing=True,pedestrian_speed=0.21,traffic=dense": "toy crossing, Dense traffic alone",
-                   "toy+crossing=True,pedestrian_size=2.0,pedestrian_speed=0.21": "toy crossing, a 2 m pedestrian"}
+                   "toy+crossing=True,pedestrian_size=2.0,pedestrian_speed=0.21": "toy crossing, a 2 m pedestrian",
+                   "toy+crossing=True,pedestrian_size=2.0,pedestrian_speed=0.075": "toy crossing, a 2 m pedestrian, slow"}
 
 BEGIN, END = "<!-- findings:begin -->", "<!-- findings:end -->"
 
