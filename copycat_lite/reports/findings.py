@@ -67,7 +67,8 @@ CROSSING_WORLDS = {"toy+crossing=True,velocity_weight=0.05": "toy crossing, the 
                    "toy+crossing=True,crossing_share=0.5": "toy, half the routes crossed",
                    "toy+crossing=True,pedestrian_speed=0.21,traffic=dense": "toy crossing, Dense traffic alone",
                    "toy+crossing=True,pedestrian_size=2.0,pedestrian_speed=0.21": "toy crossing, a 2 m pedestrian",
-                   "toy+crossing=True,pedestrian_size=2.0,pedestrian_speed=0.075": "toy crossing, a 2 m pedestrian, slow"}
+                   "toy+crossing=True,pedestrian_size=2.0,pedestrian_speed=0.075": "toy crossing, a 2 m pedestrian, slow",
+                   "toy+crossing=True,pedestrian_size=1.12,pedestrian_speed=0.21": "toy crossing, a 1.12 m pedestrian"}
 
 BEGIN, END = "<!-- findings:begin -->", "<!-- findings:end -->"
 
@@ -251,7 +252,11 @@ def format_findings_table(rows: list[dict], legend: bool = True) -> str:
                   f"within them, or a method has fewer than {MIN_VERDICT_SEEDS} seeds; –: not checked there. "
                   f"The records: {read_from}{where_ablated}. Of the {len(rows)} checks, {counts['reproduced']} "
                   f"reproduce the claim, {counts['reversed']} reverse it and {counts['not shown']} do not show it"
-                  + (f" ({without} of them for want of records or seeds)" if without else "") + "."]
+                  + (f" ({without} of them for want of records or seeds)" if without else "") + "."
+                  + (" A toy crossing column pools its design seeds (0-4) and its confirmation seeds (5-9); lesson 01 "
+                     "judges each set apart, as each world's pre-registration (`toy-copycat-design.md`) asks, and a "
+                     "claim there stands only where it holds on both."
+                     if any(w in CROSSING_WORLDS for w in worlds) else "")]
     return "\n".join(lines)
 
 
