@@ -9,6 +9,7 @@ README.md``, never editing a test.
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from copycat_lite import reports
@@ -299,3 +300,28 @@ def test_the_toy_grid_table_reads_each_timed_grid(tmp_path):
                         "(avx512_bf16), 2 cores, commit abcdef1 |")
     assert "| 10.0 min |" in table[3]
     assert reports.format_toy_grid_times({}).startswith("_not measured yet")
+
+
+def test_a_crossing_world_stands_only_where_each_seed_set_says_so(fabricated):
+    # world G's shape: pooled over ten seeds BCOH > BCSO would hold, but the design seeds alone are unclear
+    world = "toy+crossing=True,pedestrian_size=1.12,pedestrian_speed=0.21"
+    _seeds(fabricated, world, "BCSO", [0.1, 0.2, 0.1, 0.2, 0.1] * 2, "success_rate")
+    _seeds(fabricated, world, "BCOH", [0.1, 0.5, 0.1, 0.3, 0.5] + [0.7, 0.75, 0.7, 0.72, 0.74], "success_rate")
+    _seeds(fabricated, world, "OURS", [0.9, 0.92, 0.94, 0.9, 0.95] * 2, "success_rate")
+    rows = {(r["a"], r["b"]): r for r in reports.findings_rows("lite", "lite-grid1", root=fabricated)
+            if r["world"] == world}
+    pooled = reports.two_sample_verdict(np.array([0.7, 0.75, 0.7, 0.72, 0.74, 0.1, 0.5, 0.1, 0.3, 0.5]),
+                                        np.array([0.1, 0.2] * 5), None, 2.0)
+    assert pooled["verdict"] == "yes"  # the pooled seeds alone would call it reproduced
+    assert rows["BCOH", "BCSO"]["finding"] == "not shown"
+    assert rows["BCOH", "BCSO"]["reason"] == "seeds 0-4: within the standard errors; seeds 5-9: holds"
+    assert rows["OURS", "BCOH"]["finding"] == "reproduced"  # both sets: OURS far above BCOH
+    assert rows["OURS", "BCOH"]["reason"] == "seeds 0-4: holds; seeds 5-9: holds"
+    # a world with the design seeds only is judged on them
+    share = "toy+crossing=True,crossing_share=0.5"
+    _seeds(fabricated, share, "BCSO", [0.1, 0.12, 0.14, 0.16, 0.18], "success_rate")
+    _seeds(fabricated, share, "BCOH", [0.9, 0.92, 0.94, 0.96, 0.98], "success_rate")
+    row = next(r for r in reports.findings_rows("lite", "lite-grid1", root=fabricated)
+               if r["world"] == share and r["a"] == "BCOH" and r["b"] == "BCSO")
+    assert row["finding"] == "reproduced" and row["reason"] == "seeds 0-4: holds"
+    assert "not shown where they differ" in reports.format_findings_table(list(rows.values()))

@@ -103,17 +103,41 @@ def _row(source, world, record_set, metric, a, b, claim, verdict: dict, n_a, n_b
             "standard_errors": standard_errors, "reason": _reason(verdict["verdict"], a, b, n_a, n_b, standard_errors)}
 
 
+# lesson 01's crossing worlds are pre-registered with two seed sets, judged apart (``toy-copycat-design.md``)
+SEED_SETS = ((0, 1, 2, 3, 4), (5, 6, 7, 8, 9))
+
+
+def _seed_set_verdict(verdicts: list[tuple[str, dict]], pooled: dict) -> tuple[dict, str | None]:
+    """One verdict from each seed set's (``(label, verdict)``, the sets with enough seeds): ``yes`` or ``no``
+    where every set says so, else ``unclear``; ``n/a`` (the pooled verdict) where no set has the seeds.
+    Returns the verdict (the pooled difference and standard error beside it) and the reason in words."""
+    judged = [(label, v) for label, v in verdicts if v["verdict"] != "n/a"]
+    if not judged:
+        return pooled, None
+    words = {v["verdict"] for _, v in judged}
+    combined = words.pop() if len(words) == 1 and words <= {"yes", "no", "unclear"} else "unclear"
+    said = {"yes": "holds", "no": "reversed", "unclear": "within the standard errors"}
+    reason = "seeds " + "; seeds ".join(f"{label}: {said[v['verdict']]}" for label, v in judged)
+    return {**pooled, "verdict": combined}, reason
+
+
 def _toy_rows(record_set: str, root, standard_errors: float, world: str = TOY,
-              only_recorded: bool = False) -> list[dict]:
+              only_recorded: bool = False, seed_sets: tuple | None = None) -> list[dict]:
     """The Table 3 claims on a toy world's success rate (every recorded seed of the seven methods), and
     lesson 01's memory check; the paper has no toy numbers, so each claim is checked as ``a > b``.
-    ``only_recorded``: leave out the claims a method of which has no record in ``world``."""
+    ``only_recorded``: leave out the claims a method of which has no record in ``world``. ``seed_sets``:
+    judge each set of seeds apart, and call a claim reproduced (reversed) only where every set with
+    enough seeds says so (:func:`_seed_set_verdict`); the difference shown stays the pooled one."""
     values: dict[tuple[str, str], list[float]] = {}
+    by_set: dict[tuple, dict[tuple[str, str], list[float]]] = {seeds: {} for seeds in seed_sets or ()}
     for record in load_records(record_set, world, root=root):
         if record["method"] in METHODS:
             for key, value in record["metrics"].items():
                 if isinstance(value, (int, float)) and not isinstance(value, bool):
                     values.setdefault((record["method"], key), []).append(float(value))
+                    for seeds in by_set:
+                        if record["seed"] in seeds:
+                            by_set[seeds].setdefault((record["method"], key), []).append(float(value))
     if not values:
         return []
     # (source, claim, a's label, b's label, a's values, b's values): a method's metric, or OURS's with m_t = 0
@@ -126,8 +150,16 @@ def _toy_rows(record_set: str, root, standard_errors: float, world: str = TOY,
         if only_recorded and not (len(va) and len(vb)):
             continue
         verdict = two_sample_verdict(va, vb, None, standard_errors)
-        rows.append(_row(source, world, record_set, "success_rate", a, b, claim, verdict, len(va), len(vb), None,
-                         standard_errors))
+        reason = None
+        if by_set:
+            verdict, reason = _seed_set_verdict(
+                [(f"{min(seeds)}-{max(seeds)}", two_sample_verdict(np.array(found.get(values_a, [])),
+                                                                   np.array(found.get(values_b, [])), None,
+                                                                   standard_errors))
+                 for seeds, found in by_set.items()], verdict)
+        row = _row(source, world, record_set, "success_rate", a, b, claim, verdict, len(va), len(vb), None,
+                   standard_errors)
+        rows.append(row if reason is None else {**row, "reason": reason})
     return rows
 
 
@@ -188,7 +220,7 @@ def findings_rows(toy_records: str = TOY_RECORDS, mujoco_records: str = MUJOCO_R
     tasks = (*MAIN_TASKS, *EXTRA_TASKS) if tasks is None else tuple(tasks)
     rows = _toy_rows(toy_records, root, standard_errors)
     for world in CROSSING_WORLDS:
-        rows += _toy_rows(toy_records, root, standard_errors, world, only_recorded=True)
+        rows += _toy_rows(toy_records, root, standard_errors, world, only_recorded=True, seed_sets=SEED_SETS)
     rows += _mujoco_rows(mujoco_records, tasks, root, standard_errors)
     if grid_records is not None and grid_records != mujoco_records:
         rows += _mujoco_rows(grid_records, tasks, root, standard_errors, complete_only=True)
@@ -253,9 +285,9 @@ def format_findings_table(rows: list[dict], legend: bool = True) -> str:
                   f"The records: {read_from}{where_ablated}. Of the {len(rows)} checks, {counts['reproduced']} "
                   f"reproduce the claim, {counts['reversed']} reverse it and {counts['not shown']} do not show it"
                   + (f" ({without} of them for want of records or seeds)" if without else "") + "."
-                  + (" A toy crossing column pools its design seeds (0-4) and its confirmation seeds (5-9); lesson 01 "
-                     "judges each set apart, as each world's pre-registration (`toy-copycat-design.md`) asks, and a "
-                     "claim there stands only where it holds on both."
+                  + (" A toy crossing column judges its design seeds (0-4) and its confirmation seeds (5-9) apart, as "
+                     "each world's pre-registration (`toy-copycat-design.md`) asks: a claim is reproduced (or "
+                     "reversed) there only where every seed set with records says so, and not shown where they differ."
                      if any(w in CROSSING_WORLDS for w in worlds) else "")]
     return "\n".join(lines)
 
