@@ -265,9 +265,16 @@ def change_rates(model, batches, thresholds, **kwargs):
     return np.array([np.mean(d > t) for t in thresholds])
 
 
+def leak(features, prev_action, rng, noise=0.05, variance=False):
+    scale = np.sqrt(noise) if variance else noise
+    return np.concatenate([features, prev_action + rng.normal(0, scale, prev_action.shape)], axis=1)
+
+
 RIGHT_05_07 = [(checks.check_streams_without_stop_gradient, streams_without_stop_gradient),
                (checks.check_branch_targets, branch_targets), (checks.check_verdict, verdict),
-               (checks.check_still_past, still_past), (checks.check_change_rates, change_rates)]
+               (checks.check_still_past, still_past), (checks.check_change_rates, change_rates),
+               (checks.check_leak_previous_action, leak),
+               (checks.check_leak_previous_action, lambda f, p, rng: leak(f, p, rng).astype(np.float32))]
 
 
 @pytest.mark.parametrize("check, function", RIGHT_05_07, ids=[c.__name__ for c, _ in RIGHT_05_07])
@@ -293,7 +300,10 @@ WRONG_05_07 = [
      "wrong way round"),
     (checks.check_verdict, lambda a, b: "n/a" if min(len(a), len(b)) < 3 else "unclear", "compare mean(a) - mean(b)"),
     (checks.check_verdict, lambda a, b: verdict(a, b, ses=2.2), "two standard errors exactly"),
-    (checks.check_verdict, lambda a, b: verdict(a, b, ses=1.9), "two standard errors"),
+    (checks.check_verdict, lambda a, b: verdict(a, b, ses=1.9), "two standard errors exactly"),
+    (checks.check_verdict, lambda a, b: verdict(a, b, ses=1.96), "two standard errors exactly"),  # the normal's 97.5%
+    (checks.check_verdict, lambda a, b: verdict(a, b, ses=1.99), "two standard errors exactly"),
+    (checks.check_verdict, lambda a, b: verdict(a, b, ses=2.01), "two standard errors exactly"),
     (checks.check_still_past, lambda h, k: still_past(h, k, last=k), "one frame too few"),
     (checks.check_still_past, lambda h, k: still_past(h, k, last=k + 2), "one frame too many"),
     (checks.check_still_past, lambda h, k: h[:, :1].expand_as(h) if k else h, "return a new tensor"),
@@ -302,6 +312,12 @@ WRONG_05_07 = [
     (checks.check_change_rates, lambda m, b, t: change_rates(m, b, t, only_first=True), "first batch"),
     (checks.check_change_rates, lambda m, b, t: change_rates(m, b, t, norm=1), "sum of absolute changes"),
     (checks.check_change_rates, lambda m, b, t: change_rates(m, b, t) * len(b), "a count of states"),
+    (checks.check_leak_previous_action, lambda f, p, rng: leak(f, p, rng, noise=0.5), "measured over the rows"),
+    (checks.check_leak_previous_action, lambda f, p, rng: leak(f, p, rng, variance=True), "variance 0.05"),
+    (checks.check_leak_previous_action, lambda f, p, rng: leak(f, p, rng, noise=0), "without noise"),
+    (checks.check_leak_previous_action, lambda f, p, rng: leak(f, np.zeros_like(p), rng), "do not follow"),
+    (checks.check_leak_previous_action, lambda f, p, rng: leak(f, p[::-1], rng), "do not follow"),
+    (checks.check_leak_previous_action, lambda f, p, rng: np.concatenate([p, f], axis=1), "comes first"),
 ]
 NAMES_05_07 = ("streams", "memory_feature", "memory_targets", "previous_actions", "two_sample_verdict",
                "intervene_history", "intervention_distances", "continuous_intervention_change", "copycat_lite")
@@ -378,7 +394,9 @@ def test_the_verdict_cases_sit_where_each_slip_shows():
         a, b = checks.lesson07._seed_case(rng, "just over two")
         assert verdict(a, b) in ("yes", "no") and verdict(a, b, ses=2.3) == "unclear"
         a, b = checks.lesson07._seed_case(rng, "a hair under two")
-        assert verdict(a, b) == "unclear" and verdict(a, b, ses=1.97) != "unclear"
+        assert verdict(a, b) == "unclear" and verdict(a, b, ses=1.99) != "unclear"
+        a, b = checks.lesson07._seed_case(rng, "a hair over two")
+        assert verdict(a, b, ses=2.01) == "unclear"
 
 
 # Lessons 02, 03, 04 and 06's checks, outside the notebooks: the same three properties.

@@ -249,15 +249,19 @@ def check_leak_previous_action(my_leak: Callable, namespace: dict | None = None,
         expect(np.allclose(out[:, :width], features, rtol=0, atol=1e-6),
                "the feature's own columns must stay as they are, first, and the previous action's after them")
         noise = out[:, width:] - prev
-        expect(np.max(np.abs(noise)) < 1.0, "the new columns are not the previous action plus a little noise: append "
-                                            "a_(t-1) itself, the array given as prev_action")
+        with np.errstate(invalid="ignore", divide="ignore"):  # a constant column has no correlation: nan
+            track = [np.corrcoef(out[:, width + j], prev[:, j])[0, 1] for j in range(dim)]
+        expect(all(np.isfinite(c) and c > 0.5 for c in track),
+               "the new columns do not follow the previous action: append a_(t-1) itself (the array given as "
+               "prev_action), plus a little noise")
         std = noise.std(axis=0)
         expect(np.all(std > 0.5 * LEAK_NOISE), "the new columns are a_(t-1) without noise (or with almost none): add "
                                                "Gaussian noise of standard deviation 0.05")
         expect(not np.all(np.abs(std - np.sqrt(LEAK_NOISE)) < 0.03),
                "that noise has variance 0.05: the exercise's 0.05 is its standard deviation")
         expect(np.all(np.abs(std - LEAK_NOISE) < 0.2 * LEAK_NOISE),
-               "the noise's standard deviation is not 0.05 (measured over the rows of each new column)")
+               f"the noise's standard deviation should be 0.05; measured over the rows of each new column it is "
+               f"{', '.join(f'{v:.3g}' for v in std)}")
         expect(np.all(np.abs(noise.mean(axis=0)) < 5 * LEAK_NOISE / np.sqrt(rows)),
                "the noise is not centred on zero: a_(t-1) plus noise of mean 0")
         if dim > 1:

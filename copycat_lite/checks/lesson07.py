@@ -139,11 +139,12 @@ def _seed_case(rng: np.random.Generator, kind: str) -> tuple[np.ndarray, np.ndar
     se = np.sqrt(a.var(ddof=1) / na + b.var(ddof=1) / nb)
     side = rng.choice([-1, 1])
     # near the threshold: a gap a hair over two standard errors, and one further over but under 2.3, is a verdict;
-    # a hair under, and further under, is not. A threshold other than 2 (1.9, 2.2, ...) fails on one of them
+    # a hair under, and further under, is not. A threshold 0.01 or more from 2 (1.96, 2.02, 2.2, ...) fails on one
+    # of the hairs, every run
     z = {"yes": rng.uniform(2.3, 6.0), "no": -rng.uniform(2.3, 6.0), "unclear": rng.uniform(-1.6, 1.6),
          "sample std": side * rng.uniform(1.9, 1.97), "one SE": side * rng.uniform(1.2, 1.8),
-         "a hair over two": side * rng.uniform(2.001, 2.03), "just over two": side * rng.uniform(2.03, 2.299),
-         "a hair under two": side * rng.uniform(1.97, 1.999), "just under two": side * rng.uniform(1.7, 1.97),
+         "a hair over two": side * rng.uniform(2.001, 2.01), "just over two": side * rng.uniform(2.01, 2.299),
+         "a hair under two": side * rng.uniform(1.99, 1.999), "just under two": side * rng.uniform(1.7, 1.99),
          }.get(kind, side * rng.uniform(4.0, 8.0))  # few seeds: far apart, but no verdict
     a = a - a.mean() + b.mean() + z * se
     return a, b
@@ -158,6 +159,7 @@ def check_verdict(my_verdict: Callable, namespace: dict | None = None, n: int = 
     rng = new_rng()
     kinds = list(KINDS) + [str(k) for k in rng.choice(KINDS, max(n - len(KINDS), 0))]
     rng.shuffle(kinds)
+    answers = []  # (kind, a, b, the student's verdict)
     for kind in kinds:
         a, b = _seed_case(rng, kind)
         as_list = bool(rng.integers(2))
@@ -167,25 +169,36 @@ def check_verdict(my_verdict: Callable, namespace: dict | None = None, n: int = 
             out = my_verdict(*given)
         expect(out in ("yes", "no", "unclear", "n/a"),
                f"return one of the strings 'yes', 'no', 'unclear', 'n/a', not {out!r}")
+        answers.append((kind, a, b, out))
+    wrong = [(kind, a, b, out) for kind, a, b, out in answers if out != _verdict(a, b)]
+    if wrong:
+        # the message names the slip that explains every answer, not only the first wrong one: near two standard
+        # errors a looser threshold and population standard deviations can give the same verdict on one case
+        kind, a, b, out = wrong[0]
         expected = _verdict(a, b)
-        if out == expected:
-            continue
         sizes_text = f"this case has {len(a)} seeds of a and {len(b)} of b"
         if expected == "n/a":
             fail(f"with fewer than three seeds of either side there is no verdict ({sizes_text}): return 'n/a'")
         expect(out != "n/a", f"{sizes_text}: three or more of each are enough for a verdict")
         expect({out, expected} != {"yes", "no"}, "the verdict is the wrong way round: 'yes' when mean(a) - mean(b) "
                                                  "is above two standard errors, 'no' when below minus two")
-        population, one = out == _verdict(a, b, ddof=0), out == _verdict(a, b, standard_errors=1.0)
-        expect(kind not in NEAR_TWO or population, "the threshold is two standard errors exactly: compare mean(a) - "
-                                                   "mean(b) with 2 * SE itself, not a rounder or safer number (a gap a "
-                                                   "little over 2 SE is a verdict, 'yes' or 'no'; a little under is "
-                                                   "'unclear')")
-        expect(not (population and one), "the threshold is two standard errors, each from sample standard "
-                                         "deviations (n - 1 in the denominator)")
-        expect(not population, "the standard deviations must be sample ones, with n - 1 in the denominator "
-                               "(np.var's ddof=1), not the population's n")
+        def fits(**slip):  # every answer is the verdict with this slip
+            return all(out == _verdict(a, b, **slip) for _, a, b, out in answers)
+        population, one = fits(ddof=0), fits(standard_errors=1.0)
+        expect(not fits(ddof=0, standard_errors=1.0), "the threshold is two standard errors, each from sample "
+                                                      "standard deviations (n - 1 in the denominator)")
         expect(not one, "the threshold is two standard errors, not one")
+        # a threshold near 2 but not 2 (1.96, 2.2, ...); near two standard errors it can give the same verdicts
+        # as population standard deviations, and then the message names both
+        threshold = any(fits(standard_errors=float(t)) for t in np.arange(1.8, 2.205, 0.005) if abs(t - 2) > 1e-9)
+        exactly = ("the threshold is two standard errors exactly: compare mean(a) - mean(b) with 2 * SE itself, not "
+                   "a rounder or safer number (a gap a little over 2 SE is a verdict, 'yes' or 'no'; a little under "
+                   "is 'unclear')")
+        sample = ("the standard deviations must be sample ones, with n - 1 in the denominator (np.var's ddof=1), "
+                  "not the population's n")
+        expect(not (population and threshold), f"near two standard errors your verdicts are off: {exactly}; and {sample}")
+        expect(not population, sample)
+        expect(not threshold, exactly)
         fail("compare mean(a) - mean(b) with plus and minus 2 * sqrt(s_a^2 / n_a + s_b^2 / n_b), s the sample "
              "standard deviations")
     passed(f"{len(kinds)} random pairs of seed arrays (3 to 7 seeds, gaps drawn around the two standard errors, "
