@@ -227,6 +227,32 @@ def format_lesson_times(kept: dict, work: dict[str, int] | None = None) -> str:
     return "\n".join(lines) + "\n\nMeasured by `python benchmarks/lesson_times.py` (" + "; ".join(notes) + ")."
 
 
+# the README's ci-times block: what benchmarks/ci_time.py measured, per CPU kind
+CI_TIMES_PATH = DATA_DIR / "reference" / "ci_times.json"
+CI_TIMES_BEGIN, CI_TIMES_END = "<!-- ci-times:begin -->", "<!-- ci-times:end -->"
+
+
+def read_ci_times(path: Path | None = None) -> dict:
+    """The kept CI timings, ``{cpu kind: entry}`` (``benchmarks/ci_time.py``); ``{}`` if none are kept."""
+    return _read_kept(CI_TIMES_PATH if path is None else path)
+
+
+def format_ci_times(kept: dict) -> str:
+    """Markdown: one row per CPU kind on which ``benchmarks/ci_time.py`` ran ``.ci/run`` on a clean clone."""
+    if not kept:
+        return "_not measured yet: python benchmarks/ci_time.py_"
+    lines = ["| CPU | measured | commit | tests | install | tests phase | in all | other busy processes at start |",
+             "|---|---|---|---|---|---|---|---|"]
+    for kind, entry in sorted(kept.items(), key=lambda item: item[1]["started"], reverse=True):
+        phases, counts = entry["phases"], entry["counts"]
+        tests = ", ".join(f"{n} {word}" for word, n in counts.items()) or "not read"
+        lines.append(f"| {kind}, {entry['machine'].get('cpu_count')} cores | {entry['started'][:10]} "
+                     f"| {entry['git_commit'][:7]} | {tests} | {_minutes(phases.get('install', float('nan')))} "
+                     f"| {_minutes(phases.get('tests', float('nan')))} | {_minutes(sum(phases.values()))} "
+                     f"| {entry['busy_processes_at_start']} |")
+    return "\n".join(lines)
+
+
 # one training step per method and precision, per CPU kind: what benchmarks/train_speed.py --save kept
 TRAIN_SPEED_PATH = DATA_DIR / "reference" / "train_speed.json"
 

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .costs import LESSON_TIMES_BEGIN, LESSON_TIMES_END, TOY_GRID_BEGIN, TOY_GRID_END
+from .costs import CI_TIMES_BEGIN, CI_TIMES_END, LESSON_TIMES_BEGIN, LESSON_TIMES_END, TOY_GRID_BEGIN, TOY_GRID_END
 from .reproductions import REPRODUCTIONS_BEGIN, REPRODUCTIONS_END
 from ..experiments.worlds import TOY
 from ..methods import ABLATIONS, METHODS
@@ -330,6 +330,12 @@ def _lesson_times_block() -> str:
     return format_lesson_times(read_lesson_times(), work)
 
 
+def _ci_times_block() -> str:
+    from .costs import format_ci_times, read_ci_times
+
+    return format_ci_times(read_ci_times())
+
+
 def _toy_grid_block() -> str:
     from .costs import format_toy_grid_times, read_toy_grid_times
 
@@ -348,7 +354,8 @@ GENERATED_BLOCKS = (("reproduce-cost", (COST_BEGIN, COST_END), _cost_block, "the
                      "data/reproductions/"),
                     ("lesson-times", (LESSON_TIMES_BEGIN, LESSON_TIMES_END), _lesson_times_block,
                      "data/reference/lesson_times.json and the lessons' stated work times"),
-                    ("toy-grid", (TOY_GRID_BEGIN, TOY_GRID_END), _toy_grid_block, "data/reference/toy_grid_times.json"))
+                    ("toy-grid", (TOY_GRID_BEGIN, TOY_GRID_END), _toy_grid_block, "data/reference/toy_grid_times.json"),
+                    ("ci-times", (CI_TIMES_BEGIN, CI_TIMES_END), _ci_times_block, "data/reference/ci_times.json"))
 
 
 def main(argv=None) -> int:
@@ -381,9 +388,10 @@ def main(argv=None) -> int:
     if args.check:
         if current == table and all(readme_block(text, *markers) == block for markers, block in blocks.items()):
             return 0
-        print(f"{path}'s findings, reproduce-cost, reproductions, lesson-times or toy-grid block is not what the records "
-              f"give: python -m "
-              f"copycat_lite.reports.findings --write {path}", file=sys.stderr)
+        stale = ["findings"] * (current != table) + [name for name, markers, make, _ in GENERATED_BLOCKS
+                                                     if markers[0] in text and readme_block(text, *markers) != blocks[markers]]
+        print(f"{path}'s {', '.join(stale)} block{'s' * (len(stale) > 1)} {'are' if len(stale) > 1 else 'is'} not what "
+              f"the records give: python -m copycat_lite.reports.findings --write {path}", file=sys.stderr)
         return 1
     text = replace_block(text, table)
     for markers, block in blocks.items():
