@@ -115,7 +115,7 @@ def _seed_set_verdict(verdicts: list[tuple[str, dict]], pooled: dict) -> tuple[d
     if not judged:
         return pooled, None
     words = {v["verdict"] for _, v in judged}
-    combined = words.pop() if len(words) == 1 and words <= {"yes", "no", "unclear"} else "unclear"
+    combined = words.pop() if len(words) == 1 else "unclear"
     said = {"yes": "holds", "no": "reversed", "unclear": "within the standard errors"}
     reason = "seeds " + "; seeds ".join(f"{label}: {said[v['verdict']]}" for label, v in judged)
     return {**pooled, "verdict": combined}, reason
