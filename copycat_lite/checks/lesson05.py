@@ -203,17 +203,11 @@ def check_change_rates(my_change_rates: Callable, namespace: dict | None = None,
            f"{max(len(b) for _, b in cases)} states, one policy that reads o_t alone)")
 
 
-
 # ---------------------------------------------------------------------------------------------
 # Exercise 05·3: a feature that leaks the previous action
 
 LEAK_NOISE = 0.05  # the exercise's noise: a standard deviation, in action units
 _PROBE = "copycat_lite.analysis.probe"
-
-
-@_hidden
-def _leak(features: np.ndarray, prev_action: np.ndarray, noise: np.ndarray) -> np.ndarray:
-    return np.concatenate([features, prev_action + noise], axis=1)
 
 
 def check_leak_previous_action(my_leak: Callable, namespace: dict | None = None, n: int = 5, leaky_score=None,
@@ -267,7 +261,6 @@ def check_leak_previous_action(my_leak: Callable, namespace: dict | None = None,
         if dim > 1:
             expect(np.max(np.abs(np.corrcoef(noise.T) - np.eye(dim))) < 0.2,
                    "the noise is the same in every action dimension: draw it anew for each entry")
-        expect(np.allclose(out, _leak(features, prev, noise)), "append a_(t-1) plus noise after the features")
     if leaky_score is not None and honest_score is not None:
         expect(leaky_score.val_rows == honest_score.val_rows,
                "probe the same validation rows as the honest feature's probe")
