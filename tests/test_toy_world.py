@@ -22,6 +22,14 @@ def run_policy(env, seed, policy=None):
             return info["outcome"], np.stack(frames), np.array(actions), infos
 
 
+def without_frames(env):
+    """``env`` with every observation one blank frame: the expert drives from the state, never the picture, so
+    its many routes in these tests need no rendering (most of a step's time)."""
+    blank = np.zeros_like(env.render_frame())
+    env.render_frame = lambda: blank
+    return env
+
+
 def test_passes_gymnasium_env_checker():
     check_env(gym.make(TOY_ENV_ID).unwrapped, skip_render_check=True)
 
@@ -45,6 +53,7 @@ def test_deterministic_under_seed():
 @pytest.mark.parametrize("traffic", ["regular", "dense"])
 def test_expert_succeeds_in_at_least_95_percent_of_episodes(traffic, crossing):
     env = CopycatDrivingEnv(traffic=traffic, crossing=crossing)
+    without_frames(env)
     outcomes = [run_policy(env, seed)[0] for seed in range(100)]
     assert outcomes.count("success") >= 95, outcomes
 
@@ -290,6 +299,7 @@ def test_a_larger_pedestrian_is_seen_larger_and_the_expert_still_waits_for_it():
     assert (small.reset(seed=3)[0] == CopycatDrivingEnv(crossing=True, pedestrian_size=1.0).reset(seed=3)[0]).all()
     for traffic in ("regular", "dense"):
         env = CopycatDrivingEnv(crossing=True, pedestrian_size=2.0, traffic=traffic)
+        without_frames(env)
         outcomes = [run_policy(env, seed)[0] for seed in range(40)]
         assert outcomes.count("success") >= 38, outcomes
     for bad in (0.0, -1.0, 4.5):
