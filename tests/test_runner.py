@@ -339,3 +339,19 @@ def test_a_checkpoint_left_by_other_settings_is_set_aside_and_the_run_trains_afr
     (kept,) = stale.parent.glob("seed0.ckpt.superseded-*")  # renamed, not deleted
     assert torch.load(kept, weights_only=False)["settings"] == {"eval_every": 500}
     assert not stale.exists()  # the finished run dropped its own checkpoint
+
+
+def test_weights_trained_without_their_evaluation_stand_only_where_no_metrics_are_wanted(results):
+    import torch
+
+    first = trained_model(WORLD, "BCSO", 0, train_if_missing=True, progress=False, evaluate=False)
+    assert not first.cached and "success_rate" not in first.metrics and first.metrics["iterations_run"] > 0
+    assert torch.load(model_path("smoke", "toy", "BCSO", 0), weights_only=False)["evaluated"] is False
+    again = trained_model(WORLD, "BCSO", 0, train_if_missing=True, progress=False, evaluate=False)
+    assert again.cached and again.metrics == first.metrics  # the weights are all this caller wants
+    # a caller that wants the run's metrics trains it again, evaluated; the same weights (deterministic)
+    evaluated = trained_model(WORLD, "BCSO", 0, train_if_missing=True, progress=False)
+    assert not evaluated.cached and "success_rate" in evaluated.metrics
+    for a, b in zip(first.model.state_dict().values(), evaluated.model.state_dict().values()):
+        assert torch.equal(a, b)
+    assert trained_model(WORLD, "BCSO", 0, train_if_missing=True, progress=False).cached

@@ -157,7 +157,7 @@ class Run:
     seed: int
     model: Method | None  # None when the sweep was asked not to keep models (keep_models=False)
     training: TrainResult
-    evaluation: Evaluation
+    evaluation: Evaluation | None  # None for a model trained without its evaluation (trained_model(evaluate=False))
     metrics: dict
     device: str = "cpu"  # where it trained, in words (resolved on the machine that ran it)
     precision: str = "fp32"
@@ -278,14 +278,18 @@ def model_key(world: World, name: str, seed: int) -> str:
     return config_hash({**world.fingerprint(), "method": name, "seed": seed, "code": training_code_hash(name)})
 
 
-def save_trained(world: World, run: Run) -> Path:
-    """Keep a run's trained weights (and its metrics) for the analyses; atomic."""
+def save_trained(world: World, run: Run, evaluated: bool = True) -> Path:
+    """Keep a run's trained weights (and its metrics) for the analyses; atomic.
+
+    ``evaluated=False``: the run was trained and not evaluated, its metrics are its training's alone
+    (:func:`trained_model` with ``evaluate=False``).
+    """
     path = model_path(world.preset, world.record_world, run.method, run.seed)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     torch.save({"method": run.method, "world": run.world, "seed": run.seed, "action_dim": run.model.action_dim,
                 "settings": asdict(world.settings), "key": model_key(world, run.method, run.seed),
-                "metrics": run.metrics, "state_dict": run.model.state_dict()}, tmp)
+                "metrics": run.metrics, "evaluated": evaluated, "state_dict": run.model.state_dict()}, tmp)
     tmp.replace(path)
     return path
 
@@ -305,17 +309,24 @@ class MissingModelError(FileNotFoundError):
 
 
 def trained_model(world: World, name: str, seed: int, train_if_missing: bool = False,
-                  data: tuple[Demonstrations, Demonstrations] | None = None, progress: bool = True) -> TrainedModel:
+                  data: tuple[Demonstrations, Demonstrations] | None = None, progress: bool = True,
+                  evaluate: bool = True) -> TrainedModel:
     """A run's trained model: the kept weights, or (with ``train_if_missing``) trained now and kept.
 
     Kept weights whose key differs (other code or settings) count as missing when
     ``train_if_missing`` (the run is deterministic: training again is exact); otherwise
     they are returned with ``current=False``, for the caller to say so.
+
+    ``evaluate=False``, for a caller that only wants the weights (it rolls the model out its own
+    way): a model trained here skips the run's evaluation, and is kept with its training metrics
+    alone, marked so. A later caller that wants the run's metrics (``evaluate=True`` with
+    ``train_if_missing``) counts such weights as missing and trains the run again, evaluated.
     """
     path = model_path(world.preset, world.record_world, name, seed)
     saved = torch.load(path, weights_only=False, map_location=world.device) if path.exists() else None
     current = saved is not None and saved.get("key") == model_key(world, name, seed)
-    if saved is not None and (current or not train_if_missing):
+    metrics_wanted = evaluate and train_if_missing and saved is not None and not saved.get("evaluated", True)
+    if saved is not None and (current or not train_if_missing) and not metrics_wanted:
         model = world.build_method(name, action_dim=saved["action_dim"])
         model.load_state_dict(saved["state_dict"])
         return TrainedModel(name, seed, model.eval(), saved.get("metrics", {}), cached=True, current=current)
@@ -324,8 +335,13 @@ def trained_model(world: World, name: str, seed: int, train_if_missing: bool = F
             f"no trained {name} for {world.record_world} seed {seed} ({world.preset}) at {path}: the sweep keeps the "
             f"weights of the runs it trains on this machine. Train it with: "
             f"{world.sweep_command([name], [seed], '--overwrite')}")
-    run = run_one(world, name, seed, data, progress=progress)
-    save_trained(world, run)
+    if evaluate:
+        run = run_one(world, name, seed, data, progress=progress)
+    else:
+        model, result, extra = train_method(world, name, seed, data, progress=progress)
+        result.snapshots.clear()
+        run = Run(world.record_world, name, seed, model, result, None, {**training_metrics(result), **extra})
+    save_trained(world, run, evaluated=evaluate)
     return TrainedModel(name, seed, run.model.eval(), run.metrics, cached=False, current=True)
 
 
