@@ -208,7 +208,8 @@ def test_the_crossing_worlds_get_a_column_each_with_only_the_claims_they_have_re
                                                         "toy crossing, a 1.12 m pedestrian, twice the data",
                                                         "toy crossing, a 1.12 m pedestrian, four times the data",
                                                         "toy crossing, a 1.12 m pedestrian, twice the data, the closing speed regularised",
-                                                        "toy crossing, a 1.12 m pedestrian, the closing speed regularised"]
+                                                        "toy crossing, a 1.12 m pedestrian, the closing speed regularised",
+                                                        "toy crossing, a 1.12 m pedestrian, 1.5 times the data, the closing speed regularised"]
 
 
 def test_the_presets_re_made_grid_gets_a_column_per_complete_task_beside_the_archive(fabricated):
@@ -329,3 +330,12 @@ def test_a_crossing_world_stands_only_where_each_seed_set_says_so(fabricated):
                if r["world"] == share and r["a"] == "BCOH" and r["b"] == "BCSO")
     assert row["finding"] == "reproduced" and row["reason"] == "seeds 0-4: holds"
     assert "not shown where they differ" in reports.format_findings_table(list(rows.values()))
+    # world L's three sets: the fresh seeds 10-14 are judged too, and one set that does not hold is enough
+    fresh = ("toy+crossing=True,iterations=1800,pedestrian_size=1.12,pedestrian_speed=0.21,train_episodes=45,"
+             "velocity_targets=closing,velocity_weight=0.05")
+    _seeds(fabricated, fresh, "BCOH", [0.5, 0.52, 0.54, 0.5, 0.51] * 3, "success_rate")
+    _seeds(fabricated, fresh, "OURS", [0.9, 0.92, 0.94, 0.9, 0.95] * 2 + [0.3, 0.9, 0.2, 0.9, 0.6], "success_rate")
+    row = next(r for r in reports.findings_rows("lite", "lite-grid1", root=fabricated)
+               if r["world"] == fresh and r["a"] == "OURS" and r["b"] == "BCOH")
+    assert row["finding"] == "not shown"
+    assert row["reason"] == "seeds 0-4: holds; seeds 5-9: holds; seeds 10-14: within the standard errors"

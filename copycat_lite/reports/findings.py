@@ -77,7 +77,10 @@ CROSSING_WORLDS = {"toy+crossing=True,velocity_weight=0.05": "toy crossing, the 
                    "velocity_targets=closing,velocity_weight=0.05":
                        "toy crossing, a 1.12 m pedestrian, twice the data, the closing speed regularised",
                    "toy+crossing=True,pedestrian_size=1.12,pedestrian_speed=0.21,velocity_targets=closing,"
-                   "velocity_weight=0.05": "toy crossing, a 1.12 m pedestrian, the closing speed regularised"}
+                   "velocity_weight=0.05": "toy crossing, a 1.12 m pedestrian, the closing speed regularised",
+                   "toy+crossing=True,iterations=1800,pedestrian_size=1.12,pedestrian_speed=0.21,train_episodes=45,"
+                   "velocity_targets=closing,velocity_weight=0.05":
+                       "toy crossing, a 1.12 m pedestrian, 1.5 times the data, the closing speed regularised"}
 
 BEGIN, END = "<!-- findings:begin -->", "<!-- findings:end -->"
 
@@ -112,8 +115,9 @@ def _row(source, world, record_set, metric, a, b, claim, verdict: dict, n_a, n_b
             "standard_errors": standard_errors, "reason": _reason(verdict["verdict"], a, b, n_a, n_b, standard_errors)}
 
 
-# lesson 01's crossing worlds are pre-registered with two seed sets, judged apart (``toy-copycat-design.md``)
-SEED_SETS = ((0, 1, 2, 3, 4), (5, 6, 7, 8, 9))
+# lesson 01's crossing worlds are pre-registered with two seed sets, judged apart (``toy-copycat-design.md``);
+# world L with a third, seeds no world had used before it (a set without records is not judged)
+SEED_SETS = ((0, 1, 2, 3, 4), (5, 6, 7, 8, 9), (10, 11, 12, 13, 14))
 
 
 def _seed_set_verdict(verdicts: list[tuple[str, dict]], pooled: dict) -> tuple[dict, str | None]:
