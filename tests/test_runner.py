@@ -1,6 +1,7 @@
 """The one runner on the toy world: records per run, resumable, the same results in parallel, variants, DAgger."""
 
 import dataclasses
+import shutil
 
 import pytest
 
@@ -15,9 +16,22 @@ TINY = dataclasses.replace(get_preset("smoke").toy, iterations=20, eval_every=10
 WORLD = ToyWorld(name="toy", preset="smoke", settings=TINY)
 
 
+@pytest.fixture(scope="session")
+def world_demos(tmp_path_factory):
+    """WORLD's demonstrations, collected once per test process: every test here trains on the same ones."""
+    cache = tmp_path_factory.mktemp("world-demos")
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setenv("COPYCAT_CACHE", str(cache))
+        WORLD.demonstrations(progress=False, verbose=False)
+    return cache / "demos"
+
+
 @pytest.fixture
-def results(tmp_path, monkeypatch):
+def results(tmp_path, monkeypatch, world_demos):
+    """A cache of the test's own (holding WORLD's demonstrations, as a sweep's first run leaves them) and a
+    results folder."""
     monkeypatch.setenv("COPYCAT_CACHE", str(tmp_path / "cache"))
+    shutil.copytree(world_demos, tmp_path / "cache" / "demos")
     return tmp_path / "results"
 
 
