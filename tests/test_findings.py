@@ -235,6 +235,17 @@ def test_the_presets_re_made_grid_gets_a_column_per_complete_task_beside_the_arc
     assert head.rstrip(" |").endswith("Walker2d, re-made grid") and "| Walker2d |" in head
     without = reports.findings_rows("lite", "lite-grid1", root=fabricated, grid_records=None, tasks=("Walker2d-v5", "Hopper-v5"))
     assert [r for r in rows if not r["column"].endswith("@lite")] == without
+    # a confirmation of OURS and BCOH on seeds 5-9 is never pooled into the grid's column (the preset's seeds)
+    for seed in range(5, 10):
+        _write(fabricated, "Walker2d-v5", "OURS", seed, {"mean_return": 0.0})
+    again = {(r["a"], r["b"]): r for r in reports.findings_rows("lite", "lite-grid1", root=fabricated,
+                                                                 tasks=("Walker2d-v5",))
+             if r["column"] == "Walker2d-v5@lite"}
+    assert again[("OURS", "BCOH")] == grid[("OURS", "BCOH")] and again[("OURS", "BCOH")]["n_a"] == 5
+    table = {r["method"]: r for r in reports.reward_table("lite", tasks=["Walker2d-v5"], root=fabricated,
+                                                          seeds=range(5))}
+    assert table["OURS"]["seeds"] == 5 and table["OURS"]["mean"] == 620
+    assert {r["method"]: r for r in reports.reward_table("lite", tasks=["Walker2d-v5"], root=fabricated)}["OURS"]["seeds"] == 10
 
 
 def test_a_kept_reproduction_is_one_row_of_the_readmes_table(tmp_path):

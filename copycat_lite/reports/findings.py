@@ -178,12 +178,15 @@ def _toy_rows(record_set: str, root, standard_errors: float, world: str = TOY,
 
 def _mujoco_rows(record_set: str, tasks, root, standard_errors: float, complete_only: bool = False) -> list[dict]:
     """Table 3's and 10's claims on each task with records; ``complete_only``: only the tasks whose every
-    claim has the preset's seeds of both methods, each in a column ``<task>@<record set>`` of its own."""
+    claim has the preset's seeds of both methods, each in a column ``<task>@<record set>`` of its own, read
+    on the preset's seeds alone (a confirmation on later seeds is reported apart, never pooled in)."""
     rows = []
     recorded = [task for task in tasks if load_records(record_set, task, root=root)]
-    verdicts = claim_verdicts(record_set, tasks=recorded, standard_errors=standard_errors, root=root)
+    grid_seeds = get_preset(record_set_preset(record_set)).mujoco.seeds if complete_only else None
+    verdicts = claim_verdicts(record_set, tasks=recorded, standard_errors=standard_errors, root=root,
+                              seeds=grid_seeds)
     if complete_only:
-        seeds = len(get_preset(record_set_preset(record_set)).mujoco.seeds)
+        seeds = len(grid_seeds)
         short = {r["task"] for r in verdicts if min(r["n_a"], r["n_b"]) < seeds}
         verdicts = [r for r in verdicts if r["task"] not in short]
     for r in verdicts:

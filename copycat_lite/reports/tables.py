@@ -165,15 +165,19 @@ def paper_rewards(task: str) -> tuple[dict, dict | None]:
     return paper, paper.get(PAPER_TASK_NAMES.get(task, task))
 
 
-def reward_table(preset: str | None = None, tasks=None, root: Path | None = None, methods=None) -> list[dict]:
+def reward_table(preset: str | None = None, tasks=None, root: Path | None = None, methods=None,
+                 seeds=None) -> list[dict]:
     """Table 3 (or 10) rows: per (task, method), our mean ± std over seeds beside the paper's, from the records.
 
     ``methods``: the rows (default: the seven on Table 3's tasks, :data:`TABLE10_METHODS` on Table 10's).
+    ``seeds``: only these seeds' records (None: every recorded seed; the grid's seeds keep a later
+    confirmation on seeds 5-9 out of its table).
     """
     name, tasks = record_tasks(preset, tasks)
     rows = []
     for task in tasks:
-        table = summary_table(load_records(name, task, root=root), ["mean_return"])
+        records = [r for r in load_records(name, task, root=root) if seeds is None or r["seed"] in seeds]
+        table = summary_table(records, ["mean_return"])
         paper, paper_task = paper_rewards(task)
         for method in (methods or reward_table_of(task)[1]):
             ours = table.get(method, {}).get("mean_return")
