@@ -28,7 +28,7 @@ from pathlib import Path
 from .data import DemonstrationFileError
 from .devices import PRECISIONS
 from .presets import ALL_TASKS, EXTRA_TASKS, UnknownPresetError, get_preset
-from .records import ARCHIVES, record_set, record_set_preset
+from .records import ARCHIVES, load_records, record_set, record_set_preset
 
 WORLD_HELP = f"toy or a MuJoCo-Image task ({', '.join(ALL_TASKS)})"
 PRESET_HELP = "smoke, lite or paper (default: $COPYCAT_PRESET, else lite)"
@@ -272,15 +272,22 @@ def _table(args, parser) -> int:
         print(table, end="\n\n")
     tasks = [w for w in worlds if w != TOY]
     if tasks:
-        rows = reports.reward_table(name, tasks=tasks)
+        grid_seeds = get_preset(record_set_preset(name)).mujoco.seeds  # a confirmation on later seeds is apart
+        rows = reports.reward_table(name, tasks=tasks, seeds=grid_seeds)
         found = found or any(r["seeds"] for r in rows)
+        later = sorted({r["seed"] for t in tasks for r in load_records(name, t)} - set(grid_seeds))
         sources = []
         if any(t not in EXTRA_TASKS for t in tasks):
             sources.append("Table 3, 5 seeds; DAgger is an oracle")
         if any(t in EXTRA_TASKS for t in tasks):
             sources.append("the appendix's Table 10, seeds not given")
-        print(f"MuJoCo-Image average return, mean ± std over seeds (ours: data/results; paper: {'; '.join(sources)})")
+        print(f"MuJoCo-Image average return, mean ± std over seeds {grid_seeds[0]}-{grid_seeds[-1]} (ours: "
+              f"data/results; paper: {'; '.join(sources)})")
         print(reports.format_reward_table(rows))
+        if later:
+            print(f"\nlater seeds ({', '.join(map(str, later))}), apart:")
+            print(reports.format_reward_table([r for r in reports.reward_table(name, tasks=tasks, seeds=later)
+                                               if r["seeds"]]))
         mixed = reports.format_demonstration_sets(reports.demonstration_sets(name, tasks=tasks))
         if mixed:  # the same settings collect other demonstrations on another CPU: say where a column mixes them
             print("\nColumns whose seeds trained on different demonstration sets (same settings, other CPUs; "

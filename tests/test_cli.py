@@ -83,3 +83,16 @@ def test_sweep_precision_is_the_machines_choice_for_the_grids_own_runs(tmp_cache
     monkeypatch.setattr("copycat_lite.experiments.runner.sweep", lambda worlds, *a, **k: seen.extend(worlds) or [])
     assert main(["sweep", "--worlds", "toy", "Hopper-v5", "--preset", "smoke", "--precision", "bf16"]) == 0
     assert [(w.record_world, w.precision) for w in seen] == [("toy", "bf16"), ("Hopper-v5", "bf16")]
+
+
+def test_the_table_reads_the_grids_seeds_and_prints_later_seeds_apart(tmp_path, monkeypatch, capsys):
+    from copycat_lite.records import write_record
+
+    monkeypatch.setattr("copycat_lite.records.RESULTS_DIR", tmp_path)
+    for seed in range(6):  # the grid's seeds 0-4, and seed 5 of a later confirmation
+        write_record(world="Walker2d-v5", method="BCSO", preset="lite", seed=seed, config={}, command="test",
+                     metrics={"mean_return": 100.0 if seed < 5 else 900.0}, started="2026-12-25T00:00:00+00:00",
+                     wall_s=1.0, root=tmp_path, commit="test", machine={"cpu_model": "a test CPU"})
+    assert main(["table", "--preset", "lite", "--worlds", "Walker2d-v5"]) == 0
+    grid, _, later = capsys.readouterr().out.partition("later seeds (5), apart:")
+    assert "| BCSO | 100 ± 0 (n=5) |" in grid and "| BCSO | 900 (n=1) |" in later

@@ -18,10 +18,10 @@ from copycat_lite.records import write_record
 from copycat_lite.reports import findings
 
 
-def _write(root, world, method, seed, metrics, preset="lite"):
+def _write(root, world, method, seed, metrics, preset="lite", overwrite=False):
     write_record(world=world, method=method, preset=preset, seed=seed, metrics=metrics, config={}, command="test",
                  started="2026-12-18T00:00:00+00:00", wall_s=1.0, root=root, commit="test",
-                 machine={"cpu_model": "a test CPU"})
+                 machine={"cpu_model": "a test CPU"}, overwrite=overwrite)
 
 
 def _seeds(root, world, method, values, key, **extra):
@@ -341,12 +341,27 @@ def test_a_crossing_world_stands_only_where_each_seed_set_says_so(fabricated):
                if r["world"] == share and r["a"] == "BCOH" and r["b"] == "BCSO")
     assert row["finding"] == "reproduced" and row["reason"] == "seeds 0-4: holds"
     assert "not shown where they differ" in reports.format_findings_table(list(rows.values()))
-    # world L's three sets: the fresh seeds 10-14 are judged too, and one set that does not hold is enough
-    fresh = ("toy+crossing=True,iterations=1800,pedestrian_size=1.12,pedestrian_speed=0.21,train_episodes=45,"
-             "velocity_targets=closing,velocity_weight=0.05")
-    _seeds(fabricated, fresh, "BCOH", [0.5, 0.52, 0.54, 0.5, 0.51] * 3, "success_rate")
-    _seeds(fabricated, fresh, "OURS", [0.9, 0.92, 0.94, 0.9, 0.95] * 2 + [0.3, 0.9, 0.2, 0.9, 0.6], "success_rate")
-    row = next(r for r in reports.findings_rows("lite", "lite-grid1", root=fabricated)
-               if r["world"] == fresh and r["a"] == "OURS" and r["b"] == "BCOH")
+    # world L's three sets: the claim stands only once all three have the seeds and hold
+    fresh = findings.L_WORLD
+
+    def l_row():
+        return next(r for r in reports.findings_rows("lite", "lite-grid1", root=fabricated)
+                    if r["world"] == fresh and r["a"] == "OURS" and r["b"] == "BCOH")
+    _seeds(fabricated, fresh, "BCOH", [0.5, 0.52, 0.54, 0.5, 0.51] * 2, "success_rate")
+    _seeds(fabricated, fresh, "OURS", [0.9, 0.92, 0.94, 0.9, 0.95] * 2, "success_rate")
+    row = l_row()  # two sets hold, the fresh seeds are not run yet: not shown
+    assert row["finding"] == "not shown"
+    assert row["reason"] == "seeds 0-4: holds; seeds 5-9: holds; seeds 10-14: too few seeds yet"
+    for seed, (bcoh, ours) in enumerate(zip([0.5, 0.52, 0.54], [0.3, 0.9, 0.2]), start=10):
+        _write(fabricated, fresh, "BCOH", seed, {"success_rate": bcoh})
+        _write(fabricated, fresh, "OURS", seed, {"success_rate": ours})
+    row = l_row()  # three of the fresh seeds: judged, and one set that does not hold is enough
     assert row["finding"] == "not shown"
     assert row["reason"] == "seeds 0-4: holds; seeds 5-9: holds; seeds 10-14: within the standard errors"
+    for seed, (bcoh, ours) in enumerate(zip([0.5, 0.51], [0.95, 0.9]), start=13):
+        _write(fabricated, fresh, "BCOH", seed, {"success_rate": bcoh})
+        _write(fabricated, fresh, "OURS", seed, {"success_rate": ours})
+    for seed, ours in zip(range(10, 13), [0.9, 0.92, 0.94]):  # and the fresh seeds' OURS as the others'
+        _write(fabricated, fresh, "OURS", seed, {"success_rate": ours}, overwrite=True)
+    row = l_row()  # every set holds: reproduced
+    assert row["finding"] == "reproduced" and row["reason"].endswith("seeds 10-14: holds")

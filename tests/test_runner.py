@@ -363,9 +363,10 @@ def test_weights_trained_without_their_evaluation_stand_only_where_no_metrics_ar
     assert torch.load(model_path("smoke", "toy", "BCSO", 0), weights_only=False)["evaluated"] is False
     again = trained_model(WORLD, "BCSO", 0, train_if_missing=True, progress=False, evaluate=False)
     assert again.cached and again.metrics == first.metrics  # the weights are all this caller wants
+    assert not first.evaluated and not again.evaluated and not trained_model(WORLD, "BCSO", 0).evaluated
     # a caller that wants the run's metrics trains it again, evaluated; the same weights (deterministic)
     evaluated = trained_model(WORLD, "BCSO", 0, train_if_missing=True, progress=False)
-    assert not evaluated.cached and "success_rate" in evaluated.metrics
+    assert not evaluated.cached and evaluated.evaluated and "success_rate" in evaluated.metrics
     for a, b in zip(first.model.state_dict().values(), evaluated.model.state_dict().values()):
         assert torch.equal(a, b)
     assert trained_model(WORLD, "BCSO", 0, train_if_missing=True, progress=False).cached

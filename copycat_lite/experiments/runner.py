@@ -299,9 +299,10 @@ class TrainedModel:
     method: str
     seed: int
     model: Method
-    metrics: dict  # the metrics of the run that trained it
+    metrics: dict  # the metrics of the run that trained it (its training's alone where not evaluated)
     cached: bool  # loaded from the cache rather than trained now
     current: bool  # trained by the code and settings of now (its key matches)
+    evaluated: bool = True  # False: trained by trained_model(evaluate=False), no evaluation in its metrics
 
 
 class MissingModelError(FileNotFoundError):
@@ -319,8 +320,9 @@ def trained_model(world: World, name: str, seed: int, train_if_missing: bool = F
 
     ``evaluate=False``, for a caller that only wants the weights (it rolls the model out its own
     way): a model trained here skips the run's evaluation, and is kept with its training metrics
-    alone, marked so. A later caller that wants the run's metrics (``evaluate=True`` with
-    ``train_if_missing``) counts such weights as missing and trains the run again, evaluated.
+    alone, marked so (``TrainedModel.evaluated``). A later caller that wants the run's metrics
+    (``evaluate=True`` with ``train_if_missing``) counts such weights as missing and trains the run
+    again, evaluated; without ``train_if_missing`` it gets them as they are, ``evaluated=False``.
     """
     path = model_path(world.preset, world.record_world, name, seed)
     saved = torch.load(path, weights_only=False, map_location=world.device) if path.exists() else None
@@ -329,7 +331,8 @@ def trained_model(world: World, name: str, seed: int, train_if_missing: bool = F
     if saved is not None and (current or not train_if_missing) and not metrics_wanted:
         model = world.build_method(name, action_dim=saved["action_dim"])
         model.load_state_dict(saved["state_dict"])
-        return TrainedModel(name, seed, model.eval(), saved.get("metrics", {}), cached=True, current=current)
+        return TrainedModel(name, seed, model.eval(), saved.get("metrics", {}), cached=True, current=current,
+                            evaluated=saved.get("evaluated", True))
     if not train_if_missing:
         raise MissingModelError(
             f"no trained {name} for {world.record_world} seed {seed} ({world.preset}) at {path}: the sweep keeps the "
@@ -342,7 +345,7 @@ def trained_model(world: World, name: str, seed: int, train_if_missing: bool = F
         result.snapshots.clear()
         run = Run(world.record_world, name, seed, model, result, None, {**training_metrics(result), **extra})
     save_trained(world, run, evaluated=evaluate)
-    return TrainedModel(name, seed, run.model.eval(), run.metrics, cached=False, current=True)
+    return TrainedModel(name, seed, run.model.eval(), run.metrics, cached=False, current=True, evaluated=evaluate)
 
 
 # -- the grid -------------------------------------------------------------------------

@@ -59,6 +59,10 @@ SOURCES = ("table3", "table10", "lesson01", "ablations")
 MEMORY_CLAIM = ("OURS", "OURS with m_t = 0", "the policy uses its memory: OURS > OURS with m_t = 0",
                 "success_rate", "memory_zeros_success_rate")
 
+# world L of lesson 01's crossing (``toy-copycat-design.md``), pre-registered with three seed sets
+L_WORLD = ("toy+crossing=True,iterations=1800,pedestrian_size=1.12,pedestrian_speed=0.21,train_episodes=45,"
+           "velocity_targets=closing,velocity_weight=0.05")
+
 # lesson 01's crossing (issue 40, ``toy-copycat-design.md``): the recipe its rule chose, then the preset's
 # recipe, which the knob and the route figure use too; a column each where it has records. Only the claims
 # whose two methods both have records there are checked (the preset's recipe has BCSO, BCOH and OURS)
@@ -78,9 +82,7 @@ CROSSING_WORLDS = {"toy+crossing=True,velocity_weight=0.05": "toy crossing, the 
                        "toy crossing, a 1.12 m pedestrian, twice the data, the closing speed regularised",
                    "toy+crossing=True,pedestrian_size=1.12,pedestrian_speed=0.21,velocity_targets=closing,"
                    "velocity_weight=0.05": "toy crossing, a 1.12 m pedestrian, the closing speed regularised",
-                   "toy+crossing=True,iterations=1800,pedestrian_size=1.12,pedestrian_speed=0.21,train_episodes=45,"
-                   "velocity_targets=closing,velocity_weight=0.05":
-                       "toy crossing, a 1.12 m pedestrian, 1.5 times the data, the closing speed regularised"}
+                   L_WORLD: "toy crossing, a 1.12 m pedestrian, 1.5 times the data, the closing speed regularised"}
 
 BEGIN, END = "<!-- findings:begin -->", "<!-- findings:end -->"
 
@@ -118,19 +120,28 @@ def _row(source, world, record_set, metric, a, b, claim, verdict: dict, n_a, n_b
 # lesson 01's crossing worlds are pre-registered with two seed sets, judged apart (``toy-copycat-design.md``);
 # world L with a third, seeds no world had used before it (a set without records is not judged)
 SEED_SETS = ((0, 1, 2, 3, 4), (5, 6, 7, 8, 9), (10, 11, 12, 13, 14))
+# the worlds whose claims stand only once every one of these seed sets has the seeds and says so (their design
+# file's rule); elsewhere the sets with records are judged
+REQUIRED_SEED_SETS = {L_WORLD: SEED_SETS}
 
 
-def _seed_set_verdict(verdicts: list[tuple[str, dict]], pooled: dict) -> tuple[dict, str | None]:
+def _seed_set_verdict(verdicts: list[tuple[str, dict]], pooled: dict,
+                      required: tuple[str, ...] = ()) -> tuple[dict, str | None]:
     """One verdict from each seed set's (``(label, verdict)``, the sets with enough seeds): ``yes`` or ``no``
-    where every set says so, else ``unclear``; ``n/a`` (the pooled verdict) where no set has the seeds.
+    where every set says so, else ``unclear``; ``n/a`` (the pooled verdict) where no set has the seeds, or
+    where a set of ``required`` (labels) lacks them: such a claim is not shown until that set is run.
     Returns the verdict (the pooled difference and standard error beside it) and the reason in words."""
     judged = [(label, v) for label, v in verdicts if v["verdict"] != "n/a"]
+    lacking = [label for label, v in verdicts if label in required and v["verdict"] == "n/a"]
     if not judged:
         return pooled, None
-    words = {v["verdict"] for _, v in judged}
-    combined = words.pop() if len(words) == 1 else "unclear"
     said = {"yes": "holds", "no": "reversed", "unclear": "within the standard errors"}
     reason = "seeds " + "; seeds ".join(f"{label}: {said[v['verdict']]}" for label, v in judged)
+    if lacking:
+        return ({**pooled, "verdict": "n/a"},
+                reason + "; seeds " + "; seeds ".join(f"{label}: too few seeds yet" for label in lacking))
+    words = {v["verdict"] for _, v in judged}
+    combined = words.pop() if len(words) == 1 else "unclear"
     return {**pooled, "verdict": combined}, reason
 
 
@@ -169,7 +180,8 @@ def _toy_rows(record_set: str, root, standard_errors: float, world: str = TOY,
                 [(f"{min(seeds)}-{max(seeds)}", two_sample_verdict(np.array(found.get(values_a, [])),
                                                                    np.array(found.get(values_b, [])), None,
                                                                    standard_errors))
-                 for seeds, found in by_set.items()], verdict)
+                 for seeds, found in by_set.items()], verdict,
+                required=tuple(f"{min(seeds)}-{max(seeds)}" for seeds in REQUIRED_SEED_SETS.get(world, ())))
         row = _row(source, world, record_set, "success_rate", a, b, claim, verdict, len(va), len(vb), None,
                    standard_errors)
         rows.append(row if reason is None else {**row, "reason": reason})

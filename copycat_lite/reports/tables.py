@@ -174,6 +174,7 @@ def reward_table(preset: str | None = None, tasks=None, root: Path | None = None
     confirmation on seeds 5-9 out of its table).
     """
     name, tasks = record_tasks(preset, tasks)
+    seeds = None if seeds is None else set(seeds)
     rows = []
     for task in tasks:
         records = [r for r in load_records(name, task, root=root) if seeds is None or r["seed"] in seeds]
