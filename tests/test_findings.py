@@ -351,17 +351,24 @@ def test_a_crossing_world_stands_only_where_each_seed_set_says_so(fabricated):
     _seeds(fabricated, fresh, "OURS", [0.9, 0.92, 0.94, 0.9, 0.95] * 2, "success_rate")
     row = l_row()  # two sets hold, the fresh seeds are not run yet: not shown
     assert row["finding"] == "not shown"
-    assert row["reason"] == "seeds 0-4: holds; seeds 5-9: holds; seeds 10-14: too few seeds yet"
+    assert row["reason"] == ("seeds 0-4: holds; seeds 5-9: holds; seeds 10-14: too few seeds yet; "
+                             "seeds 15-24: too few seeds yet")
     for seed, (bcoh, ours) in enumerate(zip([0.5, 0.52, 0.54], [0.3, 0.9, 0.2]), start=10):
         _write(fabricated, fresh, "BCOH", seed, {"success_rate": bcoh})
         _write(fabricated, fresh, "OURS", seed, {"success_rate": ours})
     row = l_row()  # three of the fresh seeds: judged, and one set that does not hold is enough
     assert row["finding"] == "not shown"
-    assert row["reason"] == "seeds 0-4: holds; seeds 5-9: holds; seeds 10-14: within the standard errors"
+    assert row["reason"] == ("seeds 0-4: holds; seeds 5-9: holds; seeds 10-14: within the standard errors; "
+                             "seeds 15-24: too few seeds yet")
     for seed, (bcoh, ours) in enumerate(zip([0.5, 0.51], [0.95, 0.9]), start=13):
         _write(fabricated, fresh, "BCOH", seed, {"success_rate": bcoh})
         _write(fabricated, fresh, "OURS", seed, {"success_rate": ours})
     for seed, ours in zip(range(10, 13), [0.9, 0.92, 0.94]):  # and the fresh seeds' OURS as the others'
         _write(fabricated, fresh, "OURS", seed, {"success_rate": ours}, overwrite=True)
+    row = l_row()  # three sets hold, the ten seeds of L10 are not run yet: not shown
+    assert row["finding"] == "not shown" and row["reason"].endswith("seeds 10-14: holds; seeds 15-24: too few seeds yet")
+    for seed in range(15, 25):
+        _write(fabricated, fresh, "BCOH", seed, {"success_rate": 0.5 + 0.01 * (seed % 3)})
+        _write(fabricated, fresh, "OURS", seed, {"success_rate": 0.9 + 0.01 * (seed % 4)})
     row = l_row()  # every set holds: reproduced
-    assert row["finding"] == "reproduced" and row["reason"].endswith("seeds 10-14: holds")
+    assert row["finding"] == "reproduced" and row["reason"].endswith("seeds 10-14: holds; seeds 15-24: holds")

@@ -118,8 +118,9 @@ def _row(source, world, record_set, metric, a, b, claim, verdict: dict, n_a, n_b
 
 
 # lesson 01's crossing worlds are pre-registered with two seed sets, judged apart (``toy-copycat-design.md``);
-# world L with a third, seeds no world had used before it (a set without records is not judged)
-SEED_SETS = ((0, 1, 2, 3, 4), (5, 6, 7, 8, 9), (10, 11, 12, 13, 14))
+# world L with a third, seeds no world had used before it, and a fourth of ten (L10); a set without records is
+# not judged
+SEED_SETS = ((0, 1, 2, 3, 4), (5, 6, 7, 8, 9), (10, 11, 12, 13, 14), tuple(range(15, 25)))
 # the worlds whose claims stand only once every one of these seed sets has the seeds and says so (their design
 # file's rule); elsewhere the sets with records are judged
 REQUIRED_SEED_SETS = {L_WORLD: SEED_SETS}
