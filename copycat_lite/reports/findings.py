@@ -317,6 +317,9 @@ def format_findings_table(rows: list[dict], legend: bool = True) -> str:
                   + (" A toy crossing column judges its design seeds (0-4) and its confirmation seeds (5-9) apart, as "
                      "each world's pre-registration (`toy-copycat-design.md`) asks: a claim is reproduced (or "
                      "reversed) there only where every seed set with records says so, and not shown where they differ."
+                     + (" World L's column (" + world_label(L_WORLD) + ") asks every one of its four sets, seeds "
+                        "0-4, 5-9, 10-14 and the ten of L10 (15-24), and is not shown while one lacks the seeds."
+                        if L_WORLD in worlds else "")
                      if any(w in CROSSING_WORLDS for w in worlds) else "")]
     return "\n".join(lines)
 
