@@ -372,3 +372,8 @@ def test_a_crossing_world_stands_only_where_each_seed_set_says_so(fabricated):
         _write(fabricated, fresh, "OURS", seed, {"success_rate": 0.9 + 0.01 * (seed % 4)})
     row = l_row()  # every set holds: reproduced
     assert row["finding"] == "reproduced" and row["reason"].endswith("seeds 10-14: holds; seeds 15-24: holds")
+    # another method's claim there (HD on seeds 0-9 only) is judged on the sets it has, as in any world
+    _seeds(fabricated, fresh, "HD", [0.2, 0.22, 0.24, 0.2, 0.21] * 2, "success_rate")
+    hd = next(r for r in reports.findings_rows("lite", "lite-grid1", root=fabricated)
+              if r["world"] == fresh and r["a"] == "BCOH" and r["b"] == "HD")
+    assert hd["finding"] == "reproduced" and hd["reason"] == "seeds 0-4: holds; seeds 5-9: holds"

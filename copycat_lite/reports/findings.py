@@ -124,6 +124,9 @@ SEED_SETS = ((0, 1, 2, 3, 4), (5, 6, 7, 8, 9), (10, 11, 12, 13, 14), tuple(range
 # the worlds whose claims stand only once every one of these seed sets has the seeds and says so (their design
 # file's rule); elsewhere the sets with records are judged
 REQUIRED_SEED_SETS = {L_WORLD: SEED_SETS}
+# the methods those rules are on: a claim of another method there (HD, FCA, Keyframe, DAgger on seeds 0-9) is
+# judged on the sets it has records of, as in every other world
+REQUIRED_FOR = ("BCSO", "BCOH", "OURS")
 
 
 def _seed_set_verdict(verdicts: list[tuple[str, dict]], pooled: dict,
@@ -182,7 +185,8 @@ def _toy_rows(record_set: str, root, standard_errors: float, world: str = TOY,
                                                                    np.array(found.get(values_b, [])), None,
                                                                    standard_errors))
                  for seeds, found in by_set.items()], verdict,
-                required=tuple(f"{min(seeds)}-{max(seeds)}" for seeds in REQUIRED_SEED_SETS.get(world, ())))
+                required=tuple(f"{min(seeds)}-{max(seeds)}" for seeds in REQUIRED_SEED_SETS.get(world, ())
+                               if values_a[0] in REQUIRED_FOR and values_b[0] in REQUIRED_FOR))
         row = _row(source, world, record_set, "success_rate", a, b, claim, verdict, len(va), len(vb), None,
                    standard_errors)
         rows.append(row if reason is None else {**row, "reason": reason})
