@@ -240,10 +240,15 @@ def training_metrics(result: TrainResult) -> dict:
 
 
 def run_one(world: World, name: str, seed: int, data: tuple[Demonstrations, Demonstrations] | None = None,
-            checkpoint: Path | None = None, progress: bool = True) -> Run:
-    """Train, evaluate and measure one (world, method, seed)."""
+            checkpoint: Path | None = None, progress: bool = True, evaluate: bool = True) -> Run:
+    """Train, evaluate and measure one (world, method, seed). ``evaluate=False``: train only; the run's
+    ``evaluation`` is None and its metrics are its training's (:func:`trained_model`'s ``evaluate``)."""
     data = world.demonstrations(progress=False, verbose=False) if data is None else data
     model, result, extra = train_method(world, name, seed, data, checkpoint=checkpoint, progress=progress)
+    if not evaluate:
+        result.snapshots.clear()
+        return Run(world.record_world, name, seed, model, result, None, {**training_metrics(result), **extra},
+                   device=describe(world.device), precision=world.precision)
     started = time.perf_counter()
     evaluation = world.evaluate(model.act, progress=progress, desc=f"evaluating {name} on {world.record_world}")
     metrics = {**world.evaluation_metrics(model, evaluation, data), "eval_s": round(time.perf_counter() - started, 2),
@@ -338,12 +343,7 @@ def trained_model(world: World, name: str, seed: int, train_if_missing: bool = F
             f"no trained {name} for {world.record_world} seed {seed} ({world.preset}) at {path}: the sweep keeps the "
             f"weights of the runs it trains on this machine. Train it with: "
             f"{world.sweep_command([name], [seed], '--overwrite')}")
-    if evaluate:
-        run = run_one(world, name, seed, data, progress=progress)
-    else:
-        model, result, extra = train_method(world, name, seed, data, progress=progress)
-        result.snapshots.clear()
-        run = Run(world.record_world, name, seed, model, result, None, {**training_metrics(result), **extra})
+    run = run_one(world, name, seed, data, progress=progress, evaluate=evaluate)
     save_trained(world, run, evaluated=evaluate)
     return TrainedModel(name, seed, run.model.eval(), run.metrics, cached=False, current=True, evaluated=evaluate)
 
