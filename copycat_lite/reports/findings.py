@@ -59,7 +59,7 @@ SOURCES = ("table3", "table10", "lesson01", "ablations")
 MEMORY_CLAIM = ("OURS", "OURS with m_t = 0", "the policy uses its memory: OURS > OURS with m_t = 0",
                 "success_rate", "memory_zeros_success_rate")
 
-# world L of lesson 01's crossing (``toy-copycat-design.md``), pre-registered with three seed sets
+# world L of lesson 01's crossing (``toy-copycat-design.md``), judged on all four seed sets (REQUIRED_SEED_SETS)
 L_WORLD = ("toy+crossing=True,iterations=1800,pedestrian_size=1.12,pedestrian_speed=0.21,train_episodes=45,"
            "velocity_targets=closing,velocity_weight=0.05")
 
@@ -129,6 +129,11 @@ REQUIRED_SEED_SETS = {L_WORLD: SEED_SETS}
 REQUIRED_FOR = ("BCSO", "BCOH", "OURS")
 
 
+def _set_label(seeds) -> str:
+    """A seed set as the findings name it: ``0-4``."""
+    return f"{min(seeds)}-{max(seeds)}"
+
+
 def _seed_set_verdict(verdicts: list[tuple[str, dict]], pooled: dict,
                       required: tuple[str, ...] = ()) -> tuple[dict, str | None]:
     """One verdict from each seed set's (``(label, verdict)``, the sets with enough seeds): ``yes`` or ``no``
@@ -181,11 +186,10 @@ def _toy_rows(record_set: str, root, standard_errors: float, world: str = TOY,
         reason = None
         if by_set:
             verdict, reason = _seed_set_verdict(
-                [(f"{min(seeds)}-{max(seeds)}", two_sample_verdict(np.array(found.get(values_a, [])),
-                                                                   np.array(found.get(values_b, [])), None,
-                                                                   standard_errors))
+                [(_set_label(seeds), two_sample_verdict(np.array(found.get(values_a, [])),
+                                                        np.array(found.get(values_b, [])), None, standard_errors))
                  for seeds, found in by_set.items()], verdict,
-                required=tuple(f"{min(seeds)}-{max(seeds)}" for seeds in REQUIRED_SEED_SETS.get(world, ())
+                required=tuple(_set_label(seeds) for seeds in REQUIRED_SEED_SETS.get(world, ())
                                if values_a[0] in REQUIRED_FOR and values_b[0] in REQUIRED_FOR))
         row = _row(source, world, record_set, "success_rate", a, b, claim, verdict, len(va), len(vb), None,
                    standard_errors)
@@ -321,9 +325,10 @@ def format_findings_table(rows: list[dict], legend: bool = True) -> str:
                   + (" A toy crossing column judges its design seeds (0-4) and its confirmation seeds (5-9) apart, as "
                      "each world's pre-registration (`toy-copycat-design.md`) asks: a claim is reproduced (or "
                      "reversed) there only where every seed set with records says so, and not shown where they differ."
-                     + (" World L's column (" + world_label(L_WORLD) + ") asks every one of its four sets, seeds "
-                        "0-4, 5-9, 10-14 and the ten of L10 (15-24), and is not shown while one lacks the seeds."
-                        if L_WORLD in worlds else "")
+                     + "".join(f" The column {world_label(w)} asks, of the claims among {', '.join(REQUIRED_FOR)}, "
+                               f"every one of its {len(sets)} seed sets ({', '.join(map(_set_label, sets))}), and is "
+                               "not shown while one lacks the seeds."
+                               for w, sets in REQUIRED_SEED_SETS.items() if w in worlds)
                      if any(w in CROSSING_WORLDS for w in worlds) else "")]
     return "\n".join(lines)
 
